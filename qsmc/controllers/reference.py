@@ -50,7 +50,7 @@ class AttitudeReference:
         limited = False
         if lift < self.min_lift:
             lift, limited = self.min_lift, True
-        h = math.hypot(a_x, a_y)
+        h = math.sqrt(a_x * a_x + a_y * a_y)  # not math.hypot: CPython's own algorithm, which C cannot mirror
         h_max = lift * self.tan_tilt
         if h > h_max:
             a_x, a_y, limited = a_x * h_max / h, a_y * h_max / h, True
