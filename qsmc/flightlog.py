@@ -37,6 +37,7 @@ class FlightLog:
     rotor_positions: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))  # body frame, m
     rotor_spin: tuple[int, ...] = (1, -1, 1, -1)  # sign of reaction torque about body z
     rotor_radius: float = 0.06  # m, for drawing only
+    loop: str = "python"  # which closed loop flew it: "compiled" (qsmc/_kernel.c) or "python"
 
     @classmethod
     def allocate(cls, n_rows: int, telemetry_names: tuple[str, ...], **kw) -> "FlightLog":

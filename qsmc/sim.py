@@ -111,16 +111,55 @@ def quat_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float,
     return roll, pitch, yaw
 
 
-def simulate(s: Setup, progress: Callable[[float], None] | None = None) -> FlightLog:
-    """Fly the scenario; stops early at a crash (floor hit after take-off, tilt > 80°, divergence)."""
+LOOPS = ("auto", "compiled", "python")
+
+
+def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: str = "auto") -> FlightLog:
+    """Fly the scenario; stops early at a crash (floor hit after take-off, tilt > 80°, divergence).
+
+    ``loop``: "auto" flies the compiled loop (`kernel`) when it can and the Python loop otherwise;
+    "python" forces the Python loop; "compiled" raises `kernel.Unsupported` where it cannot be used.
+    Both loops give bit-identical flights.
+    """
+    from . import kernel
+
     model = s.model
     data = mujoco.MjData(model)
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BODY)
+    width = ROW_WIDTH + len(s.controller.telemetry_names)
+    used = "python"
+    with _mujoco_warnings() as mj_messages:
+        why = kernel.unavailable() if loop != "python" else "loop=python"
+        if why is None:
+            try:
+                rows, crash_time, crash_reason = kernel.simulate(s, data, body, width, mj_messages, progress)
+                used = "compiled"
+            except kernel.Unsupported as e:
+                why = str(e)
+        elif loop == "compiled":
+            raise kernel.Unsupported(why)
+        if used == "python":
+            if loop == "compiled":
+                raise kernel.Unsupported(why)
+            rows, crash_time, crash_reason = _python_loop(s, data, body, mj_messages, progress)
+    for msg in dict.fromkeys(_short(m) for m in mj_messages):
+        if crash_reason is None or msg not in crash_reason:
+            print(f"qsmc: MuJoCo warning: {msg}", file=sys.stderr)
+    log = _to_log(rows, s.controller, s, crash_time, crash_reason, model)
+    log.loop = used
+    return log
+
+
+def _python_loop(s: Setup, data: mujoco.MjData, body: int, mj_messages: list[str],
+                 progress: Callable[[float], None] | None) -> tuple[np.ndarray, float | None, str | None]:
+    """The closed loop in Python: the reference for `kernel` (qsmc/_kernel.c mirrors it line by line)."""
+    model = s.model
     ctrl, alloc, traj, faults, dist, noise = s.controller, s.allocator, s.trajectory, s.faults, s.disturbance, s.noise
     step = mujoco.mj_step
     dt = model.opt.timestep
     dt_ctrl = dt * s.control_every
     n_steps = int(round(s.duration / dt))
-    xfrc = data.xfrc_applied[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BODY)]
+    xfrc = data.xfrc_applied[body]
     c_f = s.plant.c_f
     cos_crash = math.cos(MAX_TILT_CRASH)
     w_qpos, w_qvel, w_qacc = (data.warning[w] for w in _UNSTABLE)  # MuJoCo resets the state after these
@@ -140,66 +179,62 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None) -> Fligh
     meas_eul = (0.0, 0.0, 0.0)
     progress_every = max(1, n_steps // 200)
 
-    with _mujoco_warnings() as mj_messages:
-        for k in range(n_steps):
-            t = data.time
-            x, y, z, qw, qx, qy, qz = data.qpos.tolist()
-            vx, vy, vz, p, q, r = data.qvel.tolist()
-            if not math.isfinite(x + y + z + qw + qx + qy + qz + vx + vy + vz + p + q + r):
-                crash_time, crash_reason = t, "non-finite state (simulation diverged)"
-                break
-            if not airborne and z > z0 + TAKEOFF_HEIGHT:
-                airborne = True
-            try:
-                roll, pitch, yaw = quat_to_euler(qw, qx, qy, qz)
+    for k in range(n_steps):
+        t = data.time
+        x, y, z, qw, qx, qy, qz = data.qpos.tolist()
+        vx, vy, vz, p, q, r = data.qvel.tolist()
+        if not math.isfinite(x + y + z + qw + qx + qy + qz + vx + vy + vz + p + q + r):
+            crash_time, crash_reason = t, "non-finite state (simulation diverged)"
+            break
+        if not airborne and z > z0 + TAKEOFF_HEIGHT:
+            airborne = True
+        try:
+            roll, pitch, yaw = quat_to_euler(qw, qx, qy, qz)
 
-                if k % every == 0:
-                    ref = traj(t)
-                    if noise is not None:
-                        nr, npi, ny = noise(k // every, t)
-                        meas_eul = (roll + nr, pitch + npi, yaw + ny)
-                    else:
-                        meas_eul = (roll, pitch, yaw)
-                    cmd = ctrl.update(t, (x, y, z, vx, vy, vz, *meas_eul, p, q, r), ref, dt_ctrl)
-                    u, sat = alloc.allocate(*cmd)
-                    ctrl.applied(alloc.wrench(u), sat)
-                    omega_cmd = [math.sqrt(w) for w in u]
+            if k % every == 0:
+                ref = traj(t)
+                if noise is not None:
+                    nr, npi, ny = noise(k // every, t)
+                    meas_eul = (roll + nr, pitch + npi, yaw + ny)
+                else:
+                    meas_eul = (roll, pitch, yaw)
+                cmd = ctrl.update(t, (x, y, z, vx, vy, vz, *meas_eul, p, q, r), ref, dt_ctrl)
+                u, sat = alloc.allocate(*cmd)
+                ctrl.applied(alloc.wrench(u), sat)
+                omega_cmd = [math.sqrt(w) for w in u]
 
-                omega = faults.apply(t, omega_cmd)
-                u_act = [w * w for w in omega]
-                data.ctrl[:] = u_act
-                if has_force:
-                    fx, fy, fz, tx, ty, tz = dist(t)
-                    if has_torque:  # body-frame torque to world frame
-                        tx, ty, tz = _rotate(qw, qx, qy, qz, tx, ty, tz)
-                xfrc[:] = (fx - c_f * vx, fy - c_f * vy, fz - c_f * vz, tx, ty, tz)
-            except (ArithmeticError, ValueError) as e:  # overflow, math domain error: the loop diverged
-                crash_time, crash_reason = t, f"numerical failure in the control loop: {type(e).__name__}: {e}"
-                break
+            omega = faults.apply(t, omega_cmd)
+            u_act = [w * w for w in omega]
+            data.ctrl[:] = u_act
+            if has_force:
+                fx, fy, fz, tx, ty, tz = dist(t)
+                if has_torque:  # body-frame torque to world frame
+                    tx, ty, tz = _rotate(qw, qx, qy, qz, tx, ty, tz)
+            xfrc[:] = (fx - c_f * vx, fy - c_f * vy, fz - c_f * vz, tx, ty, tz)
+        except (ArithmeticError, ValueError) as e:  # overflow, math domain error: the loop diverged
+            crash_time, crash_reason = t, f"numerical failure in the control loop: {type(e).__name__}: {e}"
+            break
 
-            log_row((t, x, y, z, vx, vy, vz, qw, qx, qy, qz, roll, pitch, yaw, *meas_eul, ref[0], ref[1], ref[2],
-                     *ctrl.euler_ref, *omega_cmd, *omega, *cmd, sat, *ctrl.telemetry))
+        log_row((t, x, y, z, vx, vy, vz, qw, qx, qy, qz, roll, pitch, yaw, *meas_eul, ref[0], ref[1], ref[2],
+                 *ctrl.euler_ref, *omega_cmd, *omega, *cmd, sat, *ctrl.telemetry))
 
-            step(model, data)
+        step(model, data)
 
-            # Each crash is dated t, the time of the last logged row: the state that failed.
-            if w_qacc.number or w_qvel.number or w_qpos.number:  # MuJoCo has already reset data: log nothing more
-                what = _short(mj_messages[-1]) if mj_messages else "bad qpos, qvel or qacc"
-                crash_time, crash_reason = t, f"MuJoCo found the simulation unstable: {what}"
-                break
-            if airborne and data.ncon > 0:  # mj_step found the contacts at the state of time t
-                crash_time, crash_reason = t, "hit the floor"
-                break
-            if 1.0 - 2.0 * (qx * qx + qy * qy) < cos_crash:
-                crash_time, crash_reason = t, "tilt over 80 degrees"
-                break
-            if progress is not None and k % progress_every == 0:
-                progress(t)
-    for msg in dict.fromkeys(_short(m) for m in mj_messages):
-        if crash_reason is None or msg not in crash_reason:
-            print(f"qsmc: MuJoCo warning: {msg}", file=sys.stderr)
-
-    return _to_log(rows, ctrl, s, crash_time, crash_reason, model)
+        # Each crash is dated t, the time of the last logged row: the state that failed.
+        if w_qacc.number or w_qvel.number or w_qpos.number:  # MuJoCo has already reset data: log nothing more
+            what = _short(mj_messages[-1]) if mj_messages else "bad qpos, qvel or qacc"
+            crash_time, crash_reason = t, f"MuJoCo found the simulation unstable: {what}"
+            break
+        if airborne and data.ncon > 0:  # mj_step found the contacts at the state of time t
+            crash_time, crash_reason = t, "hit the floor"
+            break
+        if 1.0 - 2.0 * (qx * qx + qy * qy) < cos_crash:
+            crash_time, crash_reason = t, "tilt over 80 degrees"
+            break
+        if progress is not None and k % progress_every == 0:
+            progress(t)
+    width = ROW_WIDTH + len(ctrl.telemetry_names)
+    return np.frombuffer(rows, dtype=float).reshape(-1, width), crash_time, crash_reason
 
 
 def _rotate(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: float) -> tuple[float, float, float]:
@@ -213,10 +248,9 @@ def _rotate(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: fl
 ROW_WIDTH = 36  # floats per logged step before the controller's telemetry; see the log_row call
 
 
-def _to_log(rows: array, ctrl: controllers.Controller, s: Setup, crash_time: float | None,
+def _to_log(a: np.ndarray, ctrl: controllers.Controller, s: Setup, crash_time: float | None,
             crash_reason: str | None, model: mujoco.MjModel) -> FlightLog:
     k = len(ctrl.telemetry_names)
-    a = np.frombuffer(rows, dtype=float).reshape(-1, ROW_WIDTH + k)
     cols = iter(range(a.shape[1]))
     take = lambda n: a[:, [next(cols) for _ in range(n)]]  # noqa: E731
     t = take(1)[:, 0]

@@ -1,0 +1,556 @@
+/* The closed loop of qsmc.sim in C: the same flight as the Python loop, bit for bit.
+ *
+ * qsmc/kernel.py encodes a Setup (controller gains and states, trajectory, faults, disturbance,
+ * noise) into flat double arrays and drives this kernel in chunks of steps; every expression
+ * here mirrors its Python original operation for operation (named in each comment), so that the
+ * IEEE results are identical. Build with -ffp-contract=off and -fno-builtin (no FMA, no folding of
+ * libm calls) and never with -ffast-math. Python exceptions the original would raise (pow
+ * overflow, math domain errors, round of inf/nan) are reported as error codes, first one wins.
+ *
+ * mj_step is called through the function pointer of the MuJoCo library the Python bindings loaded;
+ * mjData fields are read with the headers of the same MuJoCo version (checked at import).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+#include <mujoco/mujoco.h>
+
+/* ------------------------------------------------------------------ errors (Python exceptions) */
+enum { E_NONE = 0, E_POW_OVERFLOW, E_DOMAIN, E_ROUND_INF, E_ROUND_NAN, E_ZERO_DIV };
+
+/* crash codes returned by advance() */
+enum { C_NONE = 0, C_NONFINITE, C_NUMERIC, C_MUJOCO, C_FLOOR, C_TILT };
+
+static inline void fail(int *err, int code) { if (*err == E_NONE) *err = code; }
+
+/* base.sig: math.copysign(abs(x) ** a, x); float_pow raises OverflowError on an inf result. */
+static inline double sig(double x, double a, int *err) {
+  double ax = fabs(x);
+  double r = pow(ax, a);
+  if (isinf(r) && isfinite(ax) && isfinite(a)) fail(err, E_POW_OVERFLOW);
+  return copysign(r, x);
+}
+
+/* base.sat */
+static inline double sat(double x, double width) {
+  if (width <= 0.0) return (double)((x > 0.0) - (x < 0.0));
+  double y = x / width;
+  return y > 1.0 ? 1.0 : y < -1.0 ? -1.0 : y;
+}
+
+/* math.sin / math.cos: ValueError for an infinite argument */
+static inline double msin(double x, int *err) { if (isinf(x)) fail(err, E_DOMAIN); return sin(x); }
+static inline double mcos(double x, int *err) { if (isinf(x)) fail(err, E_DOMAIN); return cos(x); }
+
+/* command_filter.wrap_near: angle + 2.0 * math.pi * round((near - angle) / (2.0 * math.pi)) */
+static inline double wrap_near(double angle, double near, int *err) {
+  double q = (near - angle) / (2.0 * M_PI);
+  if (isinf(q)) { fail(err, E_ROUND_INF); return angle; }
+  if (isnan(q)) { fail(err, E_ROUND_NAN); return angle; }
+  double k = nearbyint(q) + 0.0; /* round half to even; Python's int has no -0 */
+  return angle + 2.0 * M_PI * k;
+}
+
+/* copysign(min(abs(nu), nu_max), nu), with Python's min() */
+static inline double clamp_abs(double nu, double nu_max) {
+  double a = fabs(nu);
+  return copysign(nu_max < a ? nu_max : a, nu);
+}
+
+/* ------------------------------------------------------------------ profiles (plant.Profile) */
+/* Prefix program: CONST v | SINE amplitude omega phase offset | WINDOW start end len child | SUM n children */
+enum { P_CONST = 0, P_SINE = 1, P_WINDOW = 2, P_SUM = 3 };
+
+static double profile(const double **pc, double t, int *err) {
+  int op = (int)*(*pc)++;
+  switch (op) {
+    case P_CONST: return *(*pc)++;
+    case P_SINE: {
+      double amp = (*pc)[0], w = (*pc)[1], ph = (*pc)[2], off = (*pc)[3];
+      *pc += 4;
+      return amp * msin(w * t + ph, err) + off;
+    }
+    case P_WINDOW: {
+      double start = (*pc)[0], end = (*pc)[1];
+      long len = (long)(*pc)[2];
+      *pc += 3;
+      if (start <= t && t < end) return profile(pc, t, err);
+      *pc += len;
+      return 0.0;
+    }
+    case P_SUM: {
+      long n = (long)*(*pc)++;
+      double total = 0.0;
+      for (long i = 0; i < n; i++) total += profile(pc, t, err);
+      return total;
+    }
+  }
+  return NAN; /* unreachable: kernel.py writes only the four ops */
+}
+
+static inline double eval_profile(const double *tab, long off, double t, int *err) {
+  const double *pc = tab + off;
+  return profile(&pc, t, err);
+}
+
+/* ------------------------------------------------------------------ flight parameters */
+/* Scalars, by name: kernel.py fills them from PARAM_NAMES. Offsets point into `tab`. */
+#define PARAMS(X)                                                                                  \
+  X(n_steps) X(every) X(dt_ctrl) X(takeoff) X(cos_crash) X(c_f) X(body) X(has_force) X(has_torque)  \
+  X(traj_kind) X(traj_a) X(traj_b) X(traj_c) X(yaw_n) X(yaw_off) X(wp_n) X(wp_off)                  \
+  X(mass) X(gravity) X(tan_tilt) X(min_lift) X(wn2) X(two_zeta_wn) X(yaw0)                          \
+  X(jx) X(jy) X(jz) X(gx) X(gy) X(gz)                                                               \
+  X(hi) X(t_max) X(minv_off)                                                                        \
+  X(onset) X(omega_max) X(fault0) X(fault1) X(fault2) X(fault3)                                     \
+  X(force0) X(force1) X(force2) X(torque0) X(torque1) X(torque2)                                    \
+  X(noisy) X(noise_start) X(noise0) X(noise1) X(noise2)                                             \
+  X(axes_off) X(tel_n) X(tel_off)
+
+#define DECLARE(name) double name;
+typedef struct { PARAMS(DECLARE) } Params;
+#define NAME(name) #name,
+static const char *param_names[] = {PARAMS(NAME)};
+#define N_PARAMS (sizeof(param_names) / sizeof(param_names[0]))
+
+/* ------------------------------------------------------------------ control laws (one axis each) */
+enum { L_TSMC = 0, L_STATSMC = 1, L_STABATSMC = 2, L_BTSMC = 3, L_AIBS = 4, L_ABFNITSM = 5 };
+#define AXIS_P 16
+#define AXIS_S 8
+
+typedef struct { int law; double p[AXIS_P]; double s[AXIS_S]; } Axis;
+
+/* tsmc.TSMCAxis.step. p: a_over_b beta k eta phi; s: s */
+static double tsmc_step(Axis *A, double e, double de, double dd_ref, int *err) {
+  const double *p = A->p;
+  double g = p[0];
+  double s = e + sig(de, g, err) / p[1];
+  A->s[0] = s;
+  return dd_ref - p[1] / g * sig(de, 2.0 - g, err) - p[2] * s - p[3] * sat(s, p[4]);
+}
+
+/* statsmc.STATSMCAxis.step. p: a_over_b beta K eta phi nu_max; s: s nu */
+static double statsmc_step(Axis *A, double e, double de, double dd_ref, double dt, int hold, int *err) {
+  const double *p = A->p;
+  double g = p[0];
+  double s = e + sig(de, g, err) / p[1];
+  A->s[0] = s;
+  double u = dd_ref - p[1] / g * sig(de, 2.0 - g, err) - p[2] * sig(s, 0.5, err) - A->s[1];
+  double dnu = p[3] * sat(s, p[4]) * dt;
+  if (!(hold && dnu * A->s[1] > 0.0)) A->s[1] = clamp_abs(A->s[1] + dnu, p[5]);
+  return u;
+}
+
+/* stabatsmc.STABATSMCAxis.step.
+ * p: a_over_b inv_beta K K1 boundary a mu beta0 delta0 eta_max nu_max J; s: eta integral s nu */
+static double stabatsmc_step(Axis *A, double e1, double de1, double dd_ref, double f_gyro, double dt, int hold,
+                             int *err) {
+  const double *p = A->p;
+  double *st = A->s;
+  double z2 = de1 + p[3] * e1;
+  double term = p[1] * sig(z2, p[0], err);
+  double s = z2 + st[1];
+  st[2] = s;
+  double m = p[11] * (-f_gyro + dd_ref - p[3] * de1 - term - e1 - p[2] * sig(s, 0.5, err) - st[3]);
+  st[1] += term * dt;
+  double dnu = st[0] * sat(s, p[4]) * dt;
+  if (!(hold && dnu * st[3] > 0.0)) st[3] = clamp_abs(st[3] + dnu, p[10]);
+  double abs_s = fabs(s), deta;
+  if (st[0] > p[8]) deta = abs_s > p[6] ? p[5] * abs_s : -p[5] * abs_s;
+  else deta = p[7];
+  double eta = st[0] + deta * dt;
+  st[0] = eta > p[9] ? p[9] : eta;
+  return m;
+}
+
+/* btsmc.BTSMCAxis.step. p: a_over_b inv_beta K1 k eta phi; s: integral s */
+static double btsmc_step(Axis *A, double e, double de, double dd_ref, double dt, int hold, int *err) {
+  const double *p = A->p;
+  double *st = A->s;
+  double z2 = de + p[2] * e;
+  double term = p[1] * sig(z2, p[0], err);
+  double s = z2 + st[0];
+  st[1] = s;
+  double u = dd_ref - p[2] * de - term - e - p[3] * s - p[4] * sat(s, p[5]);
+  double di = term * dt;
+  if (!(hold && di * st[0] > 0.0)) st[0] += di;
+  return u;
+}
+
+/* aibs.AIBSAxis.step. p: c1 c2 lam gamma sigma d_max phi; s: chi d_hat z2 */
+static double aibs_step(Axis *A, double e, double de, double dd_ref, double dt, int hold) {
+  const double *p = A->p;
+  double *st = A->s;
+  double c1 = p[0], lam = p[2];
+  double z2 = de + c1 * e + lam * st[0];
+  st[2] = z2;
+  double d_hat = st[1];
+  double u = dd_ref - c1 * de - lam * e - e - p[1] * z2 - d_hat * sat(z2, p[6]);
+  double di = e * dt;
+  if (!(hold && di * st[0] > 0.0)) st[0] += di;
+  d_hat += p[3] * (fabs(z2) - p[4] * d_hat) * dt;
+  st[1] = d_hat < 0.0 ? 0.0 : d_hat > p[5] ? p[5] : d_hat;
+  return u;
+}
+
+/* aibs.ABFNITSMAxis.step. p: c1 k1 k2 gam k3 gamma_rho sigma rho_max phi J; s: integral rho s */
+static double abfnitsm_step(Axis *A, double e1, double de1, double dd_ref, double f_gyro, double dt, int hold,
+                            int *err) {
+  const double *p = A->p;
+  double *st = A->s;
+  double z2 = de1 + p[0] * e1;
+  double fast = p[1] * z2 + p[2] * sig(z2, p[3], err);
+  double s = z2 + st[0];
+  st[2] = s;
+  double rho = st[1];
+  double m = p[9] * (-f_gyro + dd_ref - p[0] * de1 - e1 - fast - p[4] * s - rho * sat(s, p[8]));
+  double di = fast * dt;
+  if (!(hold && di * st[0] > 0.0)) st[0] += di;
+  rho += p[5] * (fabs(s) - p[6] * rho) * dt;
+  st[1] = rho < 0.0 ? 0.0 : rho > p[7] ? p[7] : rho;
+  return m;
+}
+
+/* A position-loop law: the commanded acceleration (Cascade.position and its overrides). */
+static double position_law(Axis *A, double e, double de, double dd, double dt, int hold, int *err) {
+  switch (A->law) {
+    case L_TSMC: return tsmc_step(A, e, de, dd, err);
+    case L_STATSMC: return statsmc_step(A, e, de, dd, dt, hold, err);
+    case L_BTSMC: return btsmc_step(A, e, de, dd, dt, hold, err);
+    case L_AIBS: return aibs_step(A, e, de, dd, dt, hold);
+  }
+  return NAN;
+}
+
+/* An attitude-loop law: the moment (Cascade.attitude; acceleration laws give M = J (u - f)). */
+static double attitude_law(Axis *A, double J, double e, double de, double dd, double f, double dt, int hold,
+                           int *err) {
+  switch (A->law) {
+    case L_STABATSMC: return stabatsmc_step(A, e, de, dd, f, dt, hold, err);
+    case L_ABFNITSM: return abfnitsm_step(A, e, de, dd, f, dt, hold, err);
+    case L_TSMC: return J * (tsmc_step(A, e, de, dd, err) - f);
+    case L_BTSMC: return J * (btsmc_step(A, e, de, dd, dt, hold, err) - f);
+  }
+  return NAN;
+}
+
+/* ------------------------------------------------------------------ the flight */
+typedef struct { double x, v, a; } Filter;
+
+typedef struct {
+  Params P;
+  const double *tab, *noise;
+  double *out;
+  long width;
+  const mjModel *m;
+  mjData *d;
+  void (*mj_step)(const mjModel *, mjData *);
+  Axis axis[6]; /* px py pz ax ay az */
+  Filter filt[3]; /* roll pitch yaw */
+  int hold_pos, hold_att, airborne, sat;
+  double euler_ref[3], cmd[4], omega_cmd[4], ref[11], meas_eul[3], z0;
+  double fx, fy, fz, tx, ty, tz;
+  long k;
+} Flight;
+
+/* command_filter.CommandFilter.step */
+static inline void filter_step(Flight *F, Filter *f, double target, double dt) {
+  f->a = F->P.wn2 * (target - f->x) - F->P.two_zeta_wn * f->v;
+  f->v += f->a * dt;
+  f->x += f->v * dt;
+}
+
+/* trajectories.YawSteps: values[bisect_right(times, t) - 1], values[0] before the first */
+static double yaw_steps(const Flight *F, double t) {
+  const double *times = F->tab + (long)F->P.yaw_off;
+  long n = (long)F->P.yaw_n, i = 0;
+  while (i < n && times[i] <= t) i++;
+  return i - 1 >= 0 ? times[n + i - 1] : times[n];
+}
+
+/* trajectories.Hexagon / Spiral / Waypoints: (x y z vx vy vz ax ay az yaw yaw_rate) */
+static void trajectory(Flight *F, double t, double *r, int *err) {
+  const Params *P = &F->P;
+  for (int i = 0; i < 11; i++) r[i] = 0.0;
+  if (P->traj_kind == 0.0) {
+    double v = P->traj_a;
+    if (t < 30.0) { r[0] = 0.5 + v * t; r[3] = v; }
+    else if (t < 70.0) { r[0] = 2.0 - v * (t - 30.0); r[3] = -v; }
+    else { r[0] = v * (t - 70.0); r[3] = v; }
+    if (t < 20.0) { r[1] = 0.5; r[4] = 0.0; }
+    else if (t < 40.0) { r[1] = 0.5 + v * (t - 20.0); r[4] = v; }
+    else if (t < 60.0) { r[1] = 1.5; r[4] = 0.0; }
+    else { r[1] = 1.5 - v * (t - 60.0); r[4] = -v; }
+    r[2] = P->traj_b;
+    r[9] = yaw_steps(F, t);
+  } else if (P->traj_kind == 1.0) {
+    double rad = P->traj_a, w = P->traj_b;
+    double s = msin(w * t, err), c = mcos(w * t, err);
+    r[0] = rad * s; r[1] = rad * c - rad; r[2] = P->traj_c * t;
+    r[3] = rad * w * c; r[4] = -rad * w * s; r[5] = P->traj_c;
+    r[6] = -rad * w * w * s; r[7] = -rad * w * w * c;
+    r[9] = yaw_steps(F, t);
+  } else {
+    const double *pts = F->tab + (long)P->wp_off; /* rows of (t, x, y, z, yaw) */
+    long n = (long)P->wp_n, i = 0;
+    while (i < n && pts[5 * i] <= t) i++;
+    i -= 1;
+    if (i < 0 || i >= n - 1) {
+      const double *q = i < 0 ? pts : pts + 5 * (n - 1);
+      r[0] = q[1]; r[1] = q[2]; r[2] = q[3]; r[9] = q[4];
+      return;
+    }
+    const double *a = pts + 5 * i, *b = a + 5;
+    double h = b[0] - a[0];
+    double vx = (b[1] - a[1]) / h, vy = (b[2] - a[2]) / h, vz = (b[3] - a[3]) / h;
+    double dt = t - a[0];
+    r[0] = a[1] + vx * dt; r[1] = a[2] + vy * dt; r[2] = a[3] + vz * dt;
+    r[3] = vx; r[4] = vy; r[5] = vz; r[9] = a[4];
+  }
+}
+
+/* Cascade.update with reference.AttitudeReference.step: the wrench command into F->cmd */
+static void control(Flight *F, double t, const double *ms, double dt, int *err) {
+  const Params *P = &F->P;
+  const double *ref = F->ref;
+  Axis *ax = F->axis;
+  (void)t;
+  double x = ms[0], y = ms[1], z = ms[2], vx = ms[3], vy = ms[4], vz = ms[5];
+  double phi = ms[6], theta = ms[7], psi = ms[8], p = ms[9], q = ms[10], r = ms[11];
+  int hold = F->hold_pos;
+  double a_x = position_law(&ax[0], x - ref[0], vx - ref[3], ref[6], dt, hold, err);
+  double a_y = position_law(&ax[1], y - ref[1], vy - ref[4], ref[7], dt, hold, err);
+  double a_z = position_law(&ax[2], z - ref[2], vz - ref[5], ref[8], dt, hold, err);
+
+  double lift = a_z + P->gravity;
+  int limited = 0;
+  if (lift < P->min_lift) { lift = P->min_lift; limited = 1; }
+  double h = sqrt(a_x * a_x + a_y * a_y);
+  double h_max = lift * P->tan_tilt;
+  if (h > h_max) { a_x = a_x * h_max / h; a_y = a_y * h_max / h; limited = 1; }
+  Filter *fr = &F->filt[0], *fp = &F->filt[1], *fy = &F->filt[2];
+  double psi_ref = wrap_near(ref[9], fy->x, err);
+  double cp = mcos(psi_ref, err), sp = msin(psi_ref, err);
+  if (lift == 0.0) fail(err, E_ZERO_DIV);
+  double theta_ref = atan((cp * a_x + sp * a_y) / lift);
+  double phi_ref = atan(cos(theta_ref) * (sp * a_x - cp * a_y) / lift);
+  double thrust = P->mass * sqrt(a_x * a_x + a_y * a_y + lift * lift);
+  filter_step(F, fr, phi_ref, dt);
+  filter_step(F, fp, theta_ref, dt);
+  filter_step(F, fy, psi_ref, dt);
+  F->hold_pos = limited;
+  F->euler_ref[0] = fr->x; F->euler_ref[1] = fp->x; F->euler_ref[2] = fy->x;
+
+  hold = F->hold_att;
+  double e_yaw = wrap_near(psi, fy->x, err) - fy->x;
+  double mx = attitude_law(&ax[3], P->jx, phi - fr->x, p - fr->v, fr->a, P->gx * q * r, dt, hold, err);
+  double my = attitude_law(&ax[4], P->jy, theta - fp->x, q - fp->v, fp->a, P->gy * p * r, dt, hold, err);
+  double mz = attitude_law(&ax[5], P->jz, e_yaw, r - fy->v, fy->a, P->gz * p * q, dt, hold, err);
+  F->cmd[0] = thrust; F->cmd[1] = mx; F->cmd[2] = my; F->cmd[3] = mz;
+}
+
+/* model.Allocator._fit */
+static double fit(const double *base, const double *dirn, double hi) {
+  double a = 1.0;
+  for (int i = 0; i < 4; i++) {
+    double b = base[i], v = dirn[i], c;
+    if (v > 1e-12) c = (hi - b) / v;
+    else if (v < -1e-12) c = -b / v;
+    else continue;
+    if (c < a) a = c;
+  }
+  return a > 0.0 ? a : 0.0;
+}
+
+/* model.Allocator.allocate: rotor ω² into u, returns saturated */
+static int allocate(const Flight *F, const double *cmd, double *u) {
+  const double *M = F->tab + (long)F->P.minv_off; /* row-major 4x4 */
+  double hi = F->P.hi, thrust = cmd[0], mx = cmd[1], my = cmd[2], mz = cmd[3];
+  if (!(isfinite(thrust) && isfinite(mx) && isfinite(my) && isfinite(mz))) {
+    u[0] = u[1] = u[2] = u[3] = 0.0;
+    return 1;
+  }
+  int sat = 0;
+  if (thrust < 0.0) { thrust = 0.0; sat = 1; }
+  else if (thrust > F->P.t_max) { thrust = F->P.t_max; sat = 1; }
+  double base[4], rp[4], yaw[4];
+  for (int i = 0; i < 4; i++) { base[i] = M[4 * i] * thrust; rp[i] = M[4 * i + 1] * mx + M[4 * i + 2] * my; }
+  double a = fit(base, rp, hi);
+  if (a < 1.0) { sat = 1; for (int i = 0; i < 4; i++) base[i] = base[i] + a * rp[i]; }
+  else for (int i = 0; i < 4; i++) base[i] = base[i] + rp[i];
+  for (int i = 0; i < 4; i++) yaw[i] = M[4 * i + 3] * mz;
+  a = fit(base, yaw, hi);
+  if (a < 1.0) { sat = 1; for (int i = 0; i < 4; i++) u[i] = base[i] + a * yaw[i]; }
+  else for (int i = 0; i < 4; i++) u[i] = base[i] + yaw[i];
+  for (int i = 0; i < 4; i++) u[i] = u[i] < 0.0 ? 0.0 : u[i] > hi ? hi : u[i];
+  return sat;
+}
+
+/* sim._rotate: v rotated by the unit quaternion (w, x, y, z) */
+static void rotate(double w, double x, double y, double z, double *v) {
+  double vx = v[0], vy = v[1], vz = v[2];
+  double tx = 2.0 * (y * vz - z * vy), ty = 2.0 * (z * vx - x * vz), tz = 2.0 * (x * vy - y * vx);
+  v[0] = vx + w * tx + y * tz - z * ty;
+  v[1] = vy + w * ty + z * tx - x * tz;
+  v[2] = vz + w * tz + x * ty - y * tx;
+}
+
+/* One step of sim.simulate's loop. Returns a crash code; *err says which exception for C_NUMERIC. */
+static int one_step(Flight *F, int *err) {
+  const Params *P = &F->P;
+  mjData *d = F->d;
+  const double *tab = F->tab;
+  long k = F->k, every = (long)P->every;
+  double t = d->time;
+  const mjtNum *qp = d->qpos, *qv = d->qvel;
+  double x = qp[0], y = qp[1], z = qp[2], qw = qp[3], qx = qp[4], qy = qp[5], qz = qp[6];
+  double vx = qv[0], vy = qv[1], vz = qv[2], p = qv[3], q = qv[4], r = qv[5];
+  if (!isfinite(x + y + z + qw + qx + qy + qz + vx + vy + vz + p + q + r)) return C_NONFINITE;
+  if (!F->airborne && z > F->z0 + P->takeoff) F->airborne = 1;
+
+  /* sim.quat_to_euler */
+  double roll = atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy));
+  double s = 2.0 * (qw * qy - qz * qx);
+  double pitch = asin(s > 1.0 ? 1.0 : s < -1.0 ? -1.0 : s);
+  double yaw = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz));
+
+  if (k % every == 0) {
+    trajectory(F, t, F->ref, err);
+    if (P->noisy != 0.0) {
+      double n0 = 0.0, n1 = 0.0, n2 = 0.0;
+      if (!(t < P->noise_start)) { /* plant.AttitudeNoise.__call__ */
+        const double *g = F->noise + 3 * (k / every);
+        n0 = g[0] + eval_profile(tab, (long)P->noise0, t, err);
+        n1 = g[1] + eval_profile(tab, (long)P->noise1, t, err);
+        n2 = g[2] + eval_profile(tab, (long)P->noise2, t, err);
+      }
+      F->meas_eul[0] = roll + n0; F->meas_eul[1] = pitch + n1; F->meas_eul[2] = yaw + n2;
+    } else {
+      F->meas_eul[0] = roll; F->meas_eul[1] = pitch; F->meas_eul[2] = yaw;
+    }
+    if (*err) return C_NUMERIC;
+    double ms[12] = {x, y, z, vx, vy, vz, F->meas_eul[0], F->meas_eul[1], F->meas_eul[2], p, q, r};
+    control(F, t, ms, P->dt_ctrl, err);
+    if (*err) return C_NUMERIC;
+    double u[4];
+    F->sat = allocate(F, F->cmd, u);
+    F->hold_att = F->sat; /* Cascade.applied */
+    for (int i = 0; i < 4; i++) F->omega_cmd[i] = sqrt(u[i]);
+  }
+
+  /* plant.RotorFaults.apply */
+  double omega[4], hi = P->omega_max;
+  if (t <= P->onset) {
+    for (int i = 0; i < 4; i++) omega[i] = F->omega_cmd[i] > hi ? hi : F->omega_cmd[i];
+  } else {
+    const double offs[4] = {P->fault0, P->fault1, P->fault2, P->fault3};
+    for (int i = 0; i < 4; i++) {
+      double w = F->omega_cmd[i] + eval_profile(tab, (long)offs[i], t, err);
+      omega[i] = w < 0.0 ? 0.0 : w > hi ? hi : w;
+    }
+  }
+  if (*err) return C_NUMERIC;
+  for (int i = 0; i < 4; i++) d->ctrl[i] = omega[i] * omega[i];
+  if (P->has_force != 0.0) { /* plant.Disturbance.__call__ */
+    F->fx = eval_profile(tab, (long)P->force0, t, err);
+    F->fy = eval_profile(tab, (long)P->force1, t, err);
+    F->fz = eval_profile(tab, (long)P->force2, t, err);
+    double m[3] = {eval_profile(tab, (long)P->torque0, t, err), eval_profile(tab, (long)P->torque1, t, err),
+                   eval_profile(tab, (long)P->torque2, t, err)};
+    if (*err) return C_NUMERIC;
+    if (P->has_torque != 0.0) rotate(qw, qx, qy, qz, m);
+    F->tx = m[0]; F->ty = m[1]; F->tz = m[2];
+  }
+  mjtNum *xf = d->xfrc_applied + 6 * (long)P->body;
+  xf[0] = F->fx - P->c_f * vx; xf[1] = F->fy - P->c_f * vy; xf[2] = F->fz - P->c_f * vz;
+  xf[3] = F->tx; xf[4] = F->ty; xf[5] = F->tz;
+
+  /* the log row: see sim.ROW_WIDTH and the log_row call of sim.simulate */
+  double *o = F->out + k * F->width;
+  const double row[36] = {t, x, y, z, vx, vy, vz, qw, qx, qy, qz, roll, pitch, yaw,
+                          F->meas_eul[0], F->meas_eul[1], F->meas_eul[2], F->ref[0], F->ref[1], F->ref[2],
+                          F->euler_ref[0], F->euler_ref[1], F->euler_ref[2],
+                          F->omega_cmd[0], F->omega_cmd[1], F->omega_cmd[2], F->omega_cmd[3],
+                          omega[0], omega[1], omega[2], omega[3],
+                          F->cmd[0], F->cmd[1], F->cmd[2], F->cmd[3], (double)F->sat};
+  memcpy(o, row, sizeof row);
+  const double *tel = tab + (long)P->tel_off; /* (slot, state index) pairs */
+  for (long i = 0; i < (long)P->tel_n; i++) o[36 + i] = F->axis[(int)tel[2 * i]].s[(int)tel[2 * i + 1]];
+
+  F->mj_step(F->m, d);
+
+  if (d->warning[mjWARN_BADQACC].number || d->warning[mjWARN_BADQVEL].number ||
+      d->warning[mjWARN_BADQPOS].number)
+    return C_MUJOCO;
+  if (F->airborne && d->ncon > 0) return C_FLOOR;
+  if (1.0 - 2.0 * (qx * qx + qy * qy) < P->cos_crash) return C_TILT;
+  return C_NONE;
+}
+
+/* ------------------------------------------------------------------ Python interface */
+static PyObject *py_init(PyObject *self, PyObject *args) {
+  unsigned long long flight, params, tab, noise, out, m, d, step;
+  Py_ssize_t n_params, width;
+  if (!PyArg_ParseTuple(args, "KKnKKKnKKK", &flight, &params, &n_params, &tab, &noise, &out, &width, &m, &d, &step))
+    return NULL;
+  if ((size_t)n_params != N_PARAMS) return PyErr_Format(PyExc_ValueError, "expected %d parameters", (int)N_PARAMS);
+  Flight *F = (Flight *)(uintptr_t)flight;
+  memset(F, 0, sizeof *F);
+  memcpy(&F->P, (const void *)(uintptr_t)params, sizeof F->P);
+  F->tab = (const double *)(uintptr_t)tab;
+  F->noise = (const double *)(uintptr_t)noise;
+  F->out = (double *)(uintptr_t)out;
+  F->width = (long)width;
+  F->m = (const mjModel *)(uintptr_t)m;
+  F->d = (mjData *)(uintptr_t)d;
+  F->mj_step = (void (*)(const mjModel *, mjData *))(uintptr_t)step;
+  const double *axes = F->tab + (long)F->P.axes_off; /* per slot: law, AXIS_P params, AXIS_S states */
+  for (int i = 0; i < 6; i++) {
+    const double *a = axes + i * (1 + AXIS_P + AXIS_S);
+    F->axis[i].law = (int)a[0];
+    memcpy(F->axis[i].p, a + 1, sizeof F->axis[i].p);
+    memcpy(F->axis[i].s, a + 1 + AXIS_P, sizeof F->axis[i].s);
+  }
+  F->filt[2].x = F->P.yaw0;
+  F->euler_ref[2] = F->P.yaw0;
+  F->z0 = F->d->qpos[2];
+  Py_RETURN_NONE;
+}
+
+/* Fly steps until k_end or a crash: returns (k, crash code, error code, t of the crash). */
+static PyObject *py_advance(PyObject *self, PyObject *args) {
+  unsigned long long flight;
+  long k_end;
+  if (!PyArg_ParseTuple(args, "Kl", &flight, &k_end)) return NULL;
+  Flight *F = (Flight *)(uintptr_t)flight;
+  int code = C_NONE, err = E_NONE;
+  double t = 0.0;
+  while (F->k < k_end) {
+    t = F->d->time;
+    code = one_step(F, &err);
+    if (code != C_NONE) break;
+    F->k++;
+  }
+  return Py_BuildValue("liid", F->k, code, err, t);
+}
+
+static PyMethodDef methods[] = {
+    {"init", py_init, METH_VARARGS, "init(flight, params, n_params, tab, noise, out, width, model, data, mj_step)"},
+    {"advance", py_advance, METH_VARARGS, "advance(flight, k_end) -> (k, crash, error, t)"},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernel",
+                                    "The closed loop of qsmc.sim in C (see qsmc/kernel.py).", -1, methods};
+
+PyMODINIT_FUNC PyInit__kernel(void) {
+  PyObject *mod = PyModule_Create(&module);
+  if (!mod) return NULL;
+  PyObject *names = PyTuple_New(N_PARAMS);
+  for (size_t i = 0; i < N_PARAMS; i++) PyTuple_SET_ITEM(names, i, PyUnicode_FromString(param_names[i]));
+  PyModule_AddObject(mod, "PARAM_NAMES", names);
+  PyModule_AddIntConstant(mod, "FLIGHT_SIZE", (long)sizeof(Flight));
+  PyModule_AddIntConstant(mod, "AXIS_P", AXIS_P);
+  PyModule_AddIntConstant(mod, "AXIS_S", AXIS_S);
+  PyModule_AddIntConstant(mod, "MJ_VERSION_HEADER", mjVERSION_HEADER);
+  return mod;
+}

@@ -1,0 +1,32 @@
+"""Builds the optional compiled loop, qsmc/_kernel.c; all other metadata is in pyproject.toml.
+
+The extension is optional: without a C compiler the install still succeeds and qsmc flies its
+Python loop (bit-identical, slower). The flags keep the C arithmetic identical to Python's: no FMA
+contraction, no fast-math, and libm calls never replaced by builtins (sin+cos -> sincos and alike).
+"""
+
+import importlib.util
+import os
+import sys
+
+from setuptools import Extension, setup
+
+
+def mujoco_include() -> list[str]:
+    spec = importlib.util.find_spec("mujoco")  # the build environment's MuJoCo (pyproject build-system)
+    if spec is None or not spec.submodule_search_locations:
+        return []
+    inc = os.path.join(spec.submodule_search_locations[0], "include")
+    return [inc] if os.path.isfile(os.path.join(inc, "mujoco", "mujoco.h")) else []
+
+
+include = mujoco_include()
+flags = [] if sys.platform == "win32" else [
+    "-O2", "-ffp-contract=off", "-fno-fast-math",
+    *(f"-fno-builtin-{f}" for f in ("pow", "sin", "cos", "atan", "atan2", "asin", "nearbyint")),
+]
+ext = [Extension("qsmc._kernel", ["qsmc/_kernel.c"], include_dirs=include, extra_compile_args=flags,
+                 optional=True)] if include else []
+if not include:
+    print("qsmc: MuJoCo's headers not found: the compiled loop is not built", file=sys.stderr)
+setup(ext_modules=ext)
