@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -33,51 +34,95 @@ def attitude_error(log: FlightLog, after: float | None = None, before: float | N
     return _wrap(log.euler[: log.n][mask] - log.euler_ref[: log.n][mask])
 
 
+class _Window:
+    """The rows after <= t < before of one log, with the error arrays computed on first use and kept.
+
+    Metrics evaluated on the same window share these arrays instead of recomputing them. With `whole`
+    (the whole-flight window of the same log) the errors are sliced out of its arrays: the subtraction
+    and the wrap are elementwise, so that gives the same bits as computing them on the window's rows.
+    """
+
+    def __init__(self, log: FlightLog, after: float | None = None, before: float | None = None,
+                 whole: _Window | None = None) -> None:
+        self.log = log
+        self.mask = window(log, after, before)
+        self.empty = not self.mask.any()
+        self.full = after is None and before is None  # the mask is all True
+        self.whole = whole
+
+    def rows(self, series: np.ndarray) -> np.ndarray:
+        """The valid rows of `series` inside the window: a C-ordered copy, as indexing with the mask gives."""
+        if self.full:  # the same array as series[:n][mask], without the slower boolean gather
+            return np.array(series[: self.log.n], order="C")
+        return series[: self.log.n][self.mask]
+
+    @cached_property
+    def err(self) -> np.ndarray:
+        """Position error pos - pos_ref, (k, 3)."""
+        if self.whole is not None:
+            return self.whole.err[self.mask]
+        return self.rows(self.log.pos) - self.rows(self.log.pos_ref)
+
+    @cached_property
+    def norm(self) -> np.ndarray:
+        """Norm of the position error, (k,)."""
+        return np.sqrt((self.err**2).sum(axis=1))
+
+    @cached_property
+    def att(self) -> np.ndarray:
+        """Attitude error as `attitude_error` gives it, (k, 3)."""
+        if self.whole is not None:
+            return self.whole.att[self.mask]
+        return _wrap(self.rows(self.log.euler) - self.rows(self.log.euler_ref))
+
+
 def metric(log: FlightLog, name: str, after: float | None = None, before: float | None = None) -> float:
     """One metric on the window after <= t < before (whole flight by default). NaN if the window is empty."""
+    return _metric(log, name, _Window(log, after, before))
+
+
+def _metric(log: FlightLog, name: str, w: _Window) -> float:
+    """`metric` on the window `w` of `log`; computes only the arrays `name` needs."""
     n = log.n
     t = log.t[:n]
-    mask = window(log, after, before)
+    mask = w.mask
     if name == "crash_time":
         return math.inf if log.crash_time is None else float(log.crash_time)
     if name == "recovery_time":
         return recovery_time(log)
-    if not mask.any():
+    if w.empty:
         return math.nan
-    err = log.pos[:n][mask] - log.pos_ref[:n][mask]
-    att = attitude_error(log, after, before)
-    norm = np.sqrt((err**2).sum(axis=1))
-    dt = float(np.median(np.diff(t))) if n > 1 else 0.0
     if name == "rmse_pos":
-        return float(np.sqrt(np.mean(norm**2)))
+        return float(np.sqrt(np.mean(w.norm**2)))
     if name == "max_pos_error":
-        return float(norm.max())
+        return float(w.norm.max())
     for i, ax in enumerate("xyz"):
         if name == f"rmse_{ax}":
-            return float(np.sqrt(np.mean(err[:, i] ** 2)))
+            return float(np.sqrt(np.mean(w.err[:, i] ** 2)))
         if name == f"max_err_{ax}":
-            return float(np.abs(err[:, i]).max())
+            return float(np.abs(w.err[:, i]).max())
     if name == "rmse_att":
-        return float(np.sqrt(np.mean((att**2).sum(axis=1))))
+        return float(np.sqrt(np.mean((w.att**2).sum(axis=1))))
     for i, ax in enumerate(("roll", "pitch", "yaw")):
         if name == f"rmse_{ax}":
-            return float(np.sqrt(np.mean(att[:, i] ** 2)))
+            return float(np.sqrt(np.mean(w.att[:, i] ** 2)))
     if name == "max_att_error":
-        return float(np.sqrt((att**2).sum(axis=1)).max())
+        return float(np.sqrt((w.att**2).sum(axis=1)).max())
     if name == "max_yaw_error":
-        return float(np.abs(att[:, 2]).max())
+        return float(np.abs(w.att[:, 2]).max())
     if name == "max_tilt":
-        q = log.quat[:n][mask]
+        q = w.rows(log.quat)
         c = np.clip(1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1.0, 1.0)
         return float(np.arccos(c).max())
     if name == "peak_omega_cmd":
-        return float(log.omega_cmd[:n][mask].max())
+        return float(w.rows(log.omega_cmd).max())
     if name == "saturation_fraction":
-        return float(log.saturated[:n][mask].mean())
+        return float(w.rows(log.saturated).mean())
     if name == "control_effort":
-        return float((log.omega_act[:n][mask] ** 2).sum() * dt)
+        dt = float(np.median(np.diff(t))) if n > 1 else 0.0
+        return float((w.rows(log.omega_act) ** 2).sum() * dt)
     if name == "chattering_index":
-        m = log.wrench_cmd[:n][mask][:, 1:]
+        m = w.rows(log.wrench_cmd)[:, 1:]
         span = float(t[mask][-1] - t[mask][0]) if mask.sum() > 1 else 0.0
         return float(np.abs(np.diff(m, axis=0)).sum() / span) if span > 0 else 0.0
     raise KeyError(name)
@@ -114,7 +159,11 @@ class Summary:
 
 
 def summarize(log: FlightLog) -> Summary:
+    """The table `qsmc run` prints: each quantity on the whole flight, before and after the fault onset."""
     onset = log.fault_onset
+    whole_w = _Window(log)  # the error arrays are computed once, on the whole flight, for the whole table
+    pre_w = _Window(log, before=onset, whole=whole_w) if onset is not None else None
+    post_w = _Window(log, after=onset, whole=whole_w) if onset is not None else None
     def fmt(v: float) -> str:
         return "-" if math.isnan(v) else f"{v:.4f}"
     rows = []
@@ -122,12 +171,12 @@ def summarize(log: FlightLog) -> Summary:
                         ("RMSE |p| [m]", "rmse_pos"), ("max |e_x| [m]", "max_err_x"), ("max |e_y| [m]", "max_err_y"),
                         ("max |e_z| [m]", "max_err_z"), ("max |p| error [m]", "max_pos_error"),
                         ("RMSE attitude [rad]", "rmse_att")):
-        whole = metric(log, name)
-        pre = metric(log, name, before=onset) if onset is not None else math.nan
-        post = metric(log, name, after=onset) if onset is not None else math.nan
+        whole = _metric(log, name, whole_w)
+        pre = _metric(log, name, pre_w) if pre_w is not None else math.nan
+        post = _metric(log, name, post_w) if post_w is not None else math.nan
         rows.append((label, fmt(whole), fmt(pre), fmt(post)))
     return Summary(rows, log.crash_time is not None, log.crash_time, log.crash_reason,
-                   metric(log, "peak_omega_cmd"))
+                   _metric(log, "peak_omega_cmd", whole_w))
 
 
 @dataclass
@@ -139,6 +188,7 @@ class AssertionResult:
 
 def check_assertions(log: FlightLog, assertions: list[dict]) -> list[AssertionResult]:
     out = []
+    windows: dict[tuple, _Window] = {}  # assertions on the same window share its error arrays
     for a in assertions:
         window = []
         if a["after"] is not None:
@@ -152,7 +202,10 @@ def check_assertions(log: FlightLog, assertions: list[dict]) -> list[AssertionRe
             out.append(AssertionResult(f"crashed == {str(a['equals']).lower()} (crashed: {'yes' + where if crashed else 'no'})",
                                        float(crashed), crashed == a["equals"]))
             continue
-        v = metric(log, a["metric"], a["after"], a["before"])
+        key = (a["after"], a["before"])
+        if key not in windows:
+            windows[key] = _Window(log, *key)
+        v = _metric(log, a["metric"], windows[key])
         ok = not math.isnan(v)
         parts = []
         if a["below"] is not None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+import pty
 import re
 import signal
 import subprocess
@@ -141,21 +142,43 @@ def test_vehicle_mujoco_refuses_is_bad_input(capsys, monkeypatch) -> None:
 
 
 # --------------------------------------------------------------------------- Ctrl-C and kill
-@pytest.mark.parametrize("sig,delay", [(signal.SIGINT, 1.2), (signal.SIGTERM, 1.8)], ids=["SIGINT", "SIGTERM"])
-def test_interrupt_mid_run_leaves_no_file(sig: int, delay: float, tmp_path: Path) -> None:
+def _read_until(fd: int, marker: str | None) -> str:
+    """Read a pty until `marker` appears (or to its end for None)."""
+    seen = b""
+    while marker is None or marker.encode() not in seen:
+        try:
+            chunk = os.read(fd, 4096)
+        except OSError:  # EIO: the other side has closed
+            chunk = b""
+        if not chunk:
+            assert marker is None, f"the run ended before {marker!r}: {seen!r}"
+            break
+        seen += chunk
+    return seen.decode(errors="replace")
+
+
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_interrupt_mid_run_leaves_no_file(sig: int, loop: str, tmp_path: Path) -> None:
     out = tmp_path / "out" / "x.rrd"
     out.parent.mkdir()
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    # a 300 s flight takes well over `delay` anywhere: the signal comes mid-simulation
-    proc = subprocess.Popen([sys.executable, "-m", "qsmc", "run", str(FAULT), "--set", "duration=300", "--out", str(out),
-                             "-q"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(delay)
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               QSMC_LOOP="python" if loop == "python" else "")
+    # a 300 s flight: about a second in the compiled loop, several in Python; the signal is sent as
+    # soon as the progress line shows that the simulation runs
+    master, slave = pty.openpty()  # stderr on a terminal: qsmc shows its progress line there
+    proc = subprocess.Popen([sys.executable, "-m", "qsmc", "run", str(FAULT), "--set", "duration=300", "--out", str(out)],
+                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=slave, text=True)
+    os.close(slave)
+    stderr = _read_until(master, "simulating")
     proc.send_signal(sig)
-    stdout, stderr = proc.communicate(timeout=120)
+    stdout, _ = proc.communicate(timeout=120)
+    stderr += _read_until(master, None)
+    os.close(master)
     assert "Traceback" not in stderr
     assert proc.returncode == cli.EXIT_INTERRUPTED, stderr
     assert stderr.strip().endswith("qsmc: interrupted; no output file was written")
-    assert stdout == ""
+    assert "RMSE" not in stdout  # interrupted before the summary
     assert list(out.parent.iterdir()) == []  # neither x.rrd nor x.rrd.partial
 
 
