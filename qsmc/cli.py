@@ -180,7 +180,8 @@ def _print_summary(result, out=None) -> None:
     pre = f"t < {onset:g} s" if onset is not None else "before fault"
     post = f"t >= {onset:g} s" if onset is not None else "after fault"
     print(f"\n{result.scenario.name}: {log.controller}, {log.t[log.n - 1] if log.n else 0.0:.2f} s flown "
-          f"in {result.wall_time:.2f} s wall", file=out)
+          f"in {result.wall_time:.2f} s wall, "
+          f"{'compiled loop' if log.loop == 'compiled' else f'Python loop ({log.loop_note})'}", file=out)
     print(f"  {'':<{w}}  {'whole flight':>12}  {pre:>12}  {post:>12}", file=out)
     for label, a, b, c in s.rows:
         print(f"  {label:<{w}}  {a:>12}  {b:>12}  {c:>12}", file=out)

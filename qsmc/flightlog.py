@@ -38,6 +38,7 @@ class FlightLog:
     rotor_spin: tuple[int, ...] = (1, -1, 1, -1)  # sign of reaction torque about body z
     rotor_radius: float = 0.06  # m, for drawing only
     loop: str = "python"  # which closed loop flew it: "compiled" (qsmc/_kernel.c) or "python"
+    loop_note: str = ""  # why the Python loop flew it
 
     @classmethod
     def allocate(cls, n_rows: int, telemetry_names: tuple[str, ...], **kw) -> "FlightLog":

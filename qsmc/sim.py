@@ -127,26 +127,24 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     data = mujoco.MjData(model)
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BODY)
     width = ROW_WIDTH + len(s.controller.telemetry_names)
-    used = "python"
     with _mujoco_warnings() as mj_messages:
-        why = kernel.unavailable() if loop != "python" else "loop=python"
+        why = "loop=python" if loop == "python" else kernel.unavailable()
+        flown = None
         if why is None:
             try:
-                rows, crash_time, crash_reason = kernel.simulate(s, data, body, width, mj_messages, progress)
-                used = "compiled"
-            except kernel.Unsupported as e:
+                flown = kernel.simulate(s, data, body, width, mj_messages, progress)
+            except kernel.Unsupported as e:  # raised before the first step
                 why = str(e)
-        elif loop == "compiled":
-            raise kernel.Unsupported(why)
-        if used == "python":
+        if flown is None:
             if loop == "compiled":
                 raise kernel.Unsupported(why)
-            rows, crash_time, crash_reason = _python_loop(s, data, body, mj_messages, progress)
+            flown = _python_loop(s, data, body, mj_messages, progress)
+    rows, crash_time, crash_reason = flown
     for msg in dict.fromkeys(_short(m) for m in mj_messages):
         if crash_reason is None or msg not in crash_reason:
             print(f"qsmc: MuJoCo warning: {msg}", file=sys.stderr)
     log = _to_log(rows, s.controller, s, crash_time, crash_reason, model)
-    log.loop = used
+    log.loop, log.loop_note = ("compiled", "") if why is None else ("python", why)
     return log
 
 

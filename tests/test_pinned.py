@@ -1,6 +1,7 @@
 """Pins the flight results bit for bit, so optimisations of the loop cannot change them silently.
 
-Regenerate (only after a deliberate change of behaviour) with: python tests/test_pinned.py --update
+Both loops must match the pins: the Python loop (the reference, which --update uses) and the
+compiled one. Regenerate (only after a deliberate change of behaviour) with: python tests/test_pinned.py --update
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from qsmc import metrics, scenario, sim  # noqa: E402
+from qsmc import kernel, metrics, scenario, sim  # noqa: E402
 from qsmc.compare import flight_scenario  # noqa: E402
 
 PINNED = Path(__file__).parent / "data" / "pinned_flights.json"
@@ -31,8 +32,8 @@ SERIES = ("t", "pos", "vel", "quat", "euler", "euler_meas", "pos_ref", "euler_re
           "wrench_cmd", "saturated", "telemetry")
 
 
-def fingerprint(path: str, overrides: list[str], kind: str) -> dict:
-    log = sim.simulate(sim.setup(flight_scenario(scenario.load(ROOT / path, overrides), kind)))
+def fingerprint(path: str, overrides: list[str], kind: str, loop: str = "python") -> dict:
+    log = sim.simulate(sim.setup(flight_scenario(scenario.load(ROOT / path, overrides), kind)), loop=loop)
     values = {name: metrics.metric(log, name).hex() for name in scenario.METRICS}
     values.update({f"{name}@40": metrics.metric(log, name, after=40.0).hex()
                    for name in ("rmse_pos", "max_pos_error", "rmse_att", "chattering_index")})
@@ -42,10 +43,13 @@ def fingerprint(path: str, overrides: list[str], kind: str) -> dict:
     return {"n": log.n, "metrics": values, "series_sha256": digest.hexdigest()}
 
 
+@pytest.mark.parametrize("loop", ["compiled", "python"])
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_flight_is_bit_identical_to_the_pinned_one(case):
+def test_flight_is_bit_identical_to_the_pinned_one(case, loop):
+    if loop == "compiled" and kernel.unavailable() is not None:
+        pytest.skip(kernel.unavailable())
     expected = json.loads(PINNED.read_text())[case]
-    got = fingerprint(*CASES[case])
+    got = fingerprint(*CASES[case], loop=loop)
     assert got["n"] == expected["n"]
     changed = {k: (float.fromhex(v), float.fromhex(expected["metrics"][k]))
                for k, v in got["metrics"].items() if v != expected["metrics"][k]}
