@@ -13,14 +13,15 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <setjmp.h>
 #include <string.h>
 #include <mujoco/mujoco.h>
 
 /* ------------------------------------------------------------------ errors (Python exceptions) */
 enum { E_NONE = 0, E_POW_OVERFLOW, E_DOMAIN, E_ROUND_INF, E_ROUND_NAN, E_ZERO_DIV };
 
-/* crash codes returned by advance() */
-enum { C_NONE = 0, C_NONFINITE, C_NUMERIC, C_MUJOCO, C_FLOOR, C_TILT };
+/* crash codes returned by advance(); C_FATAL: mju_error inside mj_step (Python: mujoco.FatalError) */
+enum { C_NONE = 0, C_NONFINITE, C_NUMERIC, C_MUJOCO, C_FLOOR, C_TILT, C_FATAL };
 
 static inline void fail(int *err, int code) { if (*err == E_NONE) *err = code; }
 
@@ -245,6 +246,7 @@ typedef struct {
   const mjModel *m;
   mjData *d;
   void (*mj_step)(const mjModel *, mjData *);
+  void (**mju_user_error)(const char *); /* MuJoCo's error hook, set while advance() runs */
   Axis axis[6]; /* px py pz ax ay az */
   Filter filt[3]; /* roll pitch yaw */
   int hold_pos, hold_att, airborne, sat;
@@ -489,9 +491,10 @@ static int one_step(Flight *F, int *err) {
 
 /* ------------------------------------------------------------------ Python interface */
 static PyObject *py_init(PyObject *self, PyObject *args) {
-  unsigned long long flight, params, tab, noise, out, m, d, step;
+  unsigned long long flight, params, tab, noise, out, m, d, step, user_error;
   Py_ssize_t n_params, width;
-  if (!PyArg_ParseTuple(args, "KKnKKKnKKK", &flight, &params, &n_params, &tab, &noise, &out, &width, &m, &d, &step))
+  if (!PyArg_ParseTuple(args, "KKnKKKnKKKK", &flight, &params, &n_params, &tab, &noise, &out, &width, &m, &d, &step,
+                        &user_error))
     return NULL;
   if ((size_t)n_params != N_PARAMS) return PyErr_Format(PyExc_ValueError, "expected %d parameters", (int)N_PARAMS);
   Flight *F = (Flight *)(uintptr_t)flight;
@@ -504,6 +507,7 @@ static PyObject *py_init(PyObject *self, PyObject *args) {
   F->m = (const mjModel *)(uintptr_t)m;
   F->d = (mjData *)(uintptr_t)d;
   F->mj_step = (void (*)(const mjModel *, mjData *))(uintptr_t)step;
+  F->mju_user_error = (void (**)(const char *))(uintptr_t)user_error;
   const double *axes = F->tab + (long)F->P.axes_off; /* per slot: law, AXIS_P params, AXIS_S states */
   for (int i = 0; i < 6; i++) {
     const double *a = axes + i * (1 + AXIS_P + AXIS_S);
@@ -517,26 +521,48 @@ static PyObject *py_init(PyObject *self, PyObject *args) {
   Py_RETURN_NONE;
 }
 
-/* Fly steps until k_end or a crash: returns (k, crash code, error code, t of the crash). */
+/* mju_error must not return: it jumps back into advance(), which reports C_FATAL with the message. */
+static jmp_buf *fatal_jump;
+static char fatal_message[1024];
+
+static void on_fatal(const char *msg) {
+  snprintf(fatal_message, sizeof fatal_message, "%s", msg);
+  longjmp(*fatal_jump, 1);
+}
+
+/* Fly steps until k_end or a crash: returns (k, crash code, error code, t of the crash, fatal message). */
 static PyObject *py_advance(PyObject *self, PyObject *args) {
   unsigned long long flight;
   long k_end;
   if (!PyArg_ParseTuple(args, "Kl", &flight, &k_end)) return NULL;
   Flight *F = (Flight *)(uintptr_t)flight;
-  int code = C_NONE, err = E_NONE;
-  double t = 0.0;
-  while (F->k < k_end) {
-    t = F->d->time;
-    code = one_step(F, &err);
-    if (code != C_NONE) break;
-    F->k++;
+  int err = E_NONE;
+  volatile int code = C_NONE;
+  volatile double t = 0.0;
+  void (*previous)(const char *) = *F->mju_user_error;
+  jmp_buf jump;
+  fatal_message[0] = '\0';
+  if (setjmp(jump) == 0) {
+    fatal_jump = &jump;
+    *F->mju_user_error = on_fatal;
+    while (F->k < k_end) {
+      t = F->d->time;
+      code = one_step(F, &err);
+      if (code != C_NONE) break;
+      F->k++;
+    }
+  } else {
+    code = C_FATAL;
   }
-  return Py_BuildValue("liid", F->k, code, err, t);
+  *F->mju_user_error = previous;
+  fatal_jump = NULL;
+  return Py_BuildValue("liids", F->k, (int)code, err, (double)t, fatal_message);
 }
 
 static PyMethodDef methods[] = {
-    {"init", py_init, METH_VARARGS, "init(flight, params, n_params, tab, noise, out, width, model, data, mj_step)"},
-    {"advance", py_advance, METH_VARARGS, "advance(flight, k_end) -> (k, crash, error, t)"},
+    {"init", py_init, METH_VARARGS,
+     "init(flight, params, n_params, tab, noise, out, width, model, data, mj_step, &mju_user_error)"},
+    {"advance", py_advance, METH_VARARGS, "advance(flight, k_end) -> (k, crash, error, t, fatal message)"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernel",

@@ -89,13 +89,15 @@ def unavailable() -> str | None:
     return None
 
 
-def _mj_step_address() -> int:
-    """mj_step of the MuJoCo library the Python bindings loaded (dlopen gives the same handle)."""
+def _mujoco_addresses() -> tuple[int, int]:
+    """mj_step and the mju_user_error hook of the MuJoCo library the bindings loaded (dlopen: same handle)."""
     pkg = Path(mujoco.__file__).parent
     libs = sorted(pkg.glob("libmujoco.so*")) + sorted(pkg.glob("libmujoco*.dylib")) + sorted(pkg.glob("mujoco.dll"))
     if not libs:
         raise Unsupported("the MuJoCo shared library was not found beside the bindings")
-    return ctypes.cast(ctypes.CDLL(str(libs[0]))["mj_step"], ctypes.c_void_p).value
+    lib = ctypes.CDLL(str(libs[0]))
+    return (ctypes.cast(lib["mj_step"], ctypes.c_void_p).value,
+            ctypes.addressof(ctypes.c_void_p.in_dll(lib, "mju_user_error")))
 
 
 def _program(p: Profile) -> list[float]:
@@ -234,11 +236,11 @@ def simulate(s, data: mujoco.MjData, body: int, width: int, mj_messages: list[st
     flight = np.zeros(_kernel.FLIGHT_SIZE, dtype=np.uint8)
     noise_addr = samples.ctypes.data if samples is not None else 0
     _kernel.init(flight.ctypes.data, block.ctypes.data, len(block), table.ctypes.data, noise_addr, rows.ctypes.data,
-                 width, model._address, data._address, _mj_step_address())
+                 width, model._address, data._address, *_mujoco_addresses())
     chunk = max(1, n_steps // 200)
-    k, code, err, t = 0, 0, 0, 0.0
+    k, code, err, t, fatal = 0, 0, 0, 0.0, ""
     while k < n_steps:  # in chunks, so that progress shows and Ctrl-C is seen between them
-        k, code, err, t = _kernel.advance(flight.ctypes.data, min(n_steps, k + chunk))
+        k, code, err, t, fatal = _kernel.advance(flight.ctypes.data, min(n_steps, k + chunk))
         if code:
             break
         if progress is not None:
@@ -246,6 +248,8 @@ def simulate(s, data: mujoco.MjData, body: int, width: int, mj_messages: list[st
     del samples, table, block  # kept alive until here: the kernel reads them through raw pointers
     if not code:
         return rows, None, None
+    if code == 6:  # as mujoco.mj_step raises it in the Python loop
+        raise mujoco.FatalError(fatal)
     n = k + 1 if code in _LOGGED_AFTER_STEP else k
     if code == 2:
         reason = f"numerical failure in the control loop: {_ERRORS[err]}"

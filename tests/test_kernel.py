@@ -139,3 +139,25 @@ def test_telemetry_picks_follow_record() -> None:
              for slot, i in picks]
     assert names == ["px.s", "py.s", "pz.s", "px.nu", "py.nu", "ax.s", "ay.s", "az.s", "ax.nu", "ay.nu", "az.nu",
                      "ax.eta", "ay.eta", "az.eta"]
+
+
+@needs_kernel
+def test_a_mujoco_fatal_error_is_the_same_exception_in_both_loops() -> None:
+    """mju_error inside mj_step: the Python bindings raise FatalError; the compiled loop must not exit the process."""
+    import mujoco
+
+    spec = mujoco.MjSpec.from_file(str(ROOT / "models" / "quadrotor.xml"))
+    spec.memory = 2000  # bytes: too small an arena for the first contact
+    small = spec.compile()
+    sc = scenario.load(FAULT, ["duration=1"])
+    messages = []
+    for loop in ("python", "compiled"):
+        s = sim.setup(sc)
+        s.model = small
+        with pytest.raises(mujoco.FatalError) as e:
+            sim.simulate(s, loop=loop)
+        messages.append(str(e.value))
+    assert messages[0] == messages[1] and "mj_stackAlloc: out of memory" in messages[0]
+    with pytest.raises(mujoco.FatalError):  # the bindings' own error hook is back in place
+        mujoco.mj_step(small, mujoco.MjData(small))
+    assert sim.simulate(sim.setup(sc)).loop == "compiled"
