@@ -4,7 +4,8 @@
                   duration, with constant hover controls; beside it, the floor of any per-step Python
                   loop (read qpos/qvel, write ctrl and xfrc_applied, mj_step), for reference
   (b) no log:     qsmc's closed loop end to end without writing an .rrd (controller, faults,
-                  disturbances, metrics and assertions)
+                  disturbances, metrics and assertions); beside it the same in the Python loop,
+                  for reference
   (c) full run:   the same, writing the .rrd
   (d) comparison: `qsmc compare` with 4 controllers and --jobs 2 (a subprocess; skipped if the
                   command is not available), against the sum of the 4 single runs
@@ -89,8 +90,15 @@ def main() -> int:
             xfrc[:] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             step(model, data)
 
+    loops = set()
+
     def no_log() -> None:
         r = sim.run(scenario.load(args.scenario), None)
+        metrics.summarize(r.log)
+        loops.add(r.log.loop if r.log.loop == "compiled" else f"python ({r.log.loop_note})")
+
+    def no_log_python() -> None:
+        r = sim.run(scenario.load(args.scenario), None, loop="python")
         metrics.summarize(r.log)
 
     rrd = tmp / "bench.rrd"
@@ -103,9 +111,10 @@ def main() -> int:
     a = median_time(floor, args.repeat)
     a2 = median_time(python_floor, args.repeat)
     b = median_time(no_log, args.repeat)
+    b_py = median_time(no_log_python, max(1, args.repeat // 2))
     c = median_time(full, args.repeat)
     rows = [("(a) raw mj_step", a), ("    Python loop floor: state in, ctrl out", a2),
-            ("(b) closed loop, no .rrd", b), ("(c) closed loop + .rrd", c)]
+            ("(b) closed loop, no .rrd", b), ("    the same in the Python loop", b_py), ("(c) closed loop + .rrd", c)]
 
     d = single_sum = None
     if not args.no_compare:
@@ -128,7 +137,8 @@ def main() -> int:
     print(f"{'':44} {'wall [s]':>9} {'x real time':>12} {'/ (a)':>7}")
     for label, t in rows:
         print(f"{label:44} {t:9.3f} {duration / t:12.1f} {t / a:7.2f}")
-    print(f"b/a = {b / a:.2f}   c/a = {c / a:.2f}")
+    print(f"b/a = {b / a:.2f}   c/a = {c / a:.2f}   (b, c flown in the {', '.join(sorted(loops))} loop; "
+          f"Python loop / compiled loop = {b_py / b:.1f})")
     if d is not None:
         print(f"d / sum of 4 single runs = {d:.2f} / {single_sum:.2f} = {d / single_sum:.2f}")
     print(f"peak RSS of one `qsmc run` (a fresh process, .rrd written): {rss_mb:.0f} MB;  .rrd size: "

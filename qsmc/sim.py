@@ -123,6 +123,8 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     """
     from . import kernel
 
+    if loop not in LOOPS:
+        raise ValueError(f"loop must be one of {LOOPS}, not {loop!r}")
     model = s.model
     data = mujoco.MjData(model)
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BODY)
@@ -249,8 +251,13 @@ ROW_WIDTH = 36  # floats per logged step before the controller's telemetry; see 
 def _to_log(a: np.ndarray, ctrl: controllers.Controller, s: Setup, crash_time: float | None,
             crash_reason: str | None, model: mujoco.MjModel) -> FlightLog:
     k = len(ctrl.telemetry_names)
-    cols = iter(range(a.shape[1]))
-    take = lambda n: a[:, [next(cols) for _ in range(n)]]  # noqa: E731
+    start = 0
+
+    def take(n: int) -> np.ndarray:  # the next n columns: a view of the log rows, no copy
+        nonlocal start
+        start += n
+        return a[:, start - n:start]
+
     t = take(1)[:, 0]
     fields = dict(pos=take(3), vel=take(3), quat=take(4), euler=take(3), euler_meas=take(3), pos_ref=take(3),
                   euler_ref=take(3), omega_cmd=take(4), omega_act=take(4), wrench_cmd=take(4))
@@ -300,7 +307,7 @@ def flat_params(cfg: dict, prefix: str = "") -> dict[str, object]:
 
 
 def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Controller | None = None,
-        progress: Callable[[float], None] | None = None) -> RunResult:
+        progress: Callable[[float], None] | None = None, loop: str = "auto") -> RunResult:
     """Fly, check the scenario's assertions, and write the .rrd (atomically) when `rrd_path` is given."""
     import time
 
@@ -308,7 +315,7 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
 
     s = setup(scenario, controller)
     t0 = time.perf_counter()
-    log = simulate(s, progress)
+    log = simulate(s, progress, loop)
     wall = time.perf_counter() - t0
     results = metrics.check_assertions(log, [a for a in scenario.cfg["assertions"]
                                              if a["controller"] in (log.controller, "any")])
