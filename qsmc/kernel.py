@@ -38,9 +38,9 @@ from .plant import Constant, Profile, Sine, Sum, Window
 
 try:
     from . import _kernel
-except ImportError as e:  # not built (no C compiler at install time): the Python loop flies
+except ImportError:  # not built (no C compiler at install time): the Python loop flies
     _kernel = None
-    _IMPORT_ERROR = f"the compiled loop is not built ({e})"
+    _IMPORT_ERROR = "the compiled loop is not built: `pip install .` builds it where a C compiler is found"
 else:
     _IMPORT_ERROR = None
 
