@@ -142,9 +142,11 @@ def test_telemetry_picks_follow_record() -> None:
 
 
 @needs_kernel
-def test_a_mujoco_fatal_error_is_the_same_exception_in_both_loops() -> None:
+def test_a_mujoco_fatal_error_is_the_same_exception_in_both_loops(tmp_path, monkeypatch) -> None:
     """mju_error inside mj_step: the Python bindings raise FatalError; the compiled loop must not exit the process."""
     import mujoco
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo's own handlers (the direct mj_step below) write MUJOCO_LOG.TXT here
 
     spec = mujoco.MjSpec.from_file(str(ROOT / "models" / "quadrotor.xml"))
     spec.memory = 2000  # bytes: too small an arena for the first contact
@@ -158,6 +160,7 @@ def test_a_mujoco_fatal_error_is_the_same_exception_in_both_loops() -> None:
             sim.simulate(s, loop=loop)
         messages.append(str(e.value))
     assert messages[0] == messages[1] and "mj_stackAlloc: out of memory" in messages[0]
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()  # qsmc's flights report, MuJoCo writes nothing
     with pytest.raises(mujoco.FatalError):  # the bindings' own error hook is back in place
         mujoco.mj_step(small, mujoco.MjData(small))
     assert sim.simulate(sim.setup(sc)).loop == "compiled"
