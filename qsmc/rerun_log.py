@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import colorsys
 import contextlib
+import functools
 import os
 import re
 import uuid
@@ -35,6 +36,7 @@ FLIGHT_COLOURS: tuple[Colour, ...] = (
 REF_COLOUR: Colour = (190, 190, 190)
 FAULT_COLOUR: Colour = (255, 170, 0)
 SPIN_COLOURS: dict[int, Colour] = {1: (217, 64, 51), -1: (51, 115, 217)}  # reaction torque +z / -z
+_RAD2DEG = np.rad2deg(np.float64(1.0))  # 180 / pi, as numpy's rad2deg multiplies by it
 RESERVED_NAMES = frozenset({"world", "scenario"})
 _NAME_RE = re.compile(r"[A-Za-z0-9_.-]+")
 
@@ -51,6 +53,24 @@ class _Arrow:
 
     def as_arrow_array(self) -> pa.Array:
         return self._array
+
+
+class _Described(_Arrow):
+    """A ready pyarrow array with its component descriptor: a component column for `send_columns`."""
+
+    def __init__(self, descriptor: rr.ComponentDescriptor, array: pa.Array) -> None:
+        self._descriptor = descriptor
+        self._array = array
+
+    def component_descriptor(self) -> rr.ComponentDescriptor:
+        return self._descriptor
+
+
+class _Index(_Arrow):
+    """A ready duration[ns] array on the sim_time timeline (a TimeColumnLike for `send_columns`)."""
+
+    def timeline_name(self) -> str:
+        return TIMELINE
 
 
 def write_rrd(path: str | os.PathLike, flights: dict[str, FlightLog], *, scenario_name: str,
@@ -94,53 +114,62 @@ def write_rrd(path: str | os.PathLike, flights: dict[str, FlightLog], *, scenari
 
 
 def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colour, n_flights: int) -> None:
-    """All entities of one flight under /{name}/."""
+    """All entities of one flight under /{name}/.
+
+    Each scalar series is sent as soon as it is computed, so that Rerun's file writer thread (it compresses every
+    chunk) works alongside the rest of this. The log's fields may be strided column views of a row buffer: each is
+    read once, into one contiguous row per component."""
     t = np.asarray(log.t, dtype=np.float64)
     if len(t) == 0:
         rec.log(f"{name}/events", rr.TextLog(f"{name}: empty flight log", level=rr.TextLogLevel.WARN), static=True)
         return
-    _log_drone(rec, name, log, colour)
-
-    pale = _mix(colour, (255, 255, 255), 0.5)
-    pos_err = log.pos - log.pos_ref
-    err_norm = np.linalg.norm(pos_err, axis=1)
-    deg = np.rad2deg
-    euler, euler_ref, euler_meas = deg(log.euler), deg(log.euler_ref), deg(log.euler_meas)
-    att_err = (euler - euler_ref + 180.0) % 360.0 - 180.0
+    ns = _nanoseconds(t)  # once for the whole flight; every series and index column takes from it
+    offsets = np.arange(len(t) + 1, dtype=np.int32)
     hue = lambda k, n: _component_colour(colour, k, n, 1)  # noqa: E731
+    pale = _mix(colour, (255, 255, 255), 0.5)
+    _log_drone(rec, name, log, colour, ns)
 
+    def send(path: str, y: np.ndarray, label: str, c: Colour, width: float, *, visible: bool = True) -> None:
+        _send_series(rec, path, ns, offsets, y, _line_style(label, c, width, visible, "MinMax"))
+
+    pos, pos_ref = _rows(log.pos), _rows(log.pos_ref)
+    pos_err = pos - pos_ref
     for k, ax in enumerate(AXES):
-        _series(rec, f"{name}/position/{ax}", t, log.pos[:, k], f"{name} {ax} [m]", colour, 1.5)
-        _series(rec, f"{name}/position_ref/{ax}", t, log.pos_ref[:, k], f"{name} {ax} ref [m]", REF_COLOUR, 1.0)
-        _series(rec, f"{name}/position_error/{ax}", t, pos_err[:, k], f"{name} e_{ax} [m]", hue(k, 3), 1.0,
-                visible=False)
-    _series(rec, f"{name}/position_error/norm", t, err_norm, f"{name} |e_p| [m]", colour, 2.0)
+        send(f"{name}/position/{ax}", pos[k], f"{name} {ax} [m]", colour, 1.5)
+        send(f"{name}/position_ref/{ax}", pos_ref[k], f"{name} {ax} ref [m]", REF_COLOUR, 1.0)
+        send(f"{name}/position_error/{ax}", pos_err[k], f"{name} e_{ax} [m]", hue(k, 3), 1.0, visible=False)
+    err_norm = np.linalg.norm(pos_err.T, axis=1)
+    send(f"{name}/position_error/norm", err_norm, f"{name} |e_p| [m]", colour, 2.0)
 
+    euler, euler_ref, euler_meas = _deg(_rows(log.euler)), _deg(_rows(log.euler_ref)), _deg(_rows(log.euler_meas))
+    att_err = _wrap180(euler - euler_ref)
     for k, ang in enumerate(ANGLES):
-        _series(rec, f"{name}/attitude/{ang}", t, euler[:, k], f"{name} {ang} [deg]", colour, 1.5)
-        _series(rec, f"{name}/attitude_ref/{ang}", t, euler_ref[:, k], f"{name} {ang} ref [deg]", pale, 1.0)
-        _series(rec, f"{name}/attitude_measured/{ang}", t, euler_meas[:, k], f"{name} {ang} meas [deg]",
-                _mix(colour, (0, 0, 0), 0.35), 1.0)
-        _series(rec, f"{name}/attitude_error/{ang}", t, att_err[:, k], f"{name} e_{ang} [deg]",
-                _component_colour(colour, k, 3, n_flights), 1.5)
+        send(f"{name}/attitude/{ang}", euler[k], f"{name} {ang} [deg]", colour, 1.5)
+        send(f"{name}/attitude_ref/{ang}", euler_ref[k], f"{name} {ang} ref [deg]", pale, 1.0)
+        send(f"{name}/attitude_measured/{ang}", euler_meas[k], f"{name} {ang} meas [deg]",
+             _mix(colour, (0, 0, 0), 0.35), 1.0)
+        send(f"{name}/attitude_error/{ang}", att_err[k], f"{name} e_{ang} [deg]",
+             _component_colour(colour, k, 3, n_flights), 1.5)
 
+    omega_act, omega_cmd = _rows(log.omega_act), _rows(log.omega_cmd)
     for i in range(log.omega_cmd.shape[1]):
         c = hue(i, log.omega_cmd.shape[1])
-        _series(rec, f"{name}/rotors/omega_act/{i + 1}", t, log.omega_act[:, i], f"{name} omega{i + 1} [rad/s]", c, 1.5)
-        _series(rec, f"{name}/rotors/omega_cmd/{i + 1}", t, log.omega_cmd[:, i],
-                f"{name} omega{i + 1} cmd [rad/s]", _mix(c, (255, 255, 255), 0.5), 1.0)
+        send(f"{name}/rotors/omega_act/{i + 1}", omega_act[i], f"{name} omega{i + 1} [rad/s]", c, 1.5)
+        send(f"{name}/rotors/omega_cmd/{i + 1}", omega_cmd[i], f"{name} omega{i + 1} cmd [rad/s]",
+             _mix(c, (255, 255, 255), 0.5), 1.0)
 
+    wrench_act, wrench_cmd = _rows(log.wrench_act), _rows(log.wrench_cmd)
     for k, (w, unit) in enumerate(WRENCH):
         c = colour if k == 0 else hue(k - 1, 3)
-        _series(rec, f"{name}/wrench/act/{w}", t, log.wrench_act[:, k], f"{name} {w} [{unit}]", c, 1.5)
-        _series(rec, f"{name}/wrench/cmd/{w}", t, log.wrench_cmd[:, k], f"{name} {w} cmd [{unit}]",
-                _mix(c, (255, 255, 255), 0.5), 1.0)
+        send(f"{name}/wrench/act/{w}", wrench_act[k], f"{name} {w} [{unit}]", c, 1.5)
+        send(f"{name}/wrench/cmd/{w}", wrench_cmd[k], f"{name} {w} cmd [{unit}]", _mix(c, (255, 255, 255), 0.5), 1.0)
 
+    telemetry = _rows(log.telemetry)
     for k, tel in enumerate(log.telemetry_names):
-        _series(rec, f"{name}/controller/{rr.escape_entity_path_part(tel)}", t, log.telemetry[:, k], f"{name} {tel}",
-                hue(k, len(log.telemetry_names)), 1.2)
+        send(f"{name}/controller/{rr.escape_entity_path_part(tel)}", telemetry[k], f"{name} {tel}",
+             hue(k, len(log.telemetry_names)), 1.2)
 
-    _log_status(rec, name, log, t)
+    _log_status(rec, name, log, t, ns)
     if _onset_in_flight(log, t):
         finite = err_norm[np.isfinite(err_norm)]
         _marker(rec, f"{name}/position_error/fault_onset", log.fault_onset, 0.0,
@@ -150,7 +179,36 @@ def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colo
         _marker(rec, f"{name}/attitude_error/fault_onset", log.fault_onset, lo, hi, f"{name} fault onset")
 
 
-def _log_drone(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colour) -> None:
+def _send_series(rec: rr.RecordingStream, path: str, ns: np.ndarray, offsets: np.ndarray, y: np.ndarray,
+                 style: list[_Described]) -> None:
+    """One scalar series (float32, min/max-decimated beyond MAX_SERIES_ROWS) on the index `ns` (int64 ns of every
+    row), then its static line style; `offsets` is arange(len(ns) + 1) as int32."""
+    y = np.asarray(y, dtype=np.float64)
+    idx = _minmax_indices(y, MAX_SERIES_ROWS)
+    values = pa.array(y[idx].astype(np.float32))
+    rec.send_columns(path, indexes=[_duration_index(ns[idx])],
+                     columns=[_Described(rr.Scalars.descriptor_scalars(),
+                                         pa.ListArray.from_arrays(offsets[:len(idx) + 1], values))])
+    rec.send_columns(path, indexes=[], columns=style)  # static: no index
+
+
+def _deg(rad: np.ndarray) -> np.ndarray:
+    """np.rad2deg; for float64 the same product x * (180/pi), in numpy's faster multiply loop (bit-identical, see
+    test_deg_and_wrap180_are_bitwise_numpy)."""
+    return rad * _RAD2DEG if rad.dtype == np.float64 else np.rad2deg(rad)
+
+
+def _wrap180(d: np.ndarray) -> np.ndarray:
+    """(d + 180) % 360 - 180, computing the slow floating-point modulo only where d + 180 is outside [0, 360)."""
+    d = d + 180.0
+    outside = ~((d >= 0.0) & (d < 360.0))  # NaN too
+    if outside.any():
+        d[outside] %= 360.0
+    d -= 180.0
+    return d
+
+
+def _log_drone(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colour, ns: np.ndarray) -> None:
     """Animated pose and static quadrotor geometry, path flown."""
     base = f"{name}/world/drone"
     idx = _stride_indices(len(log.t), MAX_TRANSFORM_ROWS)
@@ -159,7 +217,7 @@ def _log_drone(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colou
     quat = np.where(norm > 1e-9, quat / np.where(norm > 1e-9, norm, 1.0), [1.0, 0.0, 0.0, 0.0])
     rec.send_columns(
         base,
-        indexes=[_time_column(log.t[idx])],
+        indexes=[_duration_index(ns[idx])],
         columns=rr.Transform3D.columns(translation=log.pos[idx].astype(np.float32),
                                        quaternion=quat[:, [1, 2, 3, 0]].astype(np.float32)),
     )
@@ -187,7 +245,7 @@ def _onset_in_flight(log: FlightLog, t: np.ndarray) -> bool:
     return log.fault_onset is not None and float(t[0]) <= log.fault_onset <= float(t[-1])
 
 
-def _log_status(rec: rr.RecordingStream, name: str, log: FlightLog, t: np.ndarray) -> None:
+def _log_status(rec: rr.RecordingStream, name: str, log: FlightLog, t: np.ndarray, ns: np.ndarray) -> None:
     """Flight phase and allocator saturation lanes, and the fault/crash events."""
     times, states = [float(t[0])], ["nominal"]
     if _onset_in_flight(log, t):
@@ -212,7 +270,7 @@ def _log_status(rec: rr.RecordingStream, name: str, log: FlightLog, t: np.ndarra
 
     sat = np.asarray(log.saturated, dtype=bool)
     change = np.flatnonzero(np.concatenate(([True], sat[1:] != sat[:-1])))
-    rec.send_columns(f"{name}/status/saturation", indexes=[_time_column(t[change])],
+    rec.send_columns(f"{name}/status/saturation", indexes=[_duration_index(ns[change])],
                      columns=rr.StateChange.columns(state=np.where(sat[change], "saturated", "ok").tolist()))
     rec.log(f"{name}/status/saturation", rr.StateConfiguration(
         values=["ok", "saturated"], labels=["", "saturated"],
@@ -244,26 +302,75 @@ def _params_markdown(params: dict) -> str:
     return "| parameter | value |\n|---|---|\n" + "".join(f"| `{cell(k)}` | {cell(v)} |\n" for k, v in rows)
 
 
-def _series(rec: rr.RecordingStream, path: str, t: np.ndarray, y: np.ndarray, label: str, colour: Colour,
-            width: float, *, visible: bool = True) -> None:
-    """One scalar series (float32, min/max-decimated beyond MAX_SERIES_ROWS) with its static line style."""
-    y = np.asarray(y, dtype=np.float64)
-    idx = _minmax_indices(y, MAX_SERIES_ROWS)
-    rec.send_columns(path, indexes=[_time_column(t[idx])], columns=[_scalar_column(y[idx])])
-    rec.log(path, rr.SeriesLines(names=label, colors=colour, widths=width, visible_series=[visible],
-                                 aggregation_policy="MinMax"), static=True)
-
-
 def _marker(rec: rr.RecordingStream, path: str, t: float, lo: float, hi: float, label: str) -> None:
     """A vertical line at time t from lo to hi (two samples at the same time)."""
     rec.send_columns(path, indexes=[_time_column([t, t])], columns=[_scalar_column(np.array([lo, hi]))])
-    rec.log(path, rr.SeriesLines(names=label, colors=FAULT_COLOUR, widths=1.5, aggregation_policy="Off"), static=True)
+    rec.send_columns(path, indexes=[], columns=_line_style(label, FAULT_COLOUR, 1.5, None, "Off"))
 
 
-def _time_column(seconds: np.ndarray | Sequence[float]) -> rr.TimeColumn:
-    """The sim_time index, rounded to whole nanoseconds (rerun would truncate float seconds)."""
-    ns = np.round(np.asarray(seconds, dtype=np.float64) * 1e9).astype(np.int64)
-    return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
+def _rows(a: np.ndarray) -> np.ndarray:
+    """A (n, c) field as a C-contiguous (c, n) array: row k is component k."""
+    a = np.asarray(a)
+    if a.T.flags.c_contiguous:
+        return a.T
+    rows = np.empty(a.shape[::-1], dtype=a.dtype)
+    rows.T[...] = a  # walks `a` in its own order (one pass over a row buffer), 2-3x faster than ascontiguousarray(a.T)
+    return rows
+
+
+def _nanoseconds(seconds: np.ndarray | Sequence[float]) -> np.ndarray:
+    """Seconds rounded to whole int64 nanoseconds (rerun would truncate float seconds)."""
+    return np.round(np.asarray(seconds, dtype=np.float64) * 1e9).astype(np.int64)
+
+
+def _duration_index(ns: np.ndarray) -> _Index:
+    """The sim_time index column of int64 nanoseconds."""
+    return _Index(pa.array(np.asarray(ns, dtype=np.int64).view("timedelta64[ns]"), pa.duration("ns")))
+
+
+def _time_column(seconds: np.ndarray | Sequence[float]) -> _Index:
+    """The sim_time index column of times in seconds, rounded to whole nanoseconds."""
+    return _duration_index(_nanoseconds(seconds))
+
+
+def _line_style(label: str, colour: Colour, width: float, visible: bool | None, policy: str) -> list[_Described]:
+    """rr.SeriesLines(names=label, colors=colour, widths=width, visible_series=[visible], aggregation_policy=policy)
+    (visible=None: without visible_series) as one-row columns for a static `send_columns`: built directly, and
+    sent straight to the file instead of through the batcher; tests/test_rerun_log.py checks it against rr.log."""
+    d = _series_lines_descriptors()
+    columns = [
+        _Described(d["colors"], pa.array([[_rgba(colour)]], _LIST_U32)),
+        _Described(d["widths"], pa.array([[width]], _LIST_F32)),
+        _Described(d["names"], pa.array([[label]], _LIST_STR)),
+    ]
+    if visible is not None:
+        columns.append(_Described(d["visible_series"], pa.array([[bool(visible)]], _LIST_BOOL)))
+    columns.append(_Described(d["aggregation_policy"], _aggregation_policy(policy)))
+    return columns
+
+
+_LIST_U32, _LIST_F32, _LIST_STR, _LIST_BOOL = (pa.list_(t) for t in (pa.uint32(), pa.float32(), pa.string(),
+                                                                      pa.bool_()))
+
+
+@functools.cache
+def _series_lines_descriptors() -> dict[str, rr.ComponentDescriptor]:
+    sl = rr.SeriesLines
+    return {"colors": sl.descriptor_colors(), "widths": sl.descriptor_widths(), "names": sl.descriptor_names(),
+            "visible_series": sl.descriptor_visible_series(), "aggregation_policy": sl.descriptor_aggregation_policy()}
+
+
+@functools.cache
+def _aggregation_policy(policy: str) -> pa.Array:
+    """The one-row aggregation_policy column of rr.SeriesLines(aggregation_policy=policy)."""
+    return pa.ListArray.from_arrays(pa.array([0, 1], pa.int32()),
+                                    rr.components.AggregationPolicyBatch(policy).as_arrow_array())
+
+
+def _rgba(colour: Colour) -> int:
+    """An opaque RGB colour packed as rerun's 0xRRGGBBAA."""
+    r, g, b = colour
+    return (int(r) << 24) | (int(g) << 16) | (int(b) << 8) | 0xFF
 
 
 def _scalar_column(values: np.ndarray) -> rr.ComponentColumn:
@@ -273,21 +380,34 @@ def _scalar_column(values: np.ndarray) -> rr.ComponentColumn:
 
 
 def _minmax_indices(y: np.ndarray, max_rows: int) -> np.ndarray:
-    """Sorted sample indices: all if len(y) <= max_rows, else the argmin and argmax of each bucket."""
+    """Sorted sample indices: all if len(y) <= max_rows, else the first argmin and argmax (the first NaN, if any) of
+    each bucket of `size` consecutive samples (the last bucket may be shorter), and the first and last samples."""
     n = len(y)
     if n <= max_rows:
         return np.arange(n)
     size = -(-2 * n // max_rows)
+    n_full = n // size
     n_blocks = -(-n // size)
-    padded = np.concatenate((y, np.full(n_blocks * size - n, y[-1])))
-    blocks = padded.reshape(n_blocks, size)
-    starts = np.arange(n_blocks) * size
-    i_min, i_max = starts + np.argmin(blocks, axis=1), starts + np.argmax(blocks, axis=1)
-    pairs = np.stack((np.minimum(i_min, i_max), np.maximum(i_min, i_max)), axis=1)
-    keep = np.ones_like(pairs, dtype=bool)
-    keep[:, 1] = pairs[:, 1] != pairs[:, 0]
-    idx = np.minimum(pairs[keep], n - 1)
-    return np.concatenate(([0] if idx[0] else [], idx, [n - 1] if idx[-1] != n - 1 else [])).astype(np.int64)
+    blocks = np.ascontiguousarray(y[:n_full * size]).reshape(n_full, size)
+    i_min, i_max = np.empty(n_blocks, np.intp), np.empty(n_blocks, np.intp)
+    blocks.argmin(axis=1, out=i_min[:n_full])
+    blocks.argmax(axis=1, out=i_max[:n_full])
+    if n_full < n_blocks:
+        i_min[-1], i_max[-1] = np.argmin(y[n_full * size:]), np.argmax(y[n_full * size:])
+    starts = np.arange(0, n, size)
+    i_min += starts
+    i_max += starts
+    pairs = np.empty(2 * n_blocks, np.int64)  # per bucket: the earlier, then the later of the two
+    np.minimum(i_min, i_max, out=pairs[0::2])
+    np.maximum(i_min, i_max, out=pairs[1::2])
+    keep = np.empty(2 * n_blocks, bool)
+    keep[0::2] = True
+    np.not_equal(pairs[1::2], pairs[0::2], out=keep[1::2])  # one sample only where both are the same
+    idx = pairs[keep]
+    first, last = idx[0] != 0, idx[-1] != n - 1
+    if first or last:
+        idx = np.concatenate((np.zeros(int(first), np.int64), idx, np.full(int(last), n - 1, np.int64)))
+    return idx
 
 
 def _stride_indices(n: int, max_rows: int) -> np.ndarray:

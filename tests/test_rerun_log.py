@@ -173,3 +173,97 @@ def test_bad_flight_names_rejected(tmp_path: Path, name: str) -> None:
     with pytest.raises(ValueError):
         write(tmp_path / "x.rrd", {name: make_log()})
     assert list(tmp_path.iterdir()) == []
+
+
+def _reference_minmax_indices(y: np.ndarray, max_rows: int) -> np.ndarray:
+    """The bucket envelope as first written: pad the last bucket with y[-1], argmin/argmax per bucket, plus ends."""
+    n = len(y)
+    if n <= max_rows:
+        return np.arange(n)
+    size = -(-2 * n // max_rows)
+    n_blocks = -(-n // size)
+    blocks = np.concatenate((y, np.full(n_blocks * size - n, y[-1]))).reshape(n_blocks, size)
+    starts = np.arange(n_blocks) * size
+    i_min, i_max = starts + np.argmin(blocks, axis=1), starts + np.argmax(blocks, axis=1)
+    pairs = np.stack((np.minimum(i_min, i_max), np.maximum(i_min, i_max)), axis=1)
+    keep = np.ones_like(pairs, dtype=bool)
+    keep[:, 1] = pairs[:, 1] != pairs[:, 0]
+    idx = np.minimum(pairs[keep], n - 1)
+    return np.concatenate(([0] if idx[0] else [], idx, [n - 1] if idx[-1] != n - 1 else [])).astype(np.int64)
+
+
+def test_minmax_indices_match_the_reference_on_ties_nan_and_signed_zeros() -> None:
+    rng = np.random.default_rng(7)
+    for trial in range(600):
+        n, max_rows = int(rng.integers(1, 2500)), int(rng.integers(1, 300))
+        y = rng.standard_normal(n)
+        kind = trial % 5
+        if kind == 1:
+            y = np.round(y * 2) / 2  # many ties inside buckets
+        elif kind == 2:
+            y[rng.random(n) < 0.05] = np.nan
+        elif kind == 3:
+            y[rng.random(n) < 0.1] = rng.choice([np.inf, -np.inf, 0.0, -0.0])
+        elif kind == 4:
+            y = np.where(rng.random(n) < 0.5, 0.0, -0.0)
+        got = rerun_log._minmax_indices(y, max_rows)
+        np.testing.assert_array_equal(got, _reference_minmax_indices(y, max_rows), err_msg=f"{trial=} {n=} {max_rows=}")
+        assert got.dtype == np.int64
+
+
+def test_deg_and_wrap180_are_bitwise_numpy() -> None:
+    rng = np.random.default_rng(3)
+    x = np.concatenate((rng.standard_normal(100_000) * 10.0 ** rng.integers(-300, 300, 100_000),
+                        [0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, -5e-324, np.pi, -np.pi, 1e308, -1e308]))
+    edges = [-180.0, 180.0, 179.99999999999997, -180.00000000000003, 0.0, -0.0, np.inf, -np.inf, np.nan]
+    d = np.concatenate((rng.uniform(-1000.0, 1000.0, 100_000), edges))
+    f32 = rng.standard_normal(1000).astype(np.float32)
+    with np.errstate(all="ignore"):
+        np.testing.assert_array_equal(rerun_log._deg(x).view(np.int64), np.rad2deg(x).view(np.int64))
+        wrapped = ((d + 180.0) % 360.0 - 180.0).view(np.int64)
+        np.testing.assert_array_equal(rerun_log._wrap180(d.copy()).view(np.int64), wrapped)
+        assert rerun_log._deg(f32).dtype == np.float32
+        np.testing.assert_array_equal(rerun_log._deg(f32), np.rad2deg(f32))
+
+
+@pytest.mark.parametrize("layout", ["C", "F", "row buffer"])
+def test_rows_of_any_layout(layout: str) -> None:
+    a = np.arange(60.0).reshape(20, 3)
+    if layout == "F":
+        a = np.asfortranarray(a)
+    elif layout == "row buffer":
+        buf = np.zeros((20, 50))
+        buf[:, 7:10] = a
+        a = buf[:, 7:10]
+    rows = rerun_log._rows(a)
+    assert rows.flags.c_contiguous and rows.shape == (3, 20)
+    np.testing.assert_array_equal(rows, np.arange(60.0).reshape(20, 3).T)
+
+
+def test_line_style_matches_series_lines(tmp_path: Path) -> None:
+    """The static style columns built directly read back like rr.SeriesLines logged the ordinary way."""
+    import rerun as rr
+
+    path = tmp_path / "style.rrd"
+    rec = rr.RecordingStream("style_test", recording_id=str(uuid.uuid4()))
+    rec.save(str(path))
+    cases = [("a [m]", (76, 155, 232), 1.5, True, "MinMax"), ("b e_x", (1, 2, 255), 1.0, False, "MinMax"),
+             ("fault onset", (255, 170, 0), 1.5, None, "Off")]
+    for i, (label, colour, width, visible, policy) in enumerate(cases):
+        kw = {} if visible is None else {"visible_series": [visible]}
+        rec.log(f"ref/{i}", rr.SeriesLines(names=label, colors=colour, widths=width, aggregation_policy=policy, **kw),
+                static=True)
+        rec.send_columns(f"new/{i}", indexes=[], columns=rerun_log._line_style(label, colour, width, visible, policy))
+    rec.flush()
+    rec.disconnect()
+    _, chunks, _ = read_back(path)
+
+    def data(chunk_list: list) -> dict:
+        (chunk,) = chunk_list
+        assert chunk.is_static and chunk.num_rows == 1
+        batch = chunk.to_record_batch()
+        return {f.name: (f.type, {k: v for k, v in (f.metadata or {}).items()}, batch.column(f.name).to_pylist())
+                for f in batch.schema if (f.metadata or {}).get(b"rerun:kind") == b"data"}
+
+    for i in range(len(cases)):
+        assert data(chunks[f"/new/{i}"]) == data(chunks[f"/ref/{i}"])
