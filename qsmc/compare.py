@@ -15,14 +15,22 @@ Table cells whose window runs past the crash hold the value over the part flown,
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import dataclasses
 import io
 import math
+import mmap
 import os
+import signal
+import sys
+import threading
+import warnings
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
@@ -30,6 +38,9 @@ from . import metrics
 from .controllers import KINDS, TITLES
 from .flightlog import FlightLog
 from .scenario import Scenario
+
+if TYPE_CHECKING:
+    from multiprocessing.pool import Pool
 
 # (key, Markdown header, CSV unit); the window words are filled in by _headers
 COLUMNS = (
@@ -65,6 +76,17 @@ class Comparison:
     flights: dict[str, Flight]
     results: list[tuple[str, metrics.AssertionResult]] = field(default_factory=list)  # (who, result)
     skipped: list[str] = field(default_factory=list)
+    # the processes that flew, kept for write_figures to draw on; ended by close(), write_figures or GC
+    workers: Pool | None = field(default=None, init=False, repr=False, compare=False)
+
+    def close(self) -> None:
+        """End the worker processes kept from `run` (if any)."""
+        if self.workers is not None:
+            self.workers.terminate()
+            self.workers = None
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "workers": None}  # processes do not travel
 
     @property
     def cfg(self) -> dict:
@@ -94,7 +116,29 @@ def flight_scenario(sc: Scenario, kind: str) -> Scenario:
     return dataclasses.replace(sc, cfg=cfg)
 
 
-def _windowed(log: FlightLog, name: str, after: float | None, before: float | None, band: float) -> float:
+class _Windows:
+    """The metric windows of one log by (after, before), all slicing the whole flight's error arrays.
+
+    Sharing them is how metrics.summarize saves the work; the values are bit-identical to metrics.metric's.
+    """
+
+    def __init__(self, log: FlightLog) -> None:
+        self.log = log
+        self.whole = metrics._Window(log)
+        self._by: dict[tuple[float | None, float | None], metrics._Window] = {(None, None): self.whole}
+
+    def get(self, after: float | None = None, before: float | None = None) -> metrics._Window:
+        key = (after, before)
+        if key not in self._by:
+            self._by[key] = metrics._Window(self.log, after, before, whole=self.whole)
+        return self._by[key]
+
+    def metric(self, name: str, after: float | None = None, before: float | None = None) -> float:
+        return metrics._metric(self.log, name, self.get(after, before))
+
+
+def _windowed(log: FlightLog, name: str, after: float | None, before: float | None, band: float,
+              windows: _Windows | None = None) -> float:
     """A metric for comparisons: +inf if the flight crashed before the end of the window."""
     if name == "crash_time":
         return math.inf if log.crash_time is None else float(log.crash_time)
@@ -102,38 +146,40 @@ def _windowed(log: FlightLog, name: str, after: float | None, before: float | No
         return metrics.recovery_time(log, band)
     if log.crash_time is not None and (before is None or log.crash_time < before):
         return math.inf
-    return metrics.metric(log, name, after, before)
+    return (windows or _Windows(log)).metric(name, after, before)
 
 
-def lost_time(log: FlightLog, settle: float, band: float) -> float:
-    """First t >= settle at which |e_p| > band or the flight crashed; inf if never."""
+def lost_time(log: FlightLog, settle: float, band: float, norm: np.ndarray | None = None) -> float:
+    """First t >= settle at which |e_p| > band or the flight crashed; inf if never (`norm`: |e_p| if known)."""
     n = log.n
     t = log.t[:n]
-    norm = np.linalg.norm(log.pos[:n] - log.pos_ref[:n], axis=1)
+    if norm is None:
+        norm = np.linalg.norm(log.pos[:n] - log.pos_ref[:n], axis=1)
     bad = np.nonzero((t >= settle) & ~(norm <= band))[0]
     first = float(t[bad[0]]) if bad.size else math.inf
     return min(first, math.inf if log.crash_time is None else float(log.crash_time))
 
 
-def table_row(log: FlightLog, cfg: dict) -> tuple[dict[str, float], frozenset[str]]:
+def table_row(log: FlightLog, cfg: dict, windows: _Windows | None = None) -> tuple[dict[str, float], frozenset[str]]:
     """The metrics of one flight for the comparison table (full-rate log)."""
     cmp = cfg["compare"]
     settle, onset, end = cmp["settle"], cfg["faults"]["onset"], cfg["duration"]
     crash = log.crash_time
-    m = metrics.metric
+    win = windows or _Windows(log)
+    m = win.metric
     row = {
-        "rmse_pre": m(log, "rmse_pos", settle, onset), "max_pre": m(log, "max_pos_error", settle, onset),
-        "rmse_post": m(log, "rmse_pos", onset), "max_post": m(log, "max_pos_error", onset),
-        "rmse_att": m(log, "rmse_att", settle),
+        "rmse_pre": m("rmse_pos", settle, onset), "max_pre": m("max_pos_error", settle, onset),
+        "rmse_post": m("rmse_pos", onset), "max_post": m("max_pos_error", onset),
+        "rmse_att": m("rmse_att", settle),
         "crash_time": math.inf if crash is None else float(crash),
-        "lost_time": lost_time(log, settle, cmp["lost_band"]),
+        "lost_time": lost_time(log, settle, cmp["lost_band"], win.whole.norm),
         "recovery_time": metrics.recovery_time(log, cmp["recovery_band"]) if cfg["faults"]["rotor_speed"] else math.nan,
-        "control_effort": m(log, "control_effort"), "chattering_index": m(log, "chattering_index", settle),
-        "saturation_fraction": m(log, "saturation_fraction"),
+        "control_effort": m("control_effort"), "chattering_index": m("chattering_index", settle),
+        "saturation_fraction": m("saturation_fraction"),
     }
     late = max(onset, end - 10.0)  # the last 10 s of the flight (after the fault)
-    post = metrics.attitude_error(log, onset + 5.0)
-    tail = metrics.attitude_error(log, late)
+    post = win.get(onset + 5.0).att  # as metrics.attitude_error(log, onset + 5.0)
+    tail = win.get(late).att
     rms = lambda a: float(np.sqrt(np.mean(a**2))) if a.size else math.nan  # noqa: E731
     mean = lambda a: float(np.mean(a)) if a.size else math.nan  # noqa: E731
     for i, ax in enumerate(("roll", "pitch", "yaw")):
@@ -156,7 +202,7 @@ def table_row(log: FlightLog, cfg: dict) -> tuple[dict[str, float], frozenset[st
         row["att_ripple"] = rms((rp - smooth)[w:-w])
     else:
         row["att_ripple"] = math.nan
-    row["peak_omega_cmd"] = m(log, "peak_omega_cmd")
+    row["peak_omega_cmd"] = m("peak_omega_cmd")
     truncated = set()
     if crash is not None:
         truncated = {"rmse_post", "max_post", "rmse_att", "control_effort", "chattering_index",
@@ -181,9 +227,10 @@ def fly(sc: Scenario, kind: str, keep_every: int | None = None) -> Flight:
     t0 = time.perf_counter()
     log = sim.simulate(s)
     wall = time.perf_counter() - t0
-    row, truncated = table_row(log, cfg)
+    windows = _Windows(log)
+    row, truncated = table_row(log, cfg, windows)
     band = cfg["compare"]["recovery_band"]
-    values = tuple(_windowed(log, a["metric"], a["after"], a["before"], band)
+    values = tuple(_windowed(log, a["metric"], a["after"], a["before"], band, windows)
                    if kind == a["controller"] or kind in a["less_than"] or kind in a["greater_than"] else math.nan
                    for a in cfg["compare"]["assertions"])
     own = metrics.check_assertions(log, [a for a in cfg["assertions"] if a["controller"] in (kind, "any")])
@@ -192,18 +239,125 @@ def fly(sc: Scenario, kind: str, keep_every: int | None = None) -> Flight:
                   {k: v for k, v in cfg["controller"].items()}, wall)
 
 
-def _fly_star(args: tuple[Scenario, str]) -> Flight:
-    return fly(*args)
-
-
 def default_jobs() -> int:
     return max(1, min(4, os.cpu_count() or 1))
+
+
+# --------------------------------------------------------------------------- worker processes
+def _start_method() -> str:
+    """How to start worker processes: fork where that is safe (a forked worker starts with this process's
+    imports), else spawn (a fresh interpreter that imports everything again).
+
+    fork copies only the calling thread, so it is used on Linux only, with no other Python thread and before
+    Rerun (whose import starts native threads) is loaded. MuJoCo starts no threads of its own; NumPy's BLAS
+    threads are made safe across fork by BLAS itself (pthread_atfork).
+    """
+    import multiprocessing
+
+    if sys.platform != "linux" or "fork" not in multiprocessing.get_all_start_methods():
+        return "spawn"
+    if threading.active_count() > 1 or "rerun" in sys.modules:
+        return "spawn"
+    return "fork"
+
+
+_warm_lock = None  # in a worker: the pool's lock for _warm_up
+
+
+def _worker_init(warm_lock: object) -> None:
+    """Ctrl-C is the parent's to handle (it ends the pool); SIGTERM ends a worker at once."""
+    global _warm_lock
+    _warm_lock = warm_lock
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _pool(processes: int, method: str) -> Pool:
+    import multiprocessing
+
+    with warnings.catch_warnings():
+        # Python >= 3.12 warns about any fork of a process with more than one OS thread; the only others
+        # _start_method lets through are BLAS's (see there)
+        warnings.filterwarnings("ignore", r"This process .* is multi-threaded", DeprecationWarning)
+        ctx = multiprocessing.get_context(method)
+        return ctx.Pool(processes, initializer=_worker_init, initargs=(ctx.Lock(),))
+
+
+_ALIGN = 64  # bytes: where each block starts in a parked log
+
+Layout = list[tuple[int, str, tuple[int, ...], tuple[int, ...]]]  # (offset, dtype, shape, strides) per series
+
+
+def _block(a: np.ndarray) -> np.ndarray:
+    """The array at the root of the views `a` is one of (`a` itself if it owns its data)."""
+    while isinstance(a.base, np.ndarray):
+        a = a.base
+    return a
+
+
+def _park(log: FlightLog, fd: int) -> Layout:
+    """Copy the series of `log` into the memory file `fd` and drop them from `log`; returns where each one is.
+
+    A worker returns its log (30 MB for 80 s at 1 kHz) this way instead of pickled through the pool's pipe,
+    which costs both sides a copy per pipe buffer and keeps the worker waiting until it is all read. Series
+    that view one buffer (the compiled loop's rows) go as that buffer, once, and come back as the same views.
+    """
+    blocks: dict[int, tuple[int, np.ndarray]] = {}  # id(block) -> (offset in the file, block)
+    layout: Layout = []
+    size = 0
+    for k in FlightLog.SERIES:
+        a = np.asarray(getattr(log, k))
+        block = _block(a)
+        if not block.flags.c_contiguous or min(a.strides, default=0) < 0:
+            a = block = np.ascontiguousarray(a)  # not a plain view of a contiguous block: a compact copy
+        if id(block) not in blocks:
+            blocks[id(block)] = (size, block)
+            size += -(-block.nbytes // _ALIGN) * _ALIGN
+        start = blocks[id(block)][0]
+        inside = a.__array_interface__["data"][0] - block.__array_interface__["data"][0]
+        layout.append((start + inside, a.dtype.str, a.shape, a.strides))
+    for start, block in blocks.values():  # pwrite: half the time of copying into a fresh map
+        data, done = block.reshape(-1).view(np.uint8), 0
+        while done < data.size:
+            done += os.pwrite(fd, data[done:], start + done)
+    for k in FlightLog.SERIES:
+        setattr(log, k, None)
+    return layout
+
+
+def _unpark(log: FlightLog, fd: int, layout: Layout) -> None:
+    """Put the series `_park` wrote back into `log`: arrays on a private (copy-on-write) map of the memory file."""
+    buf = mmap.mmap(fd, 0, access=mmap.ACCESS_COPY) if os.fstat(fd).st_size else None
+    for k, (offset, dtype, shape, strides) in zip(FlightLog.SERIES, layout):
+        if math.prod(shape):
+            setattr(log, k, np.ndarray(shape, dtype, buffer=buf, offset=offset, strides=strides))
+        else:
+            setattr(log, k, np.zeros(shape, dtype))
+
+
+def _fly_into(args: tuple[Scenario, str, int | None]) -> tuple[Flight, Layout | None]:
+    """`fly` in a worker; the log goes back in the memory file `fd` the worker inherited, if there is one."""
+    sc, kind, fd = args
+    f = fly(sc, kind)
+    return f, (_park(f.log, fd) if fd is not None else None)
+
+
+def _warm_up(_: int) -> None:
+    """Import matplotlib in an idle worker, ahead of write_figures (0.3 s, while this process writes the .rrd).
+
+    One worker at a time: this process keeps a core for the .rrd, the other core imports.
+    """
+    with _warm_lock or contextlib.nullcontext(), contextlib.suppress(ImportError):
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
 
 
 def run(sc: Scenario, kinds: list[str] | None = None, jobs: int | None = None) -> Comparison:
     """Fly every controller of `kinds` (default: compare.controllers) on `sc`, `jobs` processes at a time.
 
-    The flights are independent and deterministic, so the result does not depend on `jobs`.
+    The flights are independent and deterministic, so the result does not depend on `jobs`. With more than
+    one process, the Comparison keeps them for `write_figures`, which ends them; `Comparison.close` ends
+    them too, as does dropping the Comparison.
     """
     kinds = list(kinds if kinds is not None else sc.cfg["compare"]["controllers"])
     for k in kinds:
@@ -212,15 +366,37 @@ def run(sc: Scenario, kinds: list[str] | None = None, jobs: int | None = None) -
     if len(set(kinds)) != len(kinds):
         raise ValueError(f"a controller is listed twice: {', '.join(kinds)}")
     jobs = default_jobs() if jobs is None else jobs
-    work = [(sc, k) for k in kinds]
+    pool = None
     if jobs <= 1 or len(kinds) == 1:
-        flown = [_fly_star(w) for w in work]
+        flown = [fly(sc, k) for k in kinds]
     else:
-        import multiprocessing
-
-        with multiprocessing.get_context("spawn").Pool(min(jobs, len(kinds))) as pool:
-            flown = pool.map(_fly_star, work, chunksize=1)
+        processes = min(jobs, len(kinds))
+        method = _start_method()
+        # forked workers inherit one memory file per flight to return the logs in (a spawned one cannot)
+        memfd = method == "fork" and hasattr(os, "memfd_create")
+        fds = [os.memfd_create(f"qsmc-{k}") if memfd else None for k in kinds]
+        try:
+            pool = _pool(processes, method)
+            try:
+                flights = pool.map_async(_fly_into, [(sc, k, fd) for k, fd in zip(kinds, fds)], chunksize=1)
+                # queued behind the flights: a worker with no flight left warms up while the others fly
+                pool.map_async(_warm_up, range(processes), chunksize=1)
+                flown = []
+                for (f, layout), fd in zip(flights.get(), fds):
+                    if layout is not None:
+                        _unpark(f.log, fd, layout)
+                    flown.append(f)
+            except BaseException:
+                pool.terminate()
+                raise
+        finally:
+            for fd in fds:
+                if fd is not None:
+                    os.close(fd)
     comparison = Comparison(sc, {f.kind: f for f in flown})
+    if pool is not None:
+        comparison.workers = pool
+        weakref.finalize(comparison, pool.terminate)
     check(comparison)
     return comparison
 
@@ -384,26 +560,42 @@ def _envelope(t: np.ndarray, y: np.ndarray, points: int = 1500) -> tuple[np.ndar
     if k < 2:
         return t, y
     m = (n // k) * k
-    blocks = y[:m].reshape(m // k, k, -1)
+    cols = y.shape[1]
+    blocks = np.ascontiguousarray(y[:m].T).reshape(cols, m // k, k)  # reduced along contiguous rows: fast
+    env = np.stack([blocks.min(axis=2).T, blocks.max(axis=2).T], axis=1).reshape(-1, cols)
     tb = t[:m].reshape(m // k, k)
-    env = np.stack([blocks.min(axis=1), blocks.max(axis=1)], axis=1).reshape(-1, y.shape[1])
     te = np.stack([tb[:, 0], tb[:, -1]], axis=1).reshape(-1)
     return np.concatenate([te, t[m:]]), np.concatenate([env, y[m:]])
 
 
-def write_figures(c: Comparison, out_dir: Path, prefix: str = "") -> list[Path]:
-    """Figures like [Z25] Figs. 9-12 (and a 3-D path like Fig. 8); [] and a note if matplotlib is missing.
+@dataclass
+class _Chart:
+    """One PNG of write_figures as plain data (a few thousand points a line), so a worker process can draw it."""
+
+    path: str
+    title: str
+    labels: tuple[str, ...]  # y label of each panel; x, y, z of the 3-D path
+    lines: list[list[tuple[tuple, dict]]]  # per panel, in drawing order: (Axes.plot arguments, keywords)
+    limits: list[tuple[float, float] | None]  # y limits per panel; x, y, z limits of the 3-D path
+    fault: float | None = None
+    three_d: bool = False
+
+
+_FIGURES = (
+    ("position", "pos", ("x [m]", "y [m]", "z [m]"), "Position"),
+    ("position_error", "pos_err", ("e_x [m]", "e_y [m]", "e_z [m]"), "Position error"),
+    ("attitude", "att", ("roll [deg]", "pitch [deg]", "yaw [deg]"), "Attitude"),
+    ("attitude_error", "att_err", ("e_roll [deg]", "e_pitch [deg]", "e_yaw [deg]"), "Attitude error"),
+)
+
+
+def _charts(c: Comparison, out_dir: Path, prefix: str) -> Iterator[_Chart]:
+    """What write_figures draws, computed from the logs of `c`, one chart at a time.
 
     Flights that lost control are drawn but do not set the axis limits (they would squash the others);
     their legend entry says so.
     """
-    try:
-        from matplotlib.figure import Figure
-    except ImportError:
-        print("qsmc compare: matplotlib is not installed (pip install 'qsmc[plots]'); skipping the figures")
-        return []
-    cmp = c.cfg["compare"]
-    settle = cmp["settle"]
+    settle = c.cfg["compare"]["settle"]
     fault = c.onset if c.has_fault else None
     flights = list(c.flights.values())
     kept = [f for f in flights if math.isinf(f.row["lost_time"])] or flights
@@ -430,55 +622,39 @@ def write_figures(c: Comparison, out_dir: Path, prefix: str = "") -> list[Path]:
         d = log.euler - log.euler_ref
         return _envelope(log.t, np.degrees((d + np.pi) % (2.0 * np.pi) - np.pi))
 
-    paths: list[Path] = []
-    specs = (
-        ("position", "pos", ("x [m]", "y [m]", "z [m]"), "Position"),
-        ("position_error", "pos_err", ("e_x [m]", "e_y [m]", "e_z [m]"), "Position error"),
-        ("attitude", "att", ("roll [deg]", "pitch [deg]", "yaw [deg]"), "Attitude"),
-        ("attitude_error", "att_err", ("e_roll [deg]", "e_pitch [deg]", "e_yaw [deg]"), "Attitude error"),
-    )
-    title = c.scenario.name
-    for fname, what, ylabels, heading in specs:
-        fig = Figure(figsize=(10, 7.5), dpi=90, layout="constrained")
-        axes = fig.subplots(3, 1, sharex=True)
-        for i, ax in enumerate(axes):
-            limit_data = []
+    def path(name: str) -> str:
+        return os.path.abspath(out_dir / f"{prefix}{name}.png")  # a worker may run in another directory
+
+    ref = flights[0].log
+    ref_env = _envelope(ref.t, ref.pos_ref)
+    for fname, what, ylabels, heading in _FIGURES:
+        drawn = {f.kind: series(f, what) for f in flights}
+        refs = {f.kind: _envelope(f.log.t, np.degrees(f.log.euler_ref)) for f in flights} if what == "att" else {}
+        panels, limits = [], []
+        for i in range(len(ylabels)):
+            lines, limit_data = [], []
             if what == "pos":
-                ref = flights[0].log
-                ax.plot(*_envelope(ref.t, ref.pos_ref[:, i:i + 1]), color="black", lw=1.0, ls="--", label="reference")
+                lines.append(((ref_env[0], ref_env[1][:, i]), dict(color="black", lw=1.0, ls="--", label="reference")))
                 limit_data.append(ref.pos_ref[:, i])
             for f in flights:
-                t, y = series(f, what)
-                ax.plot(t, y[:, i], color=colour[f.kind], lw=1.0, label=label(f))
+                t, y = drawn[f.kind]
+                lines.append(((t, y[:, i]), dict(color=colour[f.kind], lw=1.0, label=label(f))))
                 if what == "att":
-                    ax.plot(*_envelope(f.log.t, np.degrees(f.log.euler_ref[:, i:i + 1])), color=colour[f.kind],
-                            lw=0.7, ls=":")
+                    rt, ry = refs[f.kind]
+                    lines.append(((rt, ry[:, i]), dict(color=colour[f.kind], lw=0.7, ls=":")))
                 if f.crashed and len(t):
-                    ax.plot([t[-1]], [y[-1, i]], marker="x", color=colour[f.kind], ms=8, mew=2)
+                    lines.append((([t[-1]], [y[-1, i]]), dict(marker="x", color=colour[f.kind], ms=8, mew=2)))
                 if f in kept:
                     sel = t >= (settle if what in ("pos_err", "att_err") else 0.0)
                     limit_data.append(y[sel, i])
-            lim = _limits(limit_data)
-            if lim is not None:
-                ax.set_ylim(*lim)
-            if fault is not None:
-                ax.axvline(fault, color="#ff9900", ls="--", lw=1.2, label="fault onset" if i == 0 else None)
-            ax.set_ylabel(ylabels[i])
-            ax.grid(True, alpha=0.3)
-        axes[-1].set_xlabel("t [s]")
-        axes[0].set_title(f"{heading}: {title}" + ("  (dotted: each controller's reference)" if what == "att" else ""),
-                          fontsize=10)
-        axes[0].legend(fontsize=8, ncol=3, loc="best")
-        p = out_dir / f"{prefix}{fname}.png"
-        fig.savefig(p)
-        paths.append(p)
+            panels.append(lines)
+            limits.append(_limits(limit_data))
+        title = f"{heading}: {c.scenario.name}" + ("  (dotted: each controller's reference)" if what == "att" else "")
+        yield _Chart(path(fname), title, ylabels, panels, limits, fault)
 
-    fig = Figure(figsize=(7.5, 6.5), dpi=90, layout="constrained")
-    ax = fig.add_subplot(projection="3d")
-    ref = flights[0].log
     stride = max(1, len(ref.t) // 3000)  # a 3-D line needs no more points than a PNG can show
-    ax.plot(ref.pos_ref[::stride, 0], ref.pos_ref[::stride, 1], ref.pos_ref[::stride, 2], color="black", ls="--",
-            lw=1.0, label="reference")
+    lines = [((ref.pos_ref[::stride, 0], ref.pos_ref[::stride, 1], ref.pos_ref[::stride, 2]),
+              dict(color="black", ls="--", lw=1.0, label="reference"))]
     pts = np.concatenate([ref.pos_ref] + [f.log.pos for f in kept])
     lims = [_limits([pts[:, k]]) for k in range(3)]
     for f in flights:
@@ -489,16 +665,63 @@ def write_figures(c: Comparison, out_dir: Path, prefix: str = "") -> list[Path]:
                 if lim is not None:
                     out |= (p3[:, k] < lim[0]) | (p3[:, k] > lim[1])
             p3[out] = np.nan
-        ax.plot(p3[:, 0], p3[:, 1], p3[:, 2], color=colour[f.kind], lw=1.0, label=label(f))
-    for setter, lim in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lims):
-        if lim is not None:
-            setter(*lim)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
-    ax.set_title(f"3-D path: {c.scenario.name}", fontsize=10)
-    ax.legend(fontsize=8, loc="upper left")
-    p = out_dir / f"{prefix}trajectory_3d.png"
-    fig.savefig(p)
-    paths.append(p)
-    return paths
+        lines.append(((p3[:, 0], p3[:, 1], p3[:, 2]), dict(color=colour[f.kind], lw=1.0, label=label(f))))
+    yield _Chart(path("trajectory_3d"), f"3-D path: {c.scenario.name}", ("x [m]", "y [m]", "z [m]"), [lines], lims,
+                 three_d=True)
+
+
+def _draw(chart: _Chart) -> bool:
+    """Draw `chart` to its PNG; False if matplotlib is not installed."""
+    try:
+        from matplotlib.figure import Figure
+    except ImportError:
+        return False
+    if chart.three_d:
+        fig = Figure(figsize=(7.5, 6.5), dpi=90, layout="constrained")
+        ax = fig.add_subplot(projection="3d")
+        for args, kw in chart.lines[0]:
+            ax.plot(*args, **kw)
+        for setter, lim in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), chart.limits):
+            if lim is not None:
+                setter(*lim)
+        ax.set_xlabel(chart.labels[0])
+        ax.set_ylabel(chart.labels[1])
+        ax.set_zlabel(chart.labels[2])
+        ax.set_title(chart.title, fontsize=10)
+        ax.legend(fontsize=8, loc="upper left")
+    else:
+        fig = Figure(figsize=(10, 7.5), dpi=90, layout="constrained")
+        axes = fig.subplots(len(chart.lines), 1, sharex=True)
+        for i, ax in enumerate(axes):
+            for args, kw in chart.lines[i]:
+                ax.plot(*args, **kw)
+            if chart.limits[i] is not None:
+                ax.set_ylim(*chart.limits[i])
+            if chart.fault is not None:
+                ax.axvline(chart.fault, color="#ff9900", ls="--", lw=1.2, label="fault onset" if i == 0 else None)
+            ax.set_ylabel(chart.labels[i])
+            ax.grid(True, alpha=0.3)
+        axes[-1].set_xlabel("t [s]")
+        axes[0].set_title(chart.title, fontsize=10)
+        axes[0].legend(fontsize=8, ncol=3, loc="best")
+    fig.savefig(chart.path)
+    return True
+
+
+def write_figures(c: Comparison, out_dir: Path, prefix: str = "") -> list[Path]:
+    """Figures like [Z25] Figs. 9-12 (and a 3-D path like Fig. 8); [] and a note if matplotlib is missing.
+
+    Drawn on the worker processes `run` kept (which end here), else in this process.
+    """
+    charts = _charts(c, out_dir, prefix)
+    try:
+        if c.workers is not None:  # each chart to whichever worker is free, while the next one is computed
+            drawn = list(c.workers.imap(_draw, charts, chunksize=1))
+        else:
+            drawn = [_draw(ch) for ch in charts]
+    finally:
+        c.close()
+    if not all(drawn):
+        print("qsmc compare: matplotlib is not installed (pip install 'qsmc[plots]'); skipping the figures")
+        return []
+    return [out_dir / f"{prefix}{name}.png" for name in [f[0] for f in _FIGURES] + ["trajectory_3d"]]

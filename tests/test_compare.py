@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from qsmc import cli, compare, scenario
@@ -95,6 +96,89 @@ def test_figures_are_written(short_runs, tmp_path):
     assert {p.name for p in paths} == {f"x_{n}.png" for n in ("position", "position_error", "attitude",
                                                               "attitude_error", "trajectory_3d")}
     assert all(p.stat().st_size > 10_000 for p in paths)
+
+
+def _series_bytes(c: compare.Comparison) -> dict[str, bytes]:
+    return {f"{kind}.{k}": np.ascontiguousarray(getattr(f.log, k)).tobytes() + repr(getattr(f.log, k).shape).encode()
+            for kind, f in c.flights.items() for k in FlightLog.SERIES}
+
+
+def test_logs_from_the_workers_are_bit_identical(short_runs):
+    _, one, two = short_runs
+    assert _series_bytes(one) == _series_bytes(two)
+    assert [(f.log.n, f.log.crash_time, f.log.telemetry_names) for f in one.flights.values()] == \
+        [(f.log.n, f.log.crash_time, f.log.telemetry_names) for f in two.flights.values()]
+
+
+@pytest.mark.skipif(not hasattr(os, "memfd_create"), reason="memory files are Linux-only")
+@pytest.mark.parametrize("rows", ["one buffer", "own arrays"])
+def test_a_parked_log_comes_back_the_same(rows):
+    """What the workers send back: the same values, dtypes and strides (views of one buffer stay views)."""
+    rng = np.random.default_rng(3)
+    log = FlightLog.allocate(9, ("a", "b"))
+    if rows == "one buffer":  # as the compiled loop gives them: column views of one row buffer
+        buf, col = rng.normal(size=(9, 60)), 0
+        for k in FlightLog.SERIES:
+            if k not in ("t", "saturated"):
+                w = getattr(log, k).shape[1]
+                setattr(log, k, buf[:, col:col + w])
+                col += w
+    for k in FlightLog.SERIES:
+        a = getattr(log, k)
+        a[...] = rng.random(a.shape) > 0.5 if a.dtype == bool else rng.normal(size=a.shape)
+    log.n = 7
+    view = log.decimated(1) if rows == "one buffer" else log.decimated(2)
+    view.telemetry = view.telemetry[:, :0]  # an empty (n, 0) series too
+    want = {k: getattr(view, k).copy() for k in FlightLog.SERIES}
+    strides = {k: getattr(view, k).strides for k in FlightLog.SERIES}
+    fd = os.memfd_create("test")
+    try:
+        layout = compare._park(view, fd)
+        assert all(getattr(view, k) is None for k in FlightLog.SERIES)
+        compare._unpark(view, fd, layout)
+    finally:
+        os.close(fd)
+    for k, a in want.items():
+        got = getattr(view, k)
+        assert got.dtype == a.dtype and got.shape == a.shape and np.array_equal(got, a), k
+        assert got.flags.writeable and (got.size == 0 or got.strides == strides[k]), k
+
+
+def test_fork_only_without_threads_or_rerun(monkeypatch):
+    monkeypatch.setitem(sys.modules, "rerun", sys.modules.get("rerun") or object())
+    assert compare._start_method() == "spawn"  # Rerun's import starts native threads
+
+
+FORKED = """
+import sys
+from pathlib import Path
+from qsmc import compare, scenario
+sc = scenario.load(sys.argv[1], sys.argv[3:])
+assert compare._start_method() == "fork"
+one = compare.run(sc, ["proposed", "tsmc", "aibs"], jobs=1)
+two = compare.run(sc, ["proposed", "tsmc", "aibs"], jobs=2)
+assert two.workers is not None
+bits = lambda c: [(getattr(f.log, s).dtype, getattr(f.log, s).shape, getattr(f.log, s).tobytes())
+                  for f in c.flights.values() for s in f.log.SERIES]
+same = bits(one) == bits(two)
+out = Path(sys.argv[2])
+a = compare.write_figures(one, out / "here")
+b = compare.write_figures(two, out / "workers")
+assert two.workers is None
+print(same, compare.table_csv(one) == compare.table_csv(two), [p.read_bytes() == q.read_bytes() for p, q in zip(a, b)])
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="fork is used on Linux only")
+def test_forked_workers_fly_and_draw_the_same_bits(tmp_path):
+    """In a fresh process (no Rerun loaded) the workers are forked and return the logs in memory files."""
+    pytest.importorskip("matplotlib")
+    for d in ("here", "workers"):
+        (tmp_path / d).mkdir()
+    proc = subprocess.run([sys.executable, "-c", FORKED, str(CASE0), str(tmp_path), *SHORT], capture_output=True,
+                          text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split("\n")[0] == "True True [True, True, True, True, True]", proc.stdout
 
 
 def test_bad_controllers_and_jobs_are_bad_input(tmp_path, capsys):
