@@ -11,7 +11,10 @@
                   command is not available), against the sum of the 4 single runs
 
 Prints the median wall time over --repeat runs, the real-time factor, the ratios b/a and c/a,
-the peak RSS of this process and the .rrd size. Usage: python benchmarks/run.py [--repeat 5]
+the peak RSS of one `qsmc run` and the .rrd size. (a), (b) and (c) run interleaved, one of each per
+round, and b/a, c/a are the medians of the per-round ratios: on a shared machine whose speed drifts
+within seconds, ratios of separately measured medians are not reliable. (d) and its 4 single runs
+are interleaved the same way. Usage: python benchmarks/run.py [--repeat 5]
 """
 
 from __future__ import annotations
@@ -37,13 +40,24 @@ from qsmc.model import build_model  # noqa: E402
 SCENARIO = ROOT / "scenarios" / "hexagon_fault.yaml"
 
 
+def timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
 def median_time(fn, repeat: int) -> float:
-    times = []
+    return statistics.median(timed(fn) for _ in range(repeat))
+
+
+def interleaved(fns: dict, repeat: int) -> dict[str, list[float]]:
+    """Times of each fn, `repeat` rounds, each round running every fn once: a shared machine's drift (its speed
+    changes by tens of percent within seconds) then hits all of them alike, and the per-round ratios cancel it."""
+    times: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        for k, fn in fns.items():
+            times[k].append(timed(fn))
+    return times
 
 
 def main() -> int:
@@ -108,11 +122,11 @@ def main() -> int:
         metrics.summarize(r.log)
 
     no_log()  # warm-up: imports, first compile
-    a = median_time(floor, args.repeat)
-    a2 = median_time(python_floor, args.repeat)
-    b = median_time(no_log, args.repeat)
+    full()
+    times = interleaved({"a": floor, "a2": python_floor, "b": no_log, "c": full}, args.repeat)
     b_py = median_time(no_log_python, max(1, args.repeat // 2))
-    c = median_time(full, args.repeat)
+    a, a2, b, c = (statistics.median(times[k]) for k in ("a", "a2", "b", "c"))
+    ratio = {k: statistics.median(x / y for x, y in zip(times[k], times["a"])) for k in ("b", "c")}
     rows = [("(a) raw mj_step", a), ("    Python loop floor: state in, ctrl out", a2),
             ("(b) closed loop, no .rrd", b), ("    the same in the Python loop", b_py), ("(c) closed loop + .rrd", c)]
 
@@ -122,13 +136,17 @@ def main() -> int:
         cmd = [sys.executable, "-m", "qsmc", "compare", args.scenario, "--jobs", "2", "--out", str(tmp / "cmp")]
         probe = subprocess.run([sys.executable, "-m", "qsmc", "compare", "--help"], env=env, capture_output=True)
         if probe.returncode == 0:
-            d = median_time(lambda: subprocess.run(cmd, env=env, capture_output=True), max(1, args.repeat // 2))
-            singles = []
-            for kind in ("proposed", "tsmc", "btsmc", "aibs"):
+            def single(kind: str):
                 one = [sys.executable, "-m", "qsmc", "run", args.scenario, "--quiet", "--controller", kind,
                        "--out", str(tmp / f"{kind}.rrd")]
-                singles.append(median_time(lambda: subprocess.run(one, env=env, capture_output=True), 1))
-            single_sum = sum(singles)
+                return lambda: subprocess.run(one, env=env, capture_output=True)
+
+            fns = {"d": lambda: subprocess.run(cmd, env=env, capture_output=True)}
+            fns.update({k: single(k) for k in ("proposed", "tsmc", "btsmc", "aibs")})
+            dt = interleaved(fns, max(3, args.repeat // 2))
+            sums = [sum(dt[k][i] for k in fns if k != "d") for i in range(len(dt["d"]))]
+            d, single_sum = statistics.median(dt["d"]), statistics.median(sums)
+            d_ratio = statistics.median(x / y for x, y in zip(dt["d"], sums))
             rows.append(("(d) qsmc compare, 4 controllers, --jobs 2", d))
 
     print(f"scenario {Path(args.scenario).name}: {duration:g} s of flight, {n_steps} steps of "
@@ -137,10 +155,10 @@ def main() -> int:
     print(f"{'':44} {'wall [s]':>9} {'x real time':>12} {'/ (a)':>7}")
     for label, t in rows:
         print(f"{label:44} {t:9.3f} {duration / t:12.1f} {t / a:7.2f}")
-    print(f"b/a = {b / a:.2f}   c/a = {c / a:.2f}   (b, c flown in the {', '.join(sorted(loops))} loop; "
-          f"Python loop / compiled loop = {b_py / b:.1f})")
+    print(f"b/a = {ratio['b']:.2f}   c/a = {ratio['c']:.2f}   (medians of the per-round ratios; b, c flown in the "
+          f"{', '.join(sorted(loops))} loop; Python loop / compiled loop = {b_py / b:.1f})")
     if d is not None:
-        print(f"d / sum of 4 single runs = {d:.2f} / {single_sum:.2f} = {d / single_sum:.2f}")
+        print(f"d / sum of 4 single runs = {d:.2f} / {single_sum:.2f}: {d_ratio:.2f} (median of the per-round ratios)")
     print(f"peak RSS of one `qsmc run` (a fresh process, .rrd written): {rss_mb:.0f} MB;  .rrd size: "
           f"{rrd.stat().st_size / 1e6:.1f} MB")
     t0 = time.perf_counter()

@@ -251,13 +251,8 @@ ROW_WIDTH = 36  # floats per logged step before the controller's telemetry; see 
 def _to_log(a: np.ndarray, ctrl: controllers.Controller, s: Setup, crash_time: float | None,
             crash_reason: str | None, model: mujoco.MjModel) -> FlightLog:
     k = len(ctrl.telemetry_names)
-    start = 0
-
-    def take(n: int) -> np.ndarray:  # the next n columns: a view of the log rows, no copy
-        nonlocal start
-        start += n
-        return a[:, start - n:start]
-
+    cols = iter(range(a.shape[1]))
+    take = lambda n: a[:, [next(cols) for _ in range(n)]]  # noqa: E731 (copies: metrics are faster on them)
     t = take(1)[:, 0]
     fields = dict(pos=take(3), vel=take(3), quat=take(4), euler=take(3), euler_meas=take(3), pos_ref=take(3),
                   euler_ref=take(3), omega_cmd=take(4), omega_act=take(4), wrench_cmd=take(4))
