@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import copy
 import ctypes
-import math
 import os
 from pathlib import Path
 from typing import Callable
@@ -64,13 +63,14 @@ _CONTROLLERS: dict[type, tuple[tuple[type, ...], tuple[type, ...]]] = {
 }
 _SLOTS = ("px", "py", "pz", "ax", "ay", "az")
 _P_CONST, _P_SINE, _P_WINDOW, _P_SUM = 0.0, 1.0, 2.0, 3.0
-# crash codes and error codes of _kernel.c
-_CRASH = {1: "non-finite state (simulation diverged)", 2: None, 3: None,
-          4: "hit the floor", 5: "tilt over 80 degrees"}
+# the crash codes of _kernel.c as sim's crash kinds; C_FATAL (6) raises mujoco.FatalError instead
+_CRASHES = {1: "nonfinite", 2: "numeric", 3: "mujoco", 4: "floor", 5: "tilt"}
+_FATAL = 6
+_LOGGED_AFTER_STEP = ("mujoco", "floor", "tilt")  # found after mj_step: that step's row is in the log
+# the error codes of _kernel.c: the exception the Python loop raises at the same point
 _ERRORS = {1: "OverflowError: (34, 'Numerical result out of range')", 2: "ValueError: math domain error",
            3: "OverflowError: cannot convert float infinity to integer",
            4: "ValueError: cannot convert float NaN to integer", 5: "ZeroDivisionError: float division by zero"}
-_LOGGED_AFTER_STEP = (3, 4, 5)  # crashes found after mj_step: that step's row is in the log
 
 
 class Unsupported(Exception):
@@ -146,9 +146,8 @@ def _telemetry_picks(ctrl) -> list[tuple[int, int]]:
     return picks  # type: ignore[return-value]
 
 
-def _encode(s, model: mujoco.MjModel, body: int) -> tuple[dict[str, float], _Table, np.ndarray | None]:
-    from .sim import MAX_TILT_CRASH, TAKEOFF_HEIGHT
-
+def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
+            cos_crash: float) -> tuple[dict[str, float], _Table, np.ndarray | None]:
     ctrl, traj, tab = s.controller, s.trajectory, _Table()
     laws = _CONTROLLERS.get(type(ctrl))
     if laws is None:
@@ -189,7 +188,7 @@ def _encode(s, model: mujoco.MjModel, body: int) -> tuple[dict[str, float], _Tab
     f = filters[0]
     p.update(
         n_steps=float(int(round(s.duration / model.opt.timestep))), every=float(s.control_every),
-        dt_ctrl=model.opt.timestep * s.control_every, takeoff=TAKEOFF_HEIGHT, cos_crash=math.cos(MAX_TILT_CRASH),
+        dt_ctrl=model.opt.timestep * s.control_every, takeoff=takeoff, cos_crash=cos_crash,
         c_f=s.plant.c_f, body=float(body), has_force=float(has_force), has_torque=float(has_torque),
         mass=sh.m, gravity=sh.g, tan_tilt=sh.tan_tilt, min_lift=sh.min_lift, wn2=f.wn2, two_zeta_wn=f.two_zeta_wn,
         yaw0=filters[2].x, jx=ctrl.jx, jy=ctrl.jy, jz=ctrl.jz, gx=ctrl.gx, gy=ctrl.gy, gz=ctrl.gz,
@@ -221,14 +220,15 @@ def _encode(s, model: mujoco.MjModel, body: int) -> tuple[dict[str, float], _Tab
     return p, tab, samples
 
 
-def simulate(s, data: mujoco.MjData, body: int, width: int, mj_messages: list[str],
-             progress: Callable[[float], None] | None) -> tuple[np.ndarray, float | None, str | None]:
-    """Fly `s` on `data`; returns (log rows, crash time, crash reason) exactly as the Python loop does.
+def simulate(s, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_crash: float,
+             progress: Callable[[float], None] | None) -> tuple[np.ndarray, tuple[float, str, str] | None]:
+    """Fly `s` on `data`; returns (log rows, crash) exactly as `sim._python_loop` does.
 
+    `takeoff` (m above the start) and `cos_crash` (cosine of the tilt limit) are sim's crash limits.
     Raises Unsupported (before touching `data`) when the flight needs the Python loop.
     """
     model = s.model
-    params, tab, samples = _encode(s, model, body)
+    params, tab, samples = _encode(s, model, body, takeoff, cos_crash)
     block = np.array([params[name] for name in _kernel.PARAM_NAMES], dtype=float)
     table = np.array(tab.values if tab.values else [0.0], dtype=float)
     n_steps = int(params["n_steps"])
@@ -247,16 +247,9 @@ def simulate(s, data: mujoco.MjData, body: int, width: int, mj_messages: list[st
             progress(data.time)
     del samples, table, block  # kept alive until here: the kernel reads them through raw pointers
     if not code:
-        return rows, None, None
-    if code == 6:  # as mujoco.mj_step raises it in the Python loop
+        return rows, None
+    if code == _FATAL:  # as mujoco.mj_step raises it in the Python loop
         raise mujoco.FatalError(fatal)
-    n = k + 1 if code in _LOGGED_AFTER_STEP else k
-    if code == 2:
-        reason = f"numerical failure in the control loop: {_ERRORS[err]}"
-    elif code == 3:
-        from .sim import _short
-
-        reason = f"MuJoCo found the simulation unstable: {_short(mj_messages[-1]) if mj_messages else 'bad qpos, qvel or qacc'}"
-    else:
-        reason = _CRASH[code]
-    return rows[:n], t, reason
+    kind = _CRASHES[code]
+    n = k + 1 if kind in _LOGGED_AFTER_STEP else k
+    return rows[:n], (t, kind, _ERRORS[err] if kind == "numeric" else "")

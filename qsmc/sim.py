@@ -97,6 +97,20 @@ def _mujoco_warnings() -> Iterator[list[str]]:
         mujoco.set_mju_user_warning(previous)
 
 
+CRASH_REASONS = {"nonfinite": "non-finite state (simulation diverged)", "floor": "hit the floor",
+                 "tilt": "tilt over 80 degrees"}
+Crash = tuple[float, str, str]  # (t of the last good state, kind, detail): what either loop reports
+
+
+def _crash_reason(kind: str, detail: str, mj_messages: list[str]) -> str:
+    if kind == "numeric":
+        return f"numerical failure in the control loop: {detail}"
+    if kind == "mujoco":
+        what = _short(mj_messages[-1]) if mj_messages else "bad qpos, qvel or qacc"
+        return f"MuJoCo found the simulation unstable: {what}"
+    return CRASH_REASONS[kind]
+
+
 def _short(mj_message: str) -> str:
     """'Nan, Inf or huge value in QACC at DOF 0. The simulation is unstable. Time = 2.0010.' -> its first sentence."""
     return mj_message.split(". ")[0].rstrip(".")
@@ -134,14 +148,17 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
         flown = None
         if why is None:
             try:
-                flown = kernel.simulate(s, data, body, width, mj_messages, progress)
+                flown = kernel.simulate(s, data, body, width, TAKEOFF_HEIGHT, math.cos(MAX_TILT_CRASH), progress)
             except kernel.Unsupported as e:  # raised before the first step
                 why = str(e)
         if flown is None:
             if loop == "compiled":
                 raise kernel.Unsupported(why)
-            flown = _python_loop(s, data, body, mj_messages, progress)
-    rows, crash_time, crash_reason = flown
+            flown = _python_loop(s, data, body, progress)
+    rows, crash = flown
+    crash_time = crash_reason = None
+    if crash is not None:
+        crash_time, crash_reason = crash[0], _crash_reason(crash[1], crash[2], mj_messages)
     for msg in dict.fromkeys(_short(m) for m in mj_messages):
         if crash_reason is None or msg not in crash_reason:
             print(f"qsmc: MuJoCo warning: {msg}", file=sys.stderr)
@@ -150,8 +167,8 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     return log
 
 
-def _python_loop(s: Setup, data: mujoco.MjData, body: int, mj_messages: list[str],
-                 progress: Callable[[float], None] | None) -> tuple[np.ndarray, float | None, str | None]:
+def _python_loop(s: Setup, data: mujoco.MjData, body: int,
+                 progress: Callable[[float], None] | None) -> tuple[np.ndarray, Crash | None]:
     """The closed loop in Python: the reference for `kernel` (qsmc/_kernel.c mirrors it line by line)."""
     model = s.model
     ctrl, alloc, traj, faults, dist, noise = s.controller, s.allocator, s.trajectory, s.faults, s.disturbance, s.noise
@@ -168,7 +185,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int, mj_messages: list[str
     fx = fy = fz = tx = ty = tz = 0.0
     z0 = data.qpos[2]
     airborne = False
-    crash_time, crash_reason = None, None
+    crash: Crash | None = None
     rows = array("d")  # one flat row of floats per step; 8 bytes a value
     log_row = rows.extend
     every = s.control_every
@@ -184,7 +201,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int, mj_messages: list[str
         x, y, z, qw, qx, qy, qz = data.qpos.tolist()
         vx, vy, vz, p, q, r = data.qvel.tolist()
         if not math.isfinite(x + y + z + qw + qx + qy + qz + vx + vy + vz + p + q + r):
-            crash_time, crash_reason = t, "non-finite state (simulation diverged)"
+            crash = (t, "nonfinite", "")
             break
         if not airborne and z > z0 + TAKEOFF_HEIGHT:
             airborne = True
@@ -212,7 +229,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int, mj_messages: list[str
                     tx, ty, tz = _rotate(qw, qx, qy, qz, tx, ty, tz)
             xfrc[:] = (fx - c_f * vx, fy - c_f * vy, fz - c_f * vz, tx, ty, tz)
         except (ArithmeticError, ValueError) as e:  # overflow, math domain error: the loop diverged
-            crash_time, crash_reason = t, f"numerical failure in the control loop: {type(e).__name__}: {e}"
+            crash = (t, "numeric", f"{type(e).__name__}: {e}")
             break
 
         log_row((t, x, y, z, vx, vy, vz, qw, qx, qy, qz, roll, pitch, yaw, *meas_eul, ref[0], ref[1], ref[2],
@@ -222,19 +239,18 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int, mj_messages: list[str
 
         # Each crash is dated t, the time of the last logged row: the state that failed.
         if w_qacc.number or w_qvel.number or w_qpos.number:  # MuJoCo has already reset data: log nothing more
-            what = _short(mj_messages[-1]) if mj_messages else "bad qpos, qvel or qacc"
-            crash_time, crash_reason = t, f"MuJoCo found the simulation unstable: {what}"
+            crash = (t, "mujoco", "")
             break
         if airborne and data.ncon > 0:  # mj_step found the contacts at the state of time t
-            crash_time, crash_reason = t, "hit the floor"
+            crash = (t, "floor", "")
             break
         if 1.0 - 2.0 * (qx * qx + qy * qy) < cos_crash:
-            crash_time, crash_reason = t, "tilt over 80 degrees"
+            crash = (t, "tilt", "")
             break
         if progress is not None and k % progress_every == 0:
             progress(t)
     width = ROW_WIDTH + len(ctrl.telemetry_names)
-    return np.frombuffer(rows, dtype=float).reshape(-1, width), crash_time, crash_reason
+    return np.frombuffer(rows, dtype=float).reshape(-1, width), crash
 
 
 def _rotate(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: float) -> tuple[float, float, float]:
