@@ -312,11 +312,10 @@ static void trajectory(Flight *F, double t, double *r, int *err) {
 }
 
 /* Cascade.update with reference.AttitudeReference.step: the wrench command into F->cmd */
-static void control(Flight *F, double t, const double *ms, double dt, int *err) {
+static void control(Flight *F, const double *ms, double dt, int *err) {
   const Params *P = &F->P;
   const double *ref = F->ref;
   Axis *ax = F->axis;
-  (void)t;
   double x = ms[0], y = ms[1], z = ms[2], vx = ms[3], vy = ms[4], vz = ms[5];
   double phi = ms[6], theta = ms[7], psi = ms[8], p = ms[9], q = ms[10], r = ms[11];
   int hold = F->hold_pos;
@@ -432,7 +431,7 @@ static int one_step(Flight *F, int *err) {
     }
     if (*err) return C_NUMERIC;
     double ms[12] = {x, y, z, vx, vy, vz, F->meas_eul[0], F->meas_eul[1], F->meas_eul[2], p, q, r};
-    control(F, t, ms, P->dt_ctrl, err);
+    control(F, ms, P->dt_ctrl, err);
     if (*err) return C_NUMERIC;
     double u[4];
     F->sat = allocate(F, F->cmd, u);
