@@ -116,29 +116,8 @@ def flight_scenario(sc: Scenario, kind: str) -> Scenario:
     return dataclasses.replace(sc, cfg=cfg)
 
 
-class _Windows:
-    """The metric windows of one log by (after, before), all slicing the whole flight's error arrays.
-
-    Sharing them is how metrics.summarize saves the work; the values are bit-identical to metrics.metric's.
-    """
-
-    def __init__(self, log: FlightLog) -> None:
-        self.log = log
-        self.whole = metrics._Window(log)
-        self._by: dict[tuple[float | None, float | None], metrics._Window] = {(None, None): self.whole}
-
-    def get(self, after: float | None = None, before: float | None = None) -> metrics._Window:
-        key = (after, before)
-        if key not in self._by:
-            self._by[key] = metrics._Window(self.log, after, before, whole=self.whole)
-        return self._by[key]
-
-    def metric(self, name: str, after: float | None = None, before: float | None = None) -> float:
-        return metrics._metric(self.log, name, self.get(after, before))
-
-
 def _windowed(log: FlightLog, name: str, after: float | None, before: float | None, band: float,
-              windows: _Windows | None = None) -> float:
+              windows: metrics.Windows | None = None) -> float:
     """A metric for comparisons: +inf if the flight crashed before the end of the window."""
     if name == "crash_time":
         return math.inf if log.crash_time is None else float(log.crash_time)
@@ -146,7 +125,7 @@ def _windowed(log: FlightLog, name: str, after: float | None, before: float | No
         return metrics.recovery_time(log, band)
     if log.crash_time is not None and (before is None or log.crash_time < before):
         return math.inf
-    return (windows or _Windows(log)).metric(name, after, before)
+    return (windows or metrics.Windows(log)).metric(name, after, before)
 
 
 def lost_time(log: FlightLog, settle: float, band: float, norm: np.ndarray | None = None) -> float:
@@ -160,12 +139,12 @@ def lost_time(log: FlightLog, settle: float, band: float, norm: np.ndarray | Non
     return min(first, math.inf if log.crash_time is None else float(log.crash_time))
 
 
-def table_row(log: FlightLog, cfg: dict, windows: _Windows | None = None) -> tuple[dict[str, float], frozenset[str]]:
+def table_row(log: FlightLog, cfg: dict, windows: metrics.Windows | None = None) -> tuple[dict[str, float], frozenset[str]]:
     """The metrics of one flight for the comparison table (full-rate log)."""
     cmp = cfg["compare"]
     settle, onset, end = cmp["settle"], cfg["faults"]["onset"], cfg["duration"]
     crash = log.crash_time
-    win = windows or _Windows(log)
+    win = windows or metrics.Windows(log)
     m = win.metric
     row = {
         "rmse_pre": m("rmse_pos", settle, onset), "max_pre": m("max_pos_error", settle, onset),
@@ -227,7 +206,7 @@ def fly(sc: Scenario, kind: str, keep_every: int | None = None) -> Flight:
     t0 = time.perf_counter()
     log = sim.simulate(s)
     wall = time.perf_counter() - t0
-    windows = _Windows(log)
+    windows = metrics.Windows(log)
     row, truncated = table_row(log, cfg, windows)
     band = cfg["compare"]["recovery_band"]
     values = tuple(_windowed(log, a["metric"], a["after"], a["before"], band, windows)

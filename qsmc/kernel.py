@@ -183,8 +183,7 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
                  wp_n=0.0, wp_off=0.0)
 
     dist, faults, noise = s.disturbance, s.faults, s.noise
-    has_torque = any(getattr(q, "value", 1.0) != 0.0 for q in dist.torque)
-    has_force = has_torque or any(getattr(q, "value", 1.0) != 0.0 for q in dist.force)
+    has_torque, has_force = dist.has_torque, dist.has_force
     f = filters[0]
     p.update(
         n_steps=float(int(round(s.duration / model.opt.timestep))), every=float(s.control_every),

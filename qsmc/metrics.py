@@ -76,6 +76,27 @@ class _Window:
         return _wrap(self.rows(self.log.euler) - self.rows(self.log.euler_ref))
 
 
+class Windows:
+    """The metric windows of one log by (after, before), all slicing the whole flight's error arrays.
+
+    Metrics asked through it share their arrays; the values are bit-identical to `metric`'s.
+    """
+
+    def __init__(self, log: FlightLog) -> None:
+        self.log = log
+        self.whole = _Window(log)
+        self._by: dict[tuple[float | None, float | None], _Window] = {(None, None): self.whole}
+
+    def get(self, after: float | None = None, before: float | None = None) -> _Window:
+        key = (after, before)
+        if key not in self._by:
+            self._by[key] = _Window(self.log, after, before, whole=self.whole)
+        return self._by[key]
+
+    def metric(self, name: str, after: float | None = None, before: float | None = None) -> float:
+        return _metric(self.log, name, self.get(after, before))
+
+
 def metric(log: FlightLog, name: str, after: float | None = None, before: float | None = None) -> float:
     """One metric on the window after <= t < before (whole flight by default). NaN if the window is empty."""
     return _metric(log, name, _Window(log, after, before))
@@ -161,9 +182,7 @@ class Summary:
 def summarize(log: FlightLog) -> Summary:
     """The table `qsmc run` prints: each quantity on the whole flight, before and after the fault onset."""
     onset = log.fault_onset
-    whole_w = _Window(log)  # the error arrays are computed once, on the whole flight, for the whole table
-    pre_w = _Window(log, before=onset, whole=whole_w) if onset is not None else None
-    post_w = _Window(log, after=onset, whole=whole_w) if onset is not None else None
+    windows = Windows(log)  # the error arrays are computed once, on the whole flight, for the whole table
     def fmt(v: float) -> str:
         return "-" if math.isnan(v) else f"{v:.4f}"
     rows = []
@@ -171,12 +190,12 @@ def summarize(log: FlightLog) -> Summary:
                         ("RMSE |p| [m]", "rmse_pos"), ("max |e_x| [m]", "max_err_x"), ("max |e_y| [m]", "max_err_y"),
                         ("max |e_z| [m]", "max_err_z"), ("max |p| error [m]", "max_pos_error"),
                         ("RMSE attitude [rad]", "rmse_att")):
-        whole = _metric(log, name, whole_w)
-        pre = _metric(log, name, pre_w) if pre_w is not None else math.nan
-        post = _metric(log, name, post_w) if post_w is not None else math.nan
+        whole = windows.metric(name)
+        pre = windows.metric(name, before=onset) if onset is not None else math.nan
+        post = windows.metric(name, after=onset) if onset is not None else math.nan
         rows.append((label, fmt(whole), fmt(pre), fmt(post)))
     return Summary(rows, log.crash_time is not None, log.crash_time, log.crash_reason,
-                   _metric(log, "peak_omega_cmd", whole_w))
+                   windows.metric("peak_omega_cmd"))
 
 
 @dataclass
@@ -188,7 +207,7 @@ class AssertionResult:
 
 def check_assertions(log: FlightLog, assertions: list[dict]) -> list[AssertionResult]:
     out = []
-    windows: dict[tuple, _Window] = {}  # assertions on the same window share its error arrays
+    windows = Windows(log)  # assertions share the error arrays
     for a in assertions:
         window = []
         if a["after"] is not None:
@@ -202,10 +221,7 @@ def check_assertions(log: FlightLog, assertions: list[dict]) -> list[AssertionRe
             out.append(AssertionResult(f"crashed == {str(a['equals']).lower()} (crashed: {'yes' + where if crashed else 'no'})",
                                        float(crashed), crashed == a["equals"]))
             continue
-        key = (a["after"], a["before"])
-        if key not in windows:
-            windows[key] = _Window(log, *key)
-        v = _metric(log, a["metric"], windows[key])
+        v = windows.metric(a["metric"], a["after"], a["before"])
         ok = not math.isnan(v)
         parts = []
         if a["below"] is not None:

@@ -86,6 +86,10 @@ def profile_from_config(cfg: object) -> Profile:
     raise ValueError(f"unknown profile term {kind!r}")
 
 
+def _is_zero(p: Profile) -> bool:
+    return isinstance(p, Constant) and p.value == 0.0
+
+
 @dataclass
 class RotorFaults:
     """[Z25] Table 5: ω_actual = clip(ω_cmd + Δω_i(t), 0, ω_max) for t > onset. The controller never sees Δω."""
@@ -111,6 +115,16 @@ class Disturbance:
 
     force: tuple[Profile, Profile, Profile]
     torque: tuple[Profile, Profile, Profile]
+
+    @property
+    def has_torque(self) -> bool:
+        """Some torque profile is not the constant 0 (the loop then rotates it to the world frame)."""
+        return any(not _is_zero(p) for p in self.torque)
+
+    @property
+    def has_force(self) -> bool:
+        """Anything acts at all (force or torque): else the loop skips evaluating the profiles."""
+        return self.has_torque or any(not _is_zero(p) for p in self.force)
 
     def __call__(self, t: float) -> tuple[float, float, float, float, float, float]:
         f, m = self.force, self.torque

@@ -180,8 +180,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
     c_f = s.plant.c_f
     cos_crash = math.cos(MAX_TILT_CRASH)
     w_qpos, w_qvel, w_qacc = (data.warning[w] for w in _UNSTABLE)  # MuJoCo resets the state after these
-    has_torque = any(getattr(p, "value", 1.0) != 0.0 for p in dist.torque)
-    has_force = has_torque or any(getattr(p, "value", 1.0) != 0.0 for p in dist.force)
+    has_torque, has_force = dist.has_torque, dist.has_force
     fx = fy = fz = tx = ty = tz = 0.0
     z0 = data.qpos[2]
     airborne = False
