@@ -20,9 +20,15 @@ class BadInput(Exception):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .controllers import registry
+
+    entries = registry.entries()
+    kinds = list(entries)
+    epilog = "controllers:\n" + "".join(f"  {n:<9} {_wrap(e.doc or e.title)}\n" for n, e in entries.items())
     p = argparse.ArgumentParser(prog="qsmc", description="Fault-tolerant quadrotor control test bench on MuJoCo.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     r = sub.add_parser("run", help="fly one scenario and check its assertions",
+                       formatter_class=argparse.RawDescriptionHelpFormatter, epilog=epilog,
                        description="Fly one scenario headless, print metrics, check its assertions and write "
                                    "a Rerun .rrd. Exit 0 if every assertion holds, 1 if one fails, 2 on bad input.")
     r.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml")
@@ -31,9 +37,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output .rrd path (default: output.rrd of the scenario, else runs/<name>.rrd)")
     r.add_argument("--no-rrd", action="store_true", help="do not write a .rrd")
     r.add_argument("--controller", metavar="KIND",
-                   help="fly this controller instead of the scenario's: proposed, tsmc, btsmc or aibs "
-                        "(AIBS-ABFNITSMC is a reconstruction); its gains come from the scenario's "
-                        "compare.gains, else the documented defaults")
+                   help=f"fly this controller instead of the scenario's: {', '.join(kinds)} (see below); "
+                        "its gains come from the scenario's compare.gains, else the registered defaults")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress line")
 
     c = sub.add_parser(
@@ -44,13 +49,7 @@ def _parser() -> argparse.ArgumentParser:
                     "under its own entity path, and PNG figures (with matplotlib, the 'plots' extra). Exit 0 if "
                     "every assertion holds (the per-flight assertions of each flown controller and the "
                     "scenario's compare.assertions), 1 if one fails, 2 on bad input.",
-        epilog="controllers:\n"
-               "  proposed  STATSMC-STABATSMC of Zhang et al., Drones 2025, 9, 82\n"
-               "  tsmc      non-singular terminal sliding mode (Feng-Yu-Man; eqs. 20-21) in both loops\n"
-               "  btsmc     backstepping terminal sliding mode in both loops\n"
-               "  aibs      AIBS-ABFNITSMC of Jiao et al., Drones 2024, 8, 67: a RECONSTRUCTION from its\n"
-               "            published structure (the full text was not available), see docs/baselines.md\n"
-               "Gains of the baselines: compare.gains.<kind> in the scenario, else the documented defaults.")
+        epilog=epilog + "Gains of the other kinds: compare.gains.<kind> in the scenario, else the registered defaults.")
     c.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml")
     c.add_argument("--controllers", metavar="LIST",
                    help="comma-separated kinds (default: compare.controllers of the scenario, "
@@ -62,6 +61,12 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--no-rrd", action="store_true", help="do not write compare.rrd")
     c.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
     return p
+
+
+def _wrap(text: str, width: int = 66, indent: int = 12) -> str:
+    import textwrap
+
+    return ("\n" + " " * indent).join(textwrap.wrap(text, width))
 
 
 def _compare_dir(arg: str | None, name: str) -> Path:
@@ -81,8 +86,9 @@ def _compare_dir(arg: str | None, name: str) -> Path:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from . import scenario as scn
-    from .controllers import KINDS
+    from .controllers import registry
 
+    KINDS = registry.names()
     sc = scn.load(args.scenario, args.overrides)
     kinds = None
     if args.controllers is not None:
@@ -199,13 +205,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     from . import scenario as scn
 
     sc = scn.load(args.scenario, args.overrides)
-    if args.controller is not None and args.controller != sc.cfg["controller"]["kind"]:
-        from .compare import flight_scenario
-
+    if args.controller is not None:
         try:
-            sc = flight_scenario(sc, args.controller)
-        except ValueError as e:
-            raise BadInput(f"--controller {args.controller}: {e}") from None
+            sc = scn.for_controller(sc, args.controller)
+        except KeyError as e:
+            raise BadInput(f"--controller {args.controller}: {e.args[0]}") from None
     out = None if args.no_rrd else _output_path(args.out, sc.cfg["output"]["rrd"], sc.name)
     from . import sim  # MuJoCo and NumPy load only once the input is known to be good
 

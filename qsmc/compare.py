@@ -16,9 +16,7 @@ Table cells whose window runs past the crash hold the value over the part flown,
 from __future__ import annotations
 
 import contextlib
-import copy
 import csv
-import dataclasses
 import io
 import math
 import mmap
@@ -34,8 +32,8 @@ from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
-from . import metrics
-from .controllers import KINDS, TITLES
+from . import metrics, scenario
+from .controllers import registry
 from .flightlog import FlightLog
 from .scenario import Scenario
 
@@ -106,14 +104,7 @@ class Comparison:
 
 
 # --------------------------------------------------------------------------- flying
-def flight_scenario(sc: Scenario, kind: str) -> Scenario:
-    """`sc` with its controller block replaced by `kind`'s (the scenario's own block for its kind)."""
-    if kind not in KINDS:
-        raise ValueError(f"unknown controller kind {kind!r}; expected one of {', '.join(KINDS)}")
-    cfg = copy.deepcopy(sc.cfg)
-    if kind != cfg["controller"]["kind"]:
-        cfg["controller"] = {"kind": kind, **copy.deepcopy(cfg["compare"]["gains"][kind])}
-    return dataclasses.replace(sc, cfg=cfg)
+flight_scenario = scenario.for_controller  # the name compare and the tests have used
 
 
 def _windowed(log: FlightLog, name: str, after: float | None, before: float | None, band: float,
@@ -340,8 +331,8 @@ def run(sc: Scenario, kinds: list[str] | None = None, jobs: int | None = None) -
     """
     kinds = list(kinds if kinds is not None else sc.cfg["compare"]["controllers"])
     for k in kinds:
-        if k not in KINDS:
-            raise ValueError(f"unknown controller kind {k!r}; expected one of {', '.join(KINDS)}")
+        if k not in registry.names():
+            raise ValueError(f"unknown controller kind {k!r}; expected one of {', '.join(registry.names())}")
     if len(set(kinds)) != len(kinds):
         raise ValueError(f"a controller is listed twice: {', '.join(kinds)}")
     jobs = default_jobs() if jobs is None else jobs
@@ -464,7 +455,7 @@ def table_markdown(c: Comparison) -> str:
     for kind, f in c.flights.items():
         cells = [_cell(k, f.row[k], k in f.truncated, c.has_fault) for k in COLUMNS]
         lines.append(f"| {kind} | " + " | ".join(cells) + " |")
-    notes = ["Controllers: " + "; ".join(f"{k} = {TITLES[k]}" for k in c.flights) + "."]
+    notes = ["Controllers: " + "; ".join(f"{k} = {registry.get(k).title}" for k in c.flights) + "."]
     if any(f.truncated for f in c.flights.values()):
         notes.append("† over the part flown before the crash.")
     return "\n".join(lines) + "\n" + ("\n" + " ".join(notes) + "\n" if notes else "")

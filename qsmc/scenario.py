@@ -7,6 +7,8 @@ No scenario string is ever evaluated: values are YAML scalars checked against th
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import difflib
 import math
 import re
@@ -17,6 +19,9 @@ from typing import Any
 
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
+
+from .controllers import registry
+from .controllers.registry import Gain
 
 MISSING = object()
 _STD_TAGS = {f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool", "null", "map", "seq")}
@@ -410,106 +415,88 @@ ASSERTION = Map({
     "controller": Str("proposed", doc="which controller the assertion is about (qsmc compare)"),
 })
 
-XY_GAINS = Map({  # [Z25] Table 2, position control on x and y
-    "A": Num(7, integer=True, gt=0), "B": Num(5, integer=True, gt=0), "beta": Num(0.5, gt=0.0),
-    "K": Num(1.0, ge=0.0), "eta": Num(1.0, ge=0.0), "boundary": Num(0.05, ge=0.0, unit="m"),
-    "nu_max": Num(5.0, gt=0.0, unit="m/s^2"),
-})
-Z_GAINS = Map({  # [Z25] Table 2, position control on z
-    "A": Num(5, integer=True, gt=0), "B": Num(3, integer=True, gt=0), "beta": Num(0.05, gt=0.0),
-    "k": Num(100.0, ge=0.0), "eta": Num(150.0, ge=0.0), "boundary": Num(2.0, ge=0.0, unit="m"),
-})
-ATT_GAINS = Map({  # [Z25] Table 2, attitude control; K1, mu, eta_max, boundary, nu_max are qsmc's
-    "A": Num(7, integer=True, gt=0), "B": Num(5, integer=True, gt=0), "beta": Num(0.05, gt=0.0),
-    "K": Num(5.0, ge=0.0), "K1": Num(20.0, ge=0.0, unit="1/s"), "eta0": Num(5.0, ge=0.0),
-    "a": Num(3.0, ge=0.0), "c": Num(0.01, doc="printed in Table 2; unused, see docs/controllers.md"),
-    "beta0": Num(3.0, ge=0.0), "delta0": Num(2.0, ge=0.0), "mu": Num(0.05, ge=0.0, unit="rad/s"),
-    "eta_max": Num(200.0, gt=0.0), "boundary": Num(0.05, ge=0.0, unit="rad/s"),
-    "nu_max": Num(500.0, gt=0.0, unit="rad/s^2"),
-})
-SHAPING = Map({
-    "max_tilt": Num(0.6, gt=0.0, lt=1.5, unit="rad"), "min_lift": Num(1.0, gt=0.0, unit="m/s^2"),
-    "omega_n": Num(25.0, gt=0.0, unit="rad/s"), "zeta": Num(1.0, gt=0.0),
-})
-
-# Baselines of [Z25] Section 4 (docs/baselines.md). [Z25] gives no gains for them: A, B, beta come
-# from the Table 2 row of the same role, switching gains cover the disturbances known before the
-# fault (Tables 3-4), the linear gains are chosen on Case 0 only (scripts/tune_baselines.py: best of a grid,
-# ties within 1 % go to the larger gains).
-def _ntsm(beta: float, k: float, eta: float, boundary: float, unit: str, A: int = 7, B: int = 5) -> Map:
-    """Gains of the NTSM law of eqs. 20-21 (TSMC baseline): s = e + (1/beta) sig(de)^(A/B)."""
-    return Map({
-        "A": Num(A, integer=True, gt=0), "B": Num(B, integer=True, gt=0), "beta": Num(beta, gt=0.0),
-        "k": Num(k, ge=0.0, unit="1/s^2", doc="linear reaching gain on s"),
-        "eta": Num(eta, ge=0.0, unit=f"{unit}/s^2", doc="switching gain"),
-        "boundary": Num(boundary, ge=0.0, unit=unit, doc="0 = sgn (eq. 21)"),
-    })
+# --------------------------------------------------------------------------- controllers (from the registry)
+def _gain_spec(g: Gain) -> Num:
+    return Num(g.default, gt=g.gt, ge=g.ge, lt=g.lt, le=g.le, unit=g.unit, doc=g.doc, integer=g.integer)
 
 
-def _btsm(K1: float, k: float, eta: float, beta: float, unit: str) -> Map:
-    """Gains of the backstepping integral-TSM law (BTSMC baseline): s = z2 + (1/beta) int sig(z2)^(A/B)."""
-    return Map({
-        "A": Num(7, integer=True, gt=0), "B": Num(5, integer=True, gt=0), "beta": Num(beta, gt=0.0),
-        "K1": Num(K1, ge=0.0, unit="1/s", doc="backstepping gain, z2 = de + K1 e"),
-        "k": Num(k, ge=0.0, unit="1/s", doc="linear reaching gain on s"),
-        "eta": Num(eta, ge=0.0, unit=f"{unit}/s^2", doc="switching gain"),
-        "boundary": Num(0.0, ge=0.0, unit=f"{unit}/s", doc="0 = sgn"),
-    })
+_GAINS_CACHE: dict[int, dict[str, dict[str, Spec]]] = {}
 
 
-def _aibs(c1: float, c2: float, lam: float) -> Map:
-    """Gains of the adaptive integral backstepping position law (AIBS, reconstruction of [J24])."""
-    return Map({
-        "c1": Num(c1, ge=0.0, unit="1/s"), "c2": Num(c2, ge=0.0, unit="1/s"),
-        "lam": Num(lam, ge=0.0, unit="1/s^2", doc="integral gain"),
-        "gamma": Num(2.0, ge=0.0, unit="1/s", doc="adaptation rate of the bound D_hat"),
-        "sigma": Num(0.5, ge=0.0, unit="m/s", doc="sigma-leakage of D_hat"),
-        "D0": Num(0.0, ge=0.0, unit="m/s^2"), "D_max": Num(5.0, ge=0.0, unit="m/s^2"),
-        "boundary": Num(0.05, ge=0.0, unit="m/s"),
-    })
+def controller_gains() -> dict[str, dict[str, Spec]]:
+    """{kind: {block: Map of its gains}} for every registered controller (qsmc.controllers.registry)."""
+    version = registry.version()
+    if version not in _GAINS_CACHE:
+        _GAINS_CACHE.clear()
+        _GAINS_CACHE[version] = {name: {b: Map({k: _gain_spec(g) for k, g in gains.items()})
+                                        for b, gains in e.gains.items()}
+                                 for name, e in registry.entries().items()}
+    return _GAINS_CACHE[version]
 
 
-TSMC_GAINS = {
-    "position_xy": _ntsm(0.5, 10.0, 0.5, 0.0, "m"), "position_z": Z_GAINS,
-    "attitude": _ntsm(15.0, 10000.0, 2.0, 0.0, "rad"), "shaping": SHAPING,
-}
-BTSMC_GAINS = {
-    "position_xy": _btsm(4.0, 2.0, 0.5, 0.5, "m"), "position_z": _btsm(4.0, 2.0, 1.0, 0.5, "m"),
-    "attitude": _btsm(20.0, 10.0, 2.0, 0.05, "rad"), "shaping": SHAPING,
-}
-AIBS_GAINS = {
-    "position_xy": _aibs(4.0, 8.0, 4.0), "position_z": _aibs(8.0, 4.0, 16.0),
-    "attitude": Map({  # ABFNITSM (reconstruction of [J24])
-        "c1": Num(20.0, ge=0.0, unit="1/s", doc="backstepping gain, z2 = de + c1 e"),
-        "k1": Num(10.0, ge=0.0, unit="1/s", doc="linear term of the integral surface"),
-        "k2": Num(5.0, ge=0.0, doc="fractional term of the integral surface"),
-        "gamma_exp": Num(0.7, gt=0.0, lt=1.0, doc="exponent of the fractional term"),
-        "k3": Num(10.0, ge=0.0, unit="1/s", doc="linear reaching gain on s"),
-        "rho0": Num(0.0, ge=0.0, unit="rad/s^2"), "gamma_rho": Num(50.0, ge=0.0, doc="adaptation rate of rho"),
-        "sigma": Num(0.5, ge=0.0, unit="rad/s", doc="sigma-leakage of rho"),
-        "rho_max": Num(50.0, ge=0.0, unit="rad/s^2"), "boundary": Num(0.05, ge=0.0, unit="rad/s"),
-    }),
-    "shaping": SHAPING,
-}
-PROPOSED_GAINS = {"position_xy": XY_GAINS, "position_z": Z_GAINS, "attitude": ATT_GAINS, "shaping": SHAPING}
-CONTROLLER_GAINS = {"proposed": PROPOSED_GAINS, "tsmc": TSMC_GAINS, "btsmc": BTSMC_GAINS, "aibs": AIBS_GAINS}
-CONTROLLER_KINDS = tuple(CONTROLLER_GAINS)
-ASSERTION.fields["controller"].choices = CONTROLLER_KINDS + ("any",)  # reject unknown names at load time
+class _Kind(Str):
+    """A controller name: a registered kind (plus `extra` names), looked up when the file is read."""
+
+    def __init__(self, default: Any = MISSING, extra: tuple[str, ...] = (), doc: str = "") -> None:
+        self.extra = extra
+        super().__init__(default, doc=doc)
+
+    @property
+    def choices(self) -> tuple[str, ...]:
+        return registry.names() + self.extra
+
+    @choices.setter
+    def choices(self, _value) -> None:  # Str.__init__ assigns; the registry decides
+        pass
+
+
+class _ControllerBlock(Tagged):
+    """`controller:`: `kind` selects a registered controller, whose gain blocks are the other keys."""
+
+    def __init__(self, default_kind: str, doc: str = "") -> None:
+        super().__init__({}, default_kind, doc)
+
+    @property
+    def kinds(self) -> dict[str, dict[str, Spec]]:
+        return controller_gains()
+
+    @kinds.setter
+    def kinds(self, _value) -> None:
+        pass
+
+
+class _GainsByKind(Map):
+    """`compare.gains`: a block per registered controller."""
+
+    def __init__(self, doc: str = "") -> None:
+        super().__init__({}, doc)
+
+    @property
+    def fields(self) -> dict[str, Spec]:
+        return {k: Map(v) for k, v in controller_gains().items()}
+
+    @fields.setter
+    def fields(self, _value) -> None:
+        pass
+
+
+PAPER_CONTROLLERS = registry.builtin_names()  # what qsmc compare flies by default
+ASSERTION.fields["controller"] = _Kind(ASSERTION.fields["controller"].default, ("any",),
+                                       ASSERTION.fields["controller"].doc)  # unknown names fail at load time
 
 COMPARE_ASSERTION = Map({  # qsmc compare: `controller`'s value is lower (higher) than each listed one's
     "metric": Str(choices=METRICS, doc="metric name, see docs/scenarios.md"),
     "after": Num(None, nullable=True, ge=0.0, unit="s", doc="evaluate on t >= after"),
     "before": Num(None, nullable=True, ge=0.0, unit="s", doc="evaluate on t < before"),
-    "controller": Str("proposed", choices=CONTROLLER_KINDS, doc="the controller the assertion is about"),
-    "less_than": ListOf(Str(choices=CONTROLLER_KINDS), default=(), doc="pass if its value < each of these'"),
-    "greater_than": ListOf(Str(choices=CONTROLLER_KINDS), default=(), doc="pass if its value > each of these'"),
+    "controller": _Kind("proposed", doc="the controller the assertion is about"),
+    "less_than": ListOf(_Kind(), default=(), doc="pass if its value < each of these'"),
+    "greater_than": ListOf(_Kind(), default=(), doc="pass if its value > each of these'"),
 }, default_ok=False)
 
 COMPARE = Map({  # qsmc compare (docs/baselines.md)
-    "controllers": ListOf(Str(choices=CONTROLLER_KINDS), default=CONTROLLER_KINDS, min_len=1,
+    "controllers": ListOf(_Kind(), default=PAPER_CONTROLLERS, min_len=1,
                           doc="the controllers qsmc compare flies (--controllers overrides)"),
-    "gains": Map({k: Map(v) for k, v in CONTROLLER_GAINS.items()},
-                 doc="gains of the kinds other than controller.kind (which uses the controller block)"),
+    "gains": _GainsByKind(doc="gains of the kinds other than controller.kind (which uses the controller block)"),
     "settle": Num(10.0, ge=0.0, unit="s", doc="the pre-fault window and the attitude RMSE start here"),
     "recovery_band": Num(0.1, gt=0.0, unit="m", doc="recovery: |e_p| stays below this after the fault"),
     "lost_band": Num(1.0, gt=0.0, unit="m", doc="'lost control' when |e_p| first exceeds this after settle"),
@@ -565,7 +552,7 @@ SCHEMA = Map({
         **{axis: Map({"mean": Num(0.0, unit="rad"), "variance": Num(0.0, ge=0.0, unit="rad^2"),
                       "profile": ProfileSpec()}) for axis in ("roll", "pitch", "yaw")},
     }),
-    "controller": Tagged(CONTROLLER_GAINS, default_kind="proposed",
+    "controller": _ControllerBlock("proposed",
                          doc="proposed = STATSMC-STABATSMC; tsmc, btsmc, aibs = the baselines (docs/baselines.md)"),
     "assertions": ListOf(ASSERTION, default=[]),
     "compare": COMPARE,
@@ -583,6 +570,18 @@ class Scenario:
     name: str
     text: str
     cfg: dict[str, Any]
+
+
+def for_controller(sc: Scenario, kind: str) -> Scenario:
+    """`sc` flown by controller `kind`: its gains are the scenario's compare.gains.<kind> (registered
+    defaults where the file gives none), or the controller block itself when `kind` is already the
+    scenario's controller. Raises KeyError for a kind the registry does not know."""
+    registry.get(kind)
+    if kind == sc.cfg["controller"]["kind"]:
+        return sc
+    cfg = copy.deepcopy(sc.cfg)
+    cfg["controller"] = {"kind": kind, **copy.deepcopy(cfg["compare"]["gains"][kind])}
+    return dataclasses.replace(sc, cfg=cfg)
 
 
 def _compose_yaml(text: str, file: str, at_line: bool = True) -> Node | None:
@@ -881,7 +880,7 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
                 if g["A"] % 2 == 0 or g["B"] % 2 == 0:
                     raise err(where + [block, "A"], "A and B must be odd integers")
                 # integral surfaces (eq. 46) take any 0 < A/B < 2; the NTSM surface (eqs. 20, 35) needs A/B > 1
-                integral = kind == "btsmc" or (kind == "proposed" and block == "attitude")
+                integral = block in registry.get(kind).integral_surface
                 lo = 0.0 if integral else 1.0
                 if not (lo < g["A"] / g["B"] < 2.0):
                     raise err(where + [block, "A"], f"A/B must lie in ({lo:g}, 2), got {g['A']}/{g['B']}")

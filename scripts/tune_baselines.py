@@ -18,8 +18,8 @@ Case 0 has no fault and no disturbance, so nothing here looks at Cases 1-3. Run:
 
   PYTHONPATH=. python scripts/tune_baselines.py [--jobs N] [--kinds tsmc,btsmc,aibs]
 
-It prints every grid point and the chosen values; the schema defaults in qsmc/scenario.py (TSMC_GAINS,
-BTSMC_GAINS, AIBS_GAINS) hold the result.
+It prints every grid point and the chosen values; the registered defaults (POSITION_XY, POSITION_Z, ATTITUDE
+in qsmc/controllers/tsmc_baseline.py, btsmc.py, aibs.py) hold the result.
 """
 
 from __future__ import annotations

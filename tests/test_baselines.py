@@ -34,7 +34,7 @@ def _double_integrator(step, **kw):
 
 
 def test_kinds_match_the_schema():
-    assert set(controllers.KINDS) == set(scenario.CONTROLLER_KINDS)
+    assert set(controllers.KINDS) == set(scenario.controller_gains())
     assert set(controllers.TITLES) == set(controllers.KINDS)
 
 

@@ -1,38 +1,34 @@
-"""Controllers behind one protocol (`base.Controller`). `make` builds one from a scenario's block."""
+"""Controllers behind one protocol (`base.Controller`), listed by one registry (`registry`).
+
+`make` builds the controller a scenario's validated ``controller:`` block names. `KINDS` and
+`TITLES` are read from the registry each time, so a controller registered later (a plug-in, a
+notebook's own) is listed too.
+"""
 
 from __future__ import annotations
 
-from ..model import VehicleParams
+from ..vehicle import VehicleParams
 from .base import Controller, Meas, Wrench, sat, sig
+from .registry import Entry, Gain, block, get, names, register, unregister
 
-__all__ = ["Controller", "Meas", "Wrench", "make", "KINDS", "TITLES", "sat", "sig"]
-
-KINDS = ("proposed", "tsmc", "btsmc", "aibs")
-TITLES = {  # for tables, figures and --help
-    "proposed": "STATSMC-STABATSMC (proposed, [Z25])",
-    "tsmc": "TSMC (NTSM, eqs. 20-21)",
-    "btsmc": "BTSMC (backstepping TSM)",
-    "aibs": "AIBS-ABFNITSMC (reconstruction of Jiao et al. 2024)",
-}
+__all__ = ["Controller", "Meas", "Wrench", "Entry", "Gain", "block", "get", "names", "register", "unregister",
+           "make", "KINDS", "TITLES", "sat", "sig"]
 
 
 def make(cfg: dict, vehicle: VehicleParams, yaw0: float = 0.0) -> Controller:
     """Build the controller described by a validated ``controller:`` block with nominal `vehicle`."""
-    kind = cfg["kind"]
-    if kind == "proposed":
-        from .proposed import Proposed
+    try:
+        entry = get(cfg["kind"])
+    except KeyError as e:
+        raise ValueError(str(e.args[0])) from None
+    return entry.make(vehicle, cfg, yaw0)
 
-        return Proposed(vehicle, cfg["position_xy"], cfg["position_z"], cfg["attitude"], cfg["shaping"], yaw0)
-    if kind == "tsmc":
-        from .tsmc_baseline import TSMC
 
-        return TSMC(vehicle, cfg["position_xy"], cfg["position_z"], cfg["attitude"], cfg["shaping"], yaw0)
-    if kind == "btsmc":
-        from .btsmc import BTSMC
+def __getattr__(name: str):
+    if name == "KINDS":
+        return names()
+    if name == "TITLES":
+        from .registry import entries
 
-        return BTSMC(vehicle, cfg["position_xy"], cfg["position_z"], cfg["attitude"], cfg["shaping"], yaw0)
-    if kind == "aibs":
-        from .aibs import AIBS
-
-        return AIBS(vehicle, cfg["position_xy"], cfg["position_z"], cfg["attitude"], cfg["shaping"], yaw0)
-    raise ValueError(f"unknown controller kind {kind!r}")
+        return {n: e.title for n, e in entries().items()}
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

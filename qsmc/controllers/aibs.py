@@ -34,9 +34,40 @@ noise. Thrust and attitude references: eq. 39 with limits and the command filter
 
 from __future__ import annotations
 
-from ..model import VehicleParams
+from ..vehicle import VehicleParams
 from .base import sat, sig
 from .cascade import Cascade
+from .reference import SHAPING
+from .registry import Entry, Gain, block, register
+
+
+def aibs_gains(c1: float, c2: float, lam: float):
+    """Gains of the adaptive integral backstepping position law (AIBS, reconstruction of [J24])."""
+    return block(
+        c1=Gain(c1, "1/s", ge=0.0, search=(c1 / 10.0, c1 * 10.0), log=True),
+        c2=Gain(c2, "1/s", ge=0.0, search=(c2 / 10.0, c2 * 10.0), log=True),
+        lam=Gain(lam, "1/s^2", "integral gain", ge=0.0, search=(lam / 10.0, lam * 10.0), log=True),
+        gamma=Gain(2.0, "1/s", "adaptation rate of the bound D_hat", ge=0.0, search=(0.2, 20.0), log=True),
+        sigma=Gain(0.5, "m/s", "sigma-leakage of D_hat", ge=0.0),
+        D0=Gain(0.0, "m/s^2", ge=0.0), D_max=Gain(5.0, "m/s^2", ge=0.0),
+        boundary=Gain(0.05, "m/s", ge=0.0, search=(0.005, 0.5), log=True),
+    )
+
+
+POSITION_XY = aibs_gains(4.0, 8.0, 4.0)
+POSITION_Z = aibs_gains(8.0, 4.0, 16.0)
+ATTITUDE = block(  # ABFNITSM (reconstruction of [J24])
+    c1=Gain(20.0, "1/s", "backstepping gain, z2 = de + c1 e", ge=0.0, search=(2.0, 200.0), log=True),
+    k1=Gain(10.0, "1/s", "linear term of the integral surface", ge=0.0, search=(1.0, 100.0), log=True),
+    k2=Gain(5.0, "", "fractional term of the integral surface", ge=0.0, search=(0.5, 50.0), log=True),
+    gamma_exp=Gain(0.7, "", "exponent of the fractional term", gt=0.0, lt=1.0),
+    k3=Gain(10.0, "1/s", "linear reaching gain on s", ge=0.0, search=(1.0, 100.0), log=True),
+    rho0=Gain(0.0, "rad/s^2", ge=0.0),
+    gamma_rho=Gain(50.0, "", "adaptation rate of rho", ge=0.0, search=(5.0, 500.0), log=True),
+    sigma=Gain(0.5, "rad/s", "sigma-leakage of rho", ge=0.0),
+    rho_max=Gain(50.0, "rad/s^2", ge=0.0),
+    boundary=Gain(0.05, "rad/s", ge=0.0, search=(0.005, 0.5), log=True),
+)
 
 
 class AIBSAxis:
@@ -117,3 +148,13 @@ class AIBS(Cascade):
         tl[3], tl[4], tl[5] = self.px.d_hat, self.py.d_hat, self.pz.d_hat
         tl[6], tl[7], tl[8] = self.ax.s, self.ay.s, self.az.s
         tl[9], tl[10], tl[11] = self.ax.rho, self.ay.rho, self.az.rho
+
+
+ENTRY = register(Entry(
+    name="aibs", title="AIBS-ABFNITSMC (reconstruction of Jiao et al. 2024)",
+    factory=lambda v, g, yaw0=0.0: AIBS(v, g["position_xy"], g["position_z"], g["attitude"], g["shaping"], yaw0),
+    gains={"position_xy": POSITION_XY, "position_z": POSITION_Z, "attitude": ATTITUDE, "shaping": SHAPING},
+    flags=frozenset({"baseline", "reconstruction"}),
+    doc="AIBS-ABFNITSMC of Jiao et al., Drones 2024, 8, 67: a RECONSTRUCTION from its published structure "
+        "(the full text was not available), see docs/baselines.md",
+))

@@ -20,9 +20,29 @@ Gains: qsmc's, chosen for Case 0 (no fault); see docs/baselines.md.
 
 from __future__ import annotations
 
-from ..model import VehicleParams
+from ..vehicle import VehicleParams
 from .base import sat, sig
 from .cascade import Cascade
+from .reference import SHAPING
+from .registry import Entry, Gain, block, register
+
+
+def btsm(K1: float, k: float, eta: float, beta: float, unit: str):
+    """Gains of the backstepping integral-TSM law: s = z2 + (1/beta) int sig(z2)^(A/B)."""
+    return block(
+        A=Gain(7, integer=True, gt=0), B=Gain(5, integer=True, gt=0),
+        beta=Gain(beta, gt=0.0, search=(beta / 10.0, beta * 10.0), log=True),
+        K1=Gain(K1, "1/s", "backstepping gain, z2 = de + K1 e", ge=0.0, search=(K1 / 10.0, K1 * 10.0), log=True),
+        k=Gain(k, "1/s", "linear reaching gain on s", ge=0.0, search=(k / 10.0, k * 10.0), log=True),
+        eta=Gain(eta, f"{unit}/s^2", "switching gain", ge=0.0, search=(eta / 10.0, eta * 10.0), log=True),
+        boundary=Gain(0.0, f"{unit}/s", "0 = sgn", ge=0.0),
+    )
+
+
+# qsmc's, chosen on Case 0 only (scripts/tune_baselines.py, docs/baselines.md)
+POSITION_XY = btsm(4.0, 2.0, 0.5, 0.5, "m")
+POSITION_Z = btsm(4.0, 2.0, 1.0, 0.5, "m")
+ATTITUDE = btsm(20.0, 10.0, 2.0, 0.05, "rad")
 
 
 class BTSMCAxis:
@@ -71,3 +91,12 @@ class BTSMC(Cascade):
         tl = self.telemetry
         tl[0], tl[1], tl[2] = self.px.s, self.py.s, self.pz.s
         tl[3], tl[4], tl[5] = self.ax.s, self.ay.s, self.az.s
+
+
+ENTRY = register(Entry(
+    name="btsmc", title="BTSMC (backstepping TSM)",
+    factory=lambda v, g, yaw0=0.0: BTSMC(v, g["position_xy"], g["position_z"], g["attitude"], g["shaping"], yaw0),
+    gains={"position_xy": POSITION_XY, "position_z": POSITION_Z, "attitude": ATTITUDE, "shaping": SHAPING},
+    flags=frozenset({"baseline"}), integral_surface=frozenset({"position_xy", "position_z", "attitude"}),
+    doc="backstepping terminal sliding mode in both loops",
+))

@@ -13,7 +13,7 @@ their anti-windup.
 
 from __future__ import annotations
 
-from ..model import VehicleParams
+from ..vehicle import VehicleParams
 from .base import Meas, Wrench
 from .command_filter import wrap_near
 from .reference import AttitudeReference, gyro_ratios

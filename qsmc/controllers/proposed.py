@@ -12,11 +12,47 @@ Attitude loop: STABATSMC (eqs. 41-55) per axis, fed through a command filter.
 
 from __future__ import annotations
 
-from ..model import VehicleParams
+from ..vehicle import VehicleParams
 from .cascade import Cascade
+from .reference import SHAPING
+from .registry import Entry, Gain, block, register
 from .stabatsmc import STABATSMCAxis
 from .statsmc import STATSMCAxis
 from .tsmc import TSMCAxis
+
+
+# [Z25] Table 2; K1, mu, eta_max, boundary, nu_max are qsmc's (docs/controllers.md). Search ranges: qsmc tune.
+POSITION_XY = block(  # STATSMC, eqs. 35-36
+    A=Gain(7, integer=True, gt=0, doc="surface exponent numerator (odd)"),
+    B=Gain(5, integer=True, gt=0, doc="surface exponent denominator (odd)"),
+    beta=Gain(0.5, gt=0.0, search=(0.05, 5.0), log=True),
+    K=Gain(1.0, ge=0.0, doc="super-twisting gain", search=(0.1, 20.0), log=True),
+    eta=Gain(1.0, ge=0.0, doc="super-twisting integral gain", search=(0.05, 20.0), log=True),
+    boundary=Gain(0.05, "m", ge=0.0, search=(0.005, 0.5), log=True),
+    nu_max=Gain(5.0, "m/s^2", gt=0.0, doc="anti-windup limit of the super-twisting integral"),
+)
+POSITION_Z = block(  # TSMC, eqs. 20-21
+    A=Gain(5, integer=True, gt=0), B=Gain(3, integer=True, gt=0),
+    beta=Gain(0.05, gt=0.0, search=(0.01, 2.0), log=True),
+    k=Gain(100.0, ge=0.0, search=(1.0, 1000.0), log=True),
+    eta=Gain(150.0, ge=0.0, search=(1.0, 1000.0), log=True),
+    boundary=Gain(2.0, "m", ge=0.0, search=(0.05, 5.0), log=True),
+)
+ATTITUDE = block(  # STABATSMC, eqs. 41-55
+    A=Gain(7, integer=True, gt=0), B=Gain(5, integer=True, gt=0),
+    beta=Gain(0.05, gt=0.0, search=(0.01, 1.0), log=True),
+    K=Gain(5.0, ge=0.0, search=(0.5, 50.0), log=True),
+    K1=Gain(20.0, "1/s", ge=0.0, search=(2.0, 100.0), log=True),
+    eta0=Gain(5.0, ge=0.0, search=(0.5, 50.0), log=True),
+    a=Gain(3.0, ge=0.0, search=(0.3, 30.0), log=True),
+    c=Gain(0.01, doc="printed in Table 2; unused, see docs/controllers.md"),
+    beta0=Gain(3.0, ge=0.0, search=(0.3, 30.0), log=True),
+    delta0=Gain(2.0, ge=0.0, search=(0.2, 20.0), log=True),
+    mu=Gain(0.05, "rad/s", ge=0.0),
+    eta_max=Gain(200.0, gt=0.0),
+    boundary=Gain(0.05, "rad/s", ge=0.0, search=(0.005, 0.5), log=True),
+    nu_max=Gain(500.0, "rad/s^2", gt=0.0),
+)
 
 
 class Proposed(Cascade):
@@ -48,3 +84,12 @@ class Proposed(Cascade):
         tl[5], tl[6], tl[7] = self.ax.s, self.ay.s, self.az.s
         tl[8], tl[9], tl[10] = self.ax.nu, self.ay.nu, self.az.nu
         tl[11], tl[12], tl[13] = self.ax.eta, self.ay.eta, self.az.eta
+
+
+ENTRY = register(Entry(
+    name="proposed", title="STATSMC-STABATSMC (proposed, [Z25])",
+    factory=lambda v, g, yaw0=0.0: Proposed(v, g["position_xy"], g["position_z"], g["attitude"], g["shaping"], yaw0),
+    gains={"position_xy": POSITION_XY, "position_z": POSITION_Z, "attitude": ATTITUDE, "shaping": SHAPING},
+    integral_surface=frozenset({"attitude"}),
+    doc="STATSMC-STABATSMC of Zhang et al., Drones 2025, 9, 82",
+))

@@ -17,17 +17,16 @@ first and second derivatives. See docs/controllers.md, "Thrust and attitude refe
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 from .command_filter import CommandFilter, wrap_near
+from .registry import Gain, block
 
-
-@dataclass(frozen=True)
-class ReferenceShaping:
-    max_tilt: float = 0.6  # rad, limit on the thrust-vector tilt
-    min_lift: float = 1.0  # m/s², lower bound on a_z + g
-    omega_n: float = 25.0  # rad/s, command filter natural frequency
-    zeta: float = 1.0  # command filter damping ratio
+# Shared by every controller (the `shaping:` block of each); qsmc's choices, docs/controllers.md.
+SHAPING = block(
+    max_tilt=Gain(0.6, "rad", "limit on the thrust-vector tilt", gt=0.0, lt=1.5),
+    min_lift=Gain(1.0, "m/s^2", "lower bound on a_z + g", gt=0.0),
+    omega_n=Gain(25.0, "rad/s", "command filter natural frequency", gt=0.0, search=(5.0, 80.0), log=True),
+    zeta=Gain(1.0, "", "command filter damping ratio", gt=0.0),
+)
 
 
 class AttitudeReference:
@@ -36,13 +35,17 @@ class AttitudeReference:
     __slots__ = ("m", "g", "tan_tilt", "min_lift", "f_roll", "f_pitch", "f_yaw")
 
     def __init__(self, mass: float, gravity: float, shaping: dict, yaw0: float = 0.0) -> None:
-        sh = ReferenceShaping(**shaping)
+        unknown = set(shaping) - set(SHAPING)
+        if unknown:
+            raise TypeError(f"unknown shaping keys: {', '.join(sorted(unknown))}")
+        sh = {k: shaping.get(k, g.default) for k, g in SHAPING.items()}
         self.m, self.g = mass, gravity
-        self.tan_tilt = math.tan(sh.max_tilt)
-        self.min_lift = sh.min_lift
-        self.f_roll = CommandFilter(sh.omega_n, sh.zeta)
-        self.f_pitch = CommandFilter(sh.omega_n, sh.zeta)
-        self.f_yaw = CommandFilter(sh.omega_n, sh.zeta, yaw0)
+        self.tan_tilt = math.tan(sh["max_tilt"])
+        self.min_lift = sh["min_lift"]
+        wn, zeta = sh["omega_n"], sh["zeta"]
+        self.f_roll = CommandFilter(wn, zeta)
+        self.f_pitch = CommandFilter(wn, zeta)
+        self.f_yaw = CommandFilter(wn, zeta, yaw0)
 
     def step(self, a_x: float, a_y: float, a_z: float, yaw_ref: float, dt: float) -> tuple:
         """(thrust, limited, φ_c, φ̇_c, φ̈_c, θ_c, θ̇_c, θ̈_c, ψ_c, ψ̇_c, ψ̈_c) for this control step."""

@@ -24,9 +24,28 @@ see docs/baselines.md.
 
 from __future__ import annotations
 
-from ..model import VehicleParams
+from ..vehicle import VehicleParams
 from .cascade import Cascade
+from .proposed import POSITION_Z
+from .reference import SHAPING
+from .registry import Entry, Gain, block, register
 from .tsmc import TSMCAxis
+
+
+def ntsm(beta: float, k: float, eta: float, boundary: float, unit: str, A: int = 7, B: int = 5):
+    """Gains of the NTSM law of eqs. 20-21: s = e + (1/beta) sig(de)^(A/B)."""
+    return block(
+        A=Gain(A, integer=True, gt=0), B=Gain(B, integer=True, gt=0),
+        beta=Gain(beta, gt=0.0, search=(beta / 10.0, beta * 10.0), log=True),
+        k=Gain(k, "1/s^2", "linear reaching gain on s", ge=0.0, search=(k / 30.0, k * 30.0), log=True),
+        eta=Gain(eta, f"{unit}/s^2", "switching gain", ge=0.0, search=(eta / 30.0, eta * 30.0), log=True),
+        boundary=Gain(boundary, unit, "0 = sgn (eq. 21)", ge=0.0),
+    )
+
+
+# qsmc's, chosen on Case 0 only (scripts/tune_baselines.py, docs/baselines.md); z as the proposed controller.
+POSITION_XY = ntsm(0.5, 10.0, 0.5, 0.0, "m")
+ATTITUDE = ntsm(15.0, 10000.0, 2.0, 0.0, "rad")
 
 
 class TSMC(Cascade):
@@ -54,3 +73,12 @@ class TSMC(Cascade):
         tl = self.telemetry
         tl[0], tl[1], tl[2] = self.px.s, self.py.s, self.pz.s
         tl[3], tl[4], tl[5] = self.ax.s, self.ay.s, self.az.s
+
+
+ENTRY = register(Entry(
+    name="tsmc", title="TSMC (NTSM, eqs. 20-21)",
+    factory=lambda v, g, yaw0=0.0: TSMC(v, g["position_xy"], g["position_z"], g["attitude"], g["shaping"], yaw0),
+    gains={"position_xy": POSITION_XY, "position_z": POSITION_Z, "attitude": ATTITUDE, "shaping": SHAPING},
+    flags=frozenset({"baseline"}),
+    doc="non-singular terminal sliding mode (Feng-Yu-Man; eqs. 20-21) in both loops",
+))
