@@ -10,6 +10,20 @@ import os
 import sys
 
 from setuptools import Extension, setup
+from setuptools.command.build_py import build_py
+
+
+class BuildPy(build_py):
+    """Ship the one MJCF source, models/*.xml, inside the package as qsmc/models/ (no second copy in git)."""
+
+    def run(self) -> None:
+        super().run()
+        here = os.path.dirname(os.path.abspath(__file__))
+        dest = os.path.join(self.build_lib, "qsmc", "models")
+        os.makedirs(dest, exist_ok=True)
+        for name in sorted(os.listdir(os.path.join(here, "models"))):
+            if name.endswith(".xml"):
+                self.copy_file(os.path.join(here, "models", name), os.path.join(dest, name))
 
 
 def mujoco_include() -> list[str]:
@@ -29,4 +43,4 @@ ext = [Extension("qsmc._kernel", ["qsmc/_kernel.c"], include_dirs=include, extra
                  optional=True)] if include else []
 if not include:
     print("qsmc: MuJoCo's headers not found: the compiled loop is not built", file=sys.stderr)
-setup(ext_modules=ext)
+setup(ext_modules=ext, cmdclass={"build_py": BuildPy})

@@ -1,6 +1,6 @@
 """Benchmark: the closed loop against raw MuJoCo stepping, in one process and one run.
 
-  (a) floor:      raw mj_step of models/quadrotor.xml, the scenario's integrator and timestep, for its
+  (a) floor:      raw mj_step of models/scene.xml, the scenario's integrator and timestep, for its
                   duration, with constant hover controls; beside it, the floor of any per-step Python
                   loop (read qpos/qvel, write ctrl and xfrc_applied, mj_step), for reference
   (b) no log:     qsmc's closed loop end to end without writing an .rrd (controller, faults,

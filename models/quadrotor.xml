@@ -15,17 +15,18 @@
   sign pattern of the allocation matrix M_c in [Z25] eq. 57.
 
   qsmc edits this file only through mujoco.MjSpec (qsmc/model.py): scenario overrides of mass, inertia,
-  d, C_T, C_M, omega_max, gravity, timestep and integrator are applied there.
+  d, C_T, C_M, omega_max, gravity, timestep and integrator are applied there, and the hover keyframe
+  is recomputed for the overridden vehicle. The values written here are the defaults of
+  qsmc/vehicle.py (VehicleParams); tests/test_model.py checks that the two agree.
+
+  This file is the vehicle alone; scene.xml includes it with a floor and a light (as MuJoCo
+  Menagerie's skydio_x2 does). Open scene.xml in MuJoCo's viewer to fly the "hover" keyframe.
 -->
 <mujoco model="qsmc_quadrotor">
   <compiler angle="radian" autolimits="true"/>
 
   <!-- Gravity 9.78 m/s^2 [Z25] Table 1. Euler at 1 ms is the default plant integration. -->
   <option timestep="0.001" integrator="Euler" gravity="0 0 -9.78"/>
-
-  <visual>
-    <global offwidth="1280" offheight="720"/>
-  </visual>
 
   <default>
     <default class="visual">
@@ -51,11 +52,8 @@
   </default>
 
   <worldbody>
-    <light pos="0 0 4" dir="0 0 -1" directional="true"/>
-    <!-- The floor sits 3 cm below the body origin so the drone rests with its origin at [0;0;0] m,
-         the initial condition of [Z25] Section 4. -->
-    <geom name="floor" type="plane" size="5 5 0.05" pos="0 0 -0.03" rgba="0.8 0.8 0.8 1"/>
-
+    <!-- The body origin is the centre of mass; the hull's collision box reaches 3 cm below it, so on
+         scene.xml's floor the drone rests with its origin at [0;0;0] m ([Z25] Section 4). -->
     <body name="quadrotor" pos="0 0 0">
       <freejoint name="root"/>
       <!-- m = 0.41 kg, J = diag(1.45e-3, 1.45e-3, 2.52e-3) kg m^2 [Z25] Table 1; CoM at the body origin. -->
@@ -90,4 +88,10 @@
     <motor name="rotor3" class="rotor" site="rotor3" gear="0 0 1.9e-6 0 0 1.92e-8"/>
     <motor name="rotor4" class="rotor" site="rotor4" gear="0 0 1.9e-6 0 0 -1.92e-8"/>
   </actuator>
+
+  <keyframe>
+    <!-- Hover at 1 m: each rotor carries m g / 4, so ctrl = omega^2 = m g / (4 C_T)
+         = 0.41 * 9.78 / (4 * 1.9e-6) = 527605.26 rad^2/s^2 (omega = 726.4 rad/s). -->
+    <key name="hover" qpos="0 0 1 1 0 0 0" ctrl="527605.26 527605.26 527605.26 527605.26"/>
+  </keyframe>
 </mujoco>

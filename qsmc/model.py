@@ -14,9 +14,12 @@ import numpy as np
 
 from .vehicle import VehicleParams
 
-MODEL_XML = Path(__file__).resolve().parent.parent / "models" / "quadrotor.xml"
-if not MODEL_XML.exists():  # installed wheel: the MJCF ships inside the package
-    MODEL_XML = Path(__file__).resolve().parent / "data" / "quadrotor.xml"
+MODELS = Path(__file__).resolve().parent.parent / "models"  # a checkout (or an editable install)
+if not (MODELS / "scene.xml").exists():  # an installed wheel: setup.py copies models/ into the package
+    MODELS = Path(__file__).resolve().parent / "models"
+SCENE_XML = MODELS / "scene.xml"  # the floor and light; includes the vehicle, quadrotor.xml
+MODEL_XML = SCENE_XML  # what qsmc flies
+HOVER_KEY = "hover"
 
 BODY = "quadrotor"
 ROTOR_DIRS = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))  # "+" layout, unit arm directions
@@ -47,6 +50,9 @@ def build_spec(p: VehicleParams, timestep: float = 0.001, integrator: str = "eul
     spec.option.timestep = timestep
     spec.option.integrator = INTEGRATORS[integrator]
     spec.option.gravity = [0.0, 0.0, -p.gravity]
+    hover = spec.key(HOVER_KEY)
+    if hover is not None:  # the keyframe holds this vehicle's hover, whatever the overrides
+        hover.ctrl = [p.mass * p.gravity / (4.0 * p.c_t)] * 4
     return spec
 
 

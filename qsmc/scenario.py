@@ -22,6 +22,9 @@ from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from .controllers import registry
 from .controllers.registry import Gain
+from .vehicle import VehicleParams
+
+_V = VehicleParams()  # the vehicle defaults are written once, in qsmc/vehicle.py
 
 MISSING = object()
 _STD_TAGS = {f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool", "null", "map", "seq")}
@@ -519,14 +522,14 @@ SCHEMA = Map({
         "control_rate_hz": Num(None, nullable=True, gt=0.0, unit="Hz", doc="default: every physics step"),
     }),
     "vehicle": Map({  # nominal values, what the controller is told ([Z25] Table 1)
-        "mass": Num(0.41, gt=0.0, unit="kg"),
-        "inertia": Vec(3, (1.45e-3, 1.45e-3, 2.52e-3), Num(gt=0.0, unit="kg m^2")),
-        "arm_length": Num(0.145, gt=0.0, ge=1e-3, unit="m"),  # MuJoCo refuses arm geoms shorter than ~1e-15 m
-        "c_t": Num(1.9e-6, gt=0.0, unit="N s^2"),
-        "c_m": Num(1.92e-8, gt=0.0, unit="N m s^2"),
-        "c_f": Num(5.6e-4, ge=0.0, unit="N s/m"),
-        "omega_max": Num(1200.0, gt=0.0, le=1e5, unit="rad/s"),  # omega_max**2 must stay far from overflow
-        "gravity": Num(9.78, gt=0.0, unit="m/s^2"),
+        "mass": Num(_V.mass, gt=0.0, unit="kg"),
+        "inertia": Vec(3, _V.inertia, Num(gt=0.0, unit="kg m^2")),
+        "arm_length": Num(_V.arm_length, gt=0.0, ge=1e-3, unit="m"),  # MuJoCo refuses arm geoms shorter than ~1e-15 m
+        "c_t": Num(_V.c_t, gt=0.0, unit="N s^2"),
+        "c_m": Num(_V.c_m, gt=0.0, unit="N m s^2"),
+        "c_f": Num(_V.c_f, ge=0.0, unit="N s/m"),
+        "omega_max": Num(_V.omega_max, gt=0.0, le=1e5, unit="rad/s"),  # omega_max**2 must stay far from overflow
+        "gravity": Num(_V.gravity, gt=0.0, unit="m/s^2"),
     }),
     "model_error": Map({  # [Z25] Table 4: added to the plant only
         "mass": Num(0.0, unit="kg"),

@@ -148,7 +148,7 @@ def test_a_mujoco_fatal_error_is_the_same_exception_in_both_loops(tmp_path, monk
 
     monkeypatch.chdir(tmp_path)  # MuJoCo's own handlers (the direct mj_step below) write MUJOCO_LOG.TXT here
 
-    spec = mujoco.MjSpec.from_file(str(ROOT / "models" / "quadrotor.xml"))
+    spec = mujoco.MjSpec.from_file(str(ROOT / "models" / "scene.xml"))
     spec.memory = 2000  # bytes: too small an arena for the first contact
     small = spec.compile()
     sc = scenario.load(FAULT, ["duration=1"])

@@ -1,6 +1,7 @@
 """The plant: MjSpec overrides, M_c against MuJoCo's applied wrench, hover, Newton-Euler response, allocation."""
 
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -137,3 +138,45 @@ def test_allocation_random_commands_stay_in_range():
         cmd = rng.normal(size=4) * (10.0, 0.5, 0.5, 0.1)
         u, _ = ALLOC.allocate(*cmd)
         assert all(0.0 <= x <= ALLOC.hi for x in u)
+
+
+MODELS = sorted((Path(__file__).resolve().parent.parent / "models").glob("*.xml"))
+
+
+@pytest.mark.parametrize("path", MODELS, ids=lambda p: p.name)
+def test_every_model_compiles_and_steps_without_warnings(path):
+    """As MuJoCo Menagerie tests its models: compile, reset to each keyframe, step 1 s, no warning."""
+    model = mujoco.MjModel.from_xml_path(str(path))
+    data = mujoco.MjData(model)
+    for key in range(max(1, model.nkey)):
+        if model.nkey:
+            mujoco.mj_resetDataKeyframe(model, data, key)
+        for _ in range(1000):
+            mujoco.mj_step(model, data)
+        assert not any(w.number for w in data.warning), [mujoco.mjtWarning(i).name for i, w in enumerate(data.warning) if w.number]
+        assert np.all(np.isfinite(data.qpos))
+
+
+def test_the_hover_keyframe_hovers_and_follows_the_vehicle():
+    for p in (P, VehicleParams(mass=0.6, c_t=2.5e-6)):
+        model = build_model(p)
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "hover"))
+        np.testing.assert_allclose(data.ctrl, p.mass * p.gravity / (4 * p.c_t))
+        for _ in range(2000):
+            mujoco.mj_step(model, data)
+        assert abs(data.qpos[2] - 1.0) < 1e-9 and np.abs(data.qvel).max() < 1e-9  # no drift in 2 s
+
+
+def test_the_mjcf_carries_the_vehicle_defaults():
+    """models/quadrotor.xml flies on its own in MuJoCo's viewer with the values of VehicleParams."""
+    model = mujoco.MjModel.from_xml_path(str(MODELS[0].parent / "quadrotor.xml"))
+    b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "quadrotor")
+    assert model.body_mass[b] == pytest.approx(P.mass)
+    np.testing.assert_allclose(model.body_inertia[b], P.inertia)
+    np.testing.assert_allclose(np.abs(model.site_pos[:4]).max(axis=1), P.arm_length)
+    np.testing.assert_allclose(model.actuator_gear[:, 2], P.c_t)
+    np.testing.assert_allclose(np.abs(model.actuator_gear[:, 5]), P.c_m)
+    np.testing.assert_allclose(model.actuator_ctrlrange[:, 1], P.omega_max**2)
+    assert model.opt.gravity[2] == pytest.approx(-P.gravity)
+    np.testing.assert_allclose(model.key_ctrl[0], P.mass * P.gravity / (4 * P.c_t), rtol=1e-8)

@@ -151,10 +151,13 @@ def _load_plugins() -> None:
 
 
 def entries() -> dict[str, Entry]:
-    """Every registered controller, built-ins first, in registration order."""
+    """Every registered controller: the built-ins in their table order, then the others as registered."""
     _load_builtin()
     _load_plugins()
-    return dict(_REGISTRY)
+    builtin = {f"{__package__}.{m}" for m in _BUILTIN}
+    first = sorted((e for e in _REGISTRY.values() if e.module in builtin),
+                   key=lambda e: _BUILTIN.index(e.module.rsplit(".", 1)[1]))
+    return {e.name: e for e in first} | {n: e for n, e in _REGISTRY.items() if e.module not in builtin}
 
 
 def names() -> tuple[str, ...]:
@@ -162,8 +165,9 @@ def names() -> tuple[str, ...]:
 
 
 def builtin_names() -> tuple[str, ...]:
-    _load_builtin()
-    return tuple(n for n, e in _REGISTRY.items() if e.module.startswith(__package__ + "."))
+    """The controllers qsmc ships (the paper's four), in table order."""
+    builtin = {f"{__package__}.{m}" for m in _BUILTIN}
+    return tuple(n for n, e in entries().items() if e.module in builtin)
 
 
 def get(name: str) -> Entry:

@@ -1,1 +1,0 @@
-../../models/quadrotor.xml
