@@ -431,8 +431,14 @@ def controller_gains() -> dict[str, dict[str, Spec]]:
     version = registry.version()
     if version not in _GAINS_CACHE:
         _GAINS_CACHE.clear()
-        _GAINS_CACHE[version] = {name: {b: Map({k: _gain_spec(g) for k, g in gains.items()})
-                                        for b, gains in e.gains.items()}
+        maps: dict[int, Map] = {}  # one Map per gain block: kinds that share a block (e.g. shaping) share its spec
+
+        def as_map(gains) -> Map:
+            if id(gains) not in maps:
+                maps[id(gains)] = Map({k: _gain_spec(g) for k, g in gains.items()})
+            return maps[id(gains)]
+
+        _GAINS_CACHE[version] = {name: {b: as_map(gains) for b, gains in e.gains.items()}
                                  for name, e in registry.entries().items()}
     return _GAINS_CACHE[version]
 
@@ -531,6 +537,12 @@ SCHEMA = Map({
         "omega_max": Num(_V.omega_max, gt=0.0, le=1e5, unit="rad/s"),  # omega_max**2 must stay far from overflow
         "gravity": Num(_V.gravity, gt=0.0, unit="m/s^2"),
     }),
+    "initial": Map({  # the state at t = 0; the default is [Z25] Section 4's: at rest on the floor at the origin
+        "position": Vec(3, (0.0, 0.0, 0.0), Num(unit="m"), doc="world frame; z = 0 rests on the floor"),
+        "velocity": Vec(3, (0.0, 0.0, 0.0), Num(unit="m/s"), doc="world frame"),
+        "attitude": Vec(3, (0.0, 0.0, 0.0), Num(unit="rad"), doc="roll, pitch, yaw (ZYX)"),
+        "rates": Vec(3, (0.0, 0.0, 0.0), Num(unit="rad/s"), doc="body rates p, q, r"),
+    }, doc="a flight that starts above the take-off height is airborne from t = 0 (floor contact is a crash)"),
     "model_error": Map({  # [Z25] Table 4: added to the plant only
         "mass": Num(0.0, unit="kg"),
         "inertia": Vec(3, (0.0, 0.0, 0.0)),
@@ -684,7 +696,9 @@ def _apply_set(root: MappingNode, item: str) -> None:
     label = f"--set {item}"
     spec: Spec = SCHEMA
     path = ""
+    parent: Spec = SCHEMA
     for part in parts:  # first the schema: is this a key path at all?
+        parent = spec
         sub = spec.child(part)
         if sub is None:
             if isinstance(part, int):
@@ -712,7 +726,15 @@ def _apply_set(root: MappingNode, item: str) -> None:
     for i, part in enumerate(parts):  # then the file: find or make the containers on the way
         here = _join(path, part)
         if i == len(parts) - 1:
+            switch = part == "kind" and isinstance(parent, Tagged)
+            if switch:  # a new kind: the file's keys of the old kind go, but for those both kinds share
+                was = _get_child(node, "kind")
+                old = parent.kinds.get(was.value if isinstance(was, ScalarNode) else parent.default_kind, {})
             _put_child(node, part, vnode, label, path)
+            if switch and isinstance(vnode, ScalarNode) and vnode.value in parent.kinds:
+                shared = {k for k, spec in parent.kinds[vnode.value].items() if old.get(k) is spec}
+                node.value[:] = [(k, v) for k, v in node.value if k.value == "kind" or k.value in shared
+                                 or k.start_mark.name.startswith("--set")]
             return
         want = SequenceNode if isinstance(parts[i + 1], int) else MappingNode
         child = _get_child(node, part)
@@ -863,6 +885,11 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
     if not 1.0 / (cfg["output"]["log_rate_hz"] * sim["timestep"]) <= MAX_STEPS:
         raise err(["output", "log_rate_hz"], f"log_rate_hz = {cfg['output']['log_rate_hz']:g} Hz is less than "
                   f"one row per {MAX_STEPS:g} physics steps")
+    ini = cfg["initial"]
+    if ini["position"][2] < 0.0:
+        raise err(["initial", "position"], f"z = {ini['position'][2]:g} m is below the floor (z = 0 rests on it)")
+    if abs(ini["attitude"][1]) >= math.pi / 2:
+        raise err(["initial", "attitude"], "pitch must lie in (-pi/2, pi/2) for ZYX angles")
     tr = cfg["trajectory"]
     if tr["kind"] == "waypoints":
         times = [w["t"] for w in tr["waypoints"]]

@@ -46,6 +46,44 @@ class Setup:
     noise: AttitudeNoise | None
     duration: float
     control_every: int
+    initial: InitialState = None  # type: ignore[assignment]  # at rest at the origin when None
+
+    def __post_init__(self) -> None:
+        if self.initial is None:
+            self.initial = InitialState()
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """The state at t = 0 (scenario key `initial`): world position and velocity, ZYX attitude, body rates."""
+
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m/s
+    attitude: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad: roll, pitch, yaw
+    rates: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad/s: p, q, r
+
+    @property
+    def airborne(self) -> bool:
+        """Above the take-off height at t = 0: floor contact from then on is a crash."""
+        return self.position[2] > TAKEOFF_HEIGHT
+
+    def apply(self, data: mujoco.MjData) -> None:
+        """Set the free joint's qpos/qvel (MuJoCo: linear velocity in the world frame, angular in the body frame)."""
+        if self == InitialState():
+            return  # MjData's own initial state, untouched (the pinned flights start from it)
+        data.qpos[:3] = self.position
+        data.qpos[3:7] = euler_to_quat(*self.attitude)
+        data.qvel[:3] = self.velocity
+        data.qvel[3:6] = self.rates
+
+
+def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z) body-to-world of ZYX Euler angles; inverse of `quat_to_euler`."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
 def setup(scenario: Scenario, controller: controllers.Controller | None = None) -> Setup:
@@ -78,7 +116,9 @@ def setup(scenario: Scenario, controller: controllers.Controller | None = None) 
     noise = AttitudeNoise(tuple(a["mean"] for a in axes), tuple(a["variance"] for a in axes),
                           tuple(profile_from_config(a["profile"]) for a in axes), nz["start"],
                           n_steps // every + 1, cfg["seed"]) if noisy else None
-    return Setup(model, nominal, plant, allocator, ctrl, traj, faults, dist, noise, cfg["duration"], every)
+    ini = cfg["initial"]
+    initial = InitialState(ini["position"], ini["velocity"], ini["attitude"], ini["rates"])
+    return Setup(model, nominal, plant, allocator, ctrl, traj, faults, dist, noise, cfg["duration"], every, initial)
 
 
 # MuJoCo warnings after which it has reset the state (auto-reset): the flight cannot go on.
@@ -141,6 +181,8 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
         raise ValueError(f"loop must be one of {LOOPS}, not {loop!r}")
     model = s.model
     data = mujoco.MjData(model)
+    s.initial.apply(data)
+    takeoff = -math.inf if s.initial.airborne else TAKEOFF_HEIGHT  # airborne from the first step
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BODY)
     width = ROW_WIDTH + len(s.controller.telemetry_names)
     with _mujoco_warnings() as mj_messages:
@@ -148,13 +190,13 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
         flown = None
         if why is None:
             try:
-                flown = kernel.simulate(s, data, body, width, TAKEOFF_HEIGHT, math.cos(MAX_TILT_CRASH), progress)
+                flown = kernel.simulate(s, data, body, width, takeoff, math.cos(MAX_TILT_CRASH), progress)
             except kernel.Unsupported as e:  # raised before the first step
                 why = str(e)
         if flown is None:
             if loop == "compiled":
                 raise kernel.Unsupported(why)
-            flown = _python_loop(s, data, body, progress)
+            flown = _python_loop(s, data, body, progress, takeoff)
     rows, crash = flown
     crash_time = crash_reason = None
     if crash is not None:
@@ -167,8 +209,8 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     return log
 
 
-def _python_loop(s: Setup, data: mujoco.MjData, body: int,
-                 progress: Callable[[float], None] | None) -> tuple[np.ndarray, Crash | None]:
+def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[float], None] | None,
+                 takeoff: float = TAKEOFF_HEIGHT) -> tuple[np.ndarray, Crash | None]:
     """The closed loop in Python: the reference for `kernel` (qsmc/_kernel.c mirrors it line by line)."""
     model = s.model
     ctrl, alloc, traj, faults, dist, noise = s.controller, s.allocator, s.trajectory, s.faults, s.disturbance, s.noise
@@ -202,7 +244,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
         if not math.isfinite(x + y + z + qw + qx + qy + qz + vx + vy + vz + p + q + r):
             crash = (t, "nonfinite", "")
             break
-        if not airborne and z > z0 + TAKEOFF_HEIGHT:
+        if not airborne and z > z0 + takeoff:
             airborne = True
         try:
             roll, pitch, yaw = quat_to_euler(qw, qx, qy, qz)
