@@ -2,14 +2,22 @@
 
 World frame z-up: the paper's NED z_ref = -0.5 m is an altitude of +0.5 m, and its spiral
 z_ref = -0.025 t is a climb at +0.025 m/s.
+
+Trajectory kinds are registered (`register(Kind(...))`), as controllers are: each declares the keys
+of its ``trajectory:`` block with the schema's specs (`qsmc.spec`) and a factory from the validated
+block. The scenario schema, `from_config` and the docs table read the registry. A kind from outside
+the package registers by calling `register`, or through the ``qsmc.trajectories`` entry point (a
+module that registers, or a `Kind`); it then flies by name in the Python loop.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
-from typing import Protocol
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+from .spec import ListOf, Map, Num, Spec, Vec
 
 # (x, y, z, vx, vy, vz, ax, ay, az, yaw, yaw_rate)
 Ref = tuple[float, float, float, float, float, float, float, float, float, float, float]
@@ -119,14 +127,79 @@ class Waypoints:
         return (x0 + vx * dt, y0 + vy * dt, z0 + vz * dt, vx, vy, vz, 0.0, 0.0, 0.0, pts[i][4], 0.0)
 
 
+# --------------------------------------------------------------------------- registry
+ENTRY_POINT_GROUP = "qsmc.trajectories"
+
+
+@dataclass(frozen=True)
+class Kind:
+    """A trajectory kind: its `trajectory:` keys (specs, with defaults and units) and how to build it."""
+
+    name: str
+    fields: dict[str, Spec]
+    factory: Callable[[dict], Trajectory] = field(compare=False)
+    doc: str = ""
+
+
+_KINDS: dict[str, Kind] = {}
+_plugins_loaded = [False]
+
+
+def register(kind: Kind, *, replace: bool = False) -> Kind:
+    if not kind.name.isidentifier():
+        raise ValueError(f"trajectory name {kind.name!r} must be an identifier")
+    if kind.name in _KINDS and not replace and _KINDS[kind.name] is not kind:
+        raise ValueError(f"trajectory kind {kind.name!r} is registered already")
+    _KINDS[kind.name] = kind
+    return kind
+
+
+def unregister(name: str) -> None:
+    _KINDS.pop(name, None)
+
+
+def kinds() -> dict[str, Kind]:
+    """Every registered kind: qsmc's own first, then plug-ins (entry points, loaded once)."""
+    if not _plugins_loaded[0]:
+        _plugins_loaded[0] = True
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            try:
+                obj = ep.load()
+            except Exception as e:  # a broken plug-in must not break qsmc
+                import sys
+
+                print(f"qsmc: trajectory plug-in {ep.name!r} ({ep.value}) failed to load: {type(e).__name__}: {e}",
+                      file=sys.stderr)
+                continue
+            if isinstance(obj, Kind) and obj.name not in _KINDS:
+                register(obj)
+    return dict(_KINDS)
+
+
 def from_config(cfg: dict) -> Trajectory:
     """Build a trajectory from the validated ``trajectory:`` block of a scenario."""
-    kind = cfg["kind"]
-    yaw = YawSteps(tuple((float(a), float(b)) for a, b in cfg["yaw_steps"]))
-    if kind == "hexagon":
-        return Hexagon(speed=cfg["speed"], altitude=cfg["altitude"], yaw=yaw)
-    if kind == "spiral":
-        return Spiral(radius=cfg["radius"], omega=cfg["omega"], climb_rate=cfg["climb_rate"], yaw=yaw)
-    if kind == "waypoints":
-        return Waypoints([(w["t"], *w["pos"], w["yaw"]) for w in cfg["waypoints"]])
-    raise ValueError(f"unknown trajectory kind {kind!r}")
+    kind = kinds().get(cfg["kind"])
+    if kind is None:
+        raise ValueError(f"unknown trajectory kind {cfg['kind']!r}")
+    return kind.factory(cfg)
+
+
+def _yaw(cfg: dict) -> YawSteps:
+    return YawSteps(tuple((float(a), float(b)) for a, b in cfg["yaw_steps"]))
+
+
+WAYPOINT = Map({"t": Num(ge=0.0, unit="s"), "pos": Vec(3), "yaw": Num(0.0, unit="rad")}, default_ok=False)
+YAW_STEPS = ListOf(Vec(2), default=list(PAPER_YAW_STEPS), min_len=1)
+
+register(Kind("hexagon", {"speed": Num(0.05, gt=0.0, unit="m/s"), "altitude": Num(0.5, unit="m"),
+                          "yaw_steps": YAW_STEPS},
+              lambda c: Hexagon(speed=c["speed"], altitude=c["altitude"], yaw=_yaw(c)), "[Z25] eqs. 58-61"))
+register(Kind("spiral", {"radius": Num(0.5, gt=0.0, unit="m"), "omega": Num(0.5, gt=0.0, unit="rad/s"),
+                         "climb_rate": Num(0.025, unit="m/s"), "yaw_steps": YAW_STEPS},
+              lambda c: Spiral(radius=c["radius"], omega=c["omega"], climb_rate=c["climb_rate"], yaw=_yaw(c)),
+              "[Z25] eqs. 62-65"))
+register(Kind("waypoints", {"waypoints": ListOf(WAYPOINT, min_len=1), "yaw_steps": YAW_STEPS},
+              lambda c: Waypoints([(w["t"], *w["pos"], w["yaw"]) for w in c["waypoints"]]),
+              "timed waypoints, piecewise linear"))

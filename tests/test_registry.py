@@ -96,3 +96,39 @@ def test_an_entry_point_plugin_flies_from_the_cli(tmp_path):
     assert r.returncode in (0, 1), r.stderr
     assert "my_pd" in r.stdout and "Python loop" in r.stdout
     assert "Traceback" not in r.stderr
+
+
+class Lissajous:
+    """A user's own trajectory: x = a sin(w t), y = a sin(2 w t) at a fixed altitude."""
+
+    def __init__(self, a: float, w: float, z: float) -> None:
+        self.a, self.w, self.z = a, w, z
+
+    def __call__(self, t):
+        import math
+
+        a, w = self.a, self.w
+        return (a * math.sin(w * t), a * math.sin(2 * w * t), self.z,
+                a * w * math.cos(w * t), 2 * a * w * math.cos(2 * w * t), 0.0,
+                -a * w * w * math.sin(w * t), -4 * a * w * w * math.sin(2 * w * t), 0.0, 0.0, 0.0)
+
+
+def test_a_registered_trajectory_flies_by_name_in_the_python_loop():
+    from qsmc import spec, trajectories
+
+    kind = trajectories.Kind("lissajous", {"a": spec.Num(0.3, gt=0.0, unit="m"), "w": spec.Num(0.4, unit="rad/s"),
+                                           "altitude": spec.Num(0.6, unit="m")},
+                             lambda c: Lissajous(c["a"], c["w"], c["altitude"]))
+    trajectories.register(kind)
+    try:
+        sc = scenario.load(CASE0, ["duration=15", "trajectory.kind=lissajous", "trajectory.a=0.4"])
+        assert sc.cfg["trajectory"] == {"kind": "lissajous", "a": 0.4, "w": 0.4, "altitude": 0.6}
+        log = sim.simulate(sim.setup(sc))
+        assert log.loop == "python" and "trajectory Lissajous" in log.loop_note
+        assert log.crash_time is None and metrics.metric(log, "rmse_pos", after=8.0) < 0.05
+        with pytest.raises(scenario.ScenarioError, match="trajectory.a: must be > 0"):
+            scenario.load(CASE0, ["trajectory.kind=lissajous", "trajectory.a=-1"])
+    finally:
+        trajectories.unregister("lissajous")
+    with pytest.raises(scenario.ScenarioError, match="unknown value 'lissajous'"):
+        scenario.load(CASE0, ["trajectory.kind=lissajous"])
