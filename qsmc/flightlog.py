@@ -68,3 +68,13 @@ class FlightLog:
             kw[k] = kw[k][:n][idx] if every > 1 else kw[k][:n]
         kw["n"] = len(idx)
         return FlightLog(**kw)
+
+    def rows(self, start: int, stop: int) -> "FlightLog":
+        """A view of the valid rows start <= k < stop (a chunk of the flight)."""
+        stop = min(stop, self.n)
+        start = min(start, stop)
+        kw = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        for k in self.SERIES:
+            kw[k] = kw[k][start:stop]
+        kw["n"] = stop - start
+        return FlightLog(**kw)

@@ -179,10 +179,13 @@ class Summary:
     peak_omega_cmd: float
 
 
-def summarize(log: FlightLog) -> Summary:
-    """The table `qsmc run` prints: each quantity on the whole flight, before and after the fault onset."""
+def summarize(log: FlightLog, windows: Windows | None = None) -> Summary:
+    """The table `qsmc run` prints: each quantity on the whole flight, before and after the fault onset.
+
+    `windows`: where the metrics come from; by default `Windows(log)` (batch, on the log in memory); a long
+    flight gives its `running.RunningMetrics` (then `log` needs only the flight's crash and onset)."""
     onset = log.fault_onset
-    windows = Windows(log)  # the error arrays are computed once, on the whole flight, for the whole table
+    windows = windows or Windows(log)  # the error arrays are computed once, on the whole flight, for the whole table
     def fmt(v: float) -> str:
         return "-" if math.isnan(v) else f"{v:.4f}"
     rows = []
@@ -205,9 +208,10 @@ class AssertionResult:
     passed: bool
 
 
-def check_assertions(log: FlightLog, assertions: list[dict]) -> list[AssertionResult]:
+def check_assertions(log: FlightLog, assertions: list[dict], windows: Windows | None = None) -> list[AssertionResult]:
+    """Each assertion checked on `log` (metrics from `windows`, by default `Windows(log)`: see `summarize`)."""
     out = []
-    windows = Windows(log)  # assertions share the error arrays
+    windows = windows or Windows(log)  # assertions share the error arrays
     for a in assertions:
         window = []
         if a["after"] is not None:

@@ -32,7 +32,9 @@ from .vehicle import VehicleParams
 _V = VehicleParams()  # the vehicle defaults are written once, in qsmc/vehicle.py
 
 MAX_FILE_BYTES = 1_000_000  # a scenario is a few kB; refuse anything that is not plausibly one
-MAX_STEPS = 1_000_000  # physics steps per flight: the flight log holds every step (~3 kB each)
+MAX_STEPS = 1_000_000  # physics steps per control step or per logged row (a flight itself has no step cap)
+MAX_FLIGHT_STEPS = 2**53  # the step counter is exact in a double up to here
+NOISE_BYTES_PER_STEP = 160  # measurement noise is drawn up front: 3 Python floats in a list per control step
 MIN_MASS, MIN_INERTIA = 1e-9, 1e-12  # kg, kg m^2: MuJoCo refuses bodies below mjMINVAL = 1e-15
 
 METRICS = (
@@ -520,9 +522,18 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
         if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
             raise err(["sim", "control_rate_hz"], f"the physics rate {1 / sim['timestep']:g} Hz must be a "
                       "whole multiple of control_rate_hz")
-    if cfg["duration"] / sim["timestep"] > MAX_STEPS:
-        raise err(["duration"], f"duration / timestep = {cfg['duration'] / sim['timestep']:.3g} steps; at most "
-                  f"{MAX_STEPS:g} (the flight log needs about 3 kB per step)")
+    steps = cfg["duration"] / sim["timestep"]
+    if steps > MAX_FLIGHT_STEPS:
+        raise err(["duration"], f"duration / timestep = {steps:.3g} steps; at most {MAX_FLIGHT_STEPS:.3g}")
+    # A long flight's log and .rrd are streamed (memory flat in the duration, see docs/long_flights.md); what
+    # still grows with it is held in memory for the whole flight: the measurement noise, drawn up front.
+    nz = cfg["noise"]
+    if any(nz[a]["mean"] or nz[a]["variance"] or nz[a]["profile"] != 0.0 for a in ("roll", "pitch", "yaw")):
+        every = 1.0 if sim["control_rate_hz"] is None else 1.0 / (sim["control_rate_hz"] * sim["timestep"])
+        need, free = steps / every * NOISE_BYTES_PER_STEP, available_memory()
+        if free is not None and need > free:
+            raise err(["duration"], f"{steps / every:.3g} control steps of measurement noise (drawn up front) need "
+                      f"about {_size(need)} of memory; {_size(free)} are available")
     if not 1.0 / (cfg["output"]["log_rate_hz"] * sim["timestep"]) <= MAX_STEPS:
         raise err(["output", "log_rate_hz"], f"log_rate_hz = {cfg['output']['log_rate_hz']:g} Hz is less than "
                   f"one row per {MAX_STEPS:g} physics steps")
@@ -643,3 +654,23 @@ if __name__ == "__main__":
         print(f"{doc}: {'updated' if update_doc(doc) else 'up to date'}")
     else:
         print(reference_table(), end="")
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new process (Linux MemAvailable), or None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _size(n: float) -> str:
+    """A byte count for a message: 1.6 GB, 250 MB, 12 kB."""
+    for unit, k in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= k:
+            return f"{n / k:.3g} {unit}"
+    return f"{n:.0f} B"

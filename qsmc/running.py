@@ -1,0 +1,228 @@
+"""Flight metrics accumulated chunk by chunk: `metrics.metric` for a flight whose log is never whole in memory.
+
+A long flight (docs/long_flights.md) streams its log in chunks of consecutive rows. Its metric windows
+(the summary's whole flight, before and after the fault onset, and each assertion's `after`/`before`) are known
+before it flies, so `RunningMetrics` keeps, per window, the sums, maxima and counts each metric of
+`metrics._metric` needs, and gives the same definitions at the end. Maxima, minima and counts are exact;
+means are sums of per-chunk numpy sums added with `math.fsum`, so they agree with the batch values of
+`metrics.metric` on the same flight to about 1e-15 relative (tests/test_running.py checks 1e-12 on real
+flights split into odd chunks). Flights that fit in memory keep the batch metrics, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+import numpy as np
+
+from . import metrics
+from .flightlog import FlightLog
+
+Window = tuple[float | None, float | None]  # (after, before): after <= t < before
+
+
+def _max(a: float, b: float) -> float:
+    """The larger, NaN if either is (as numpy's max over both chunks would give)."""
+    return float(np.maximum(a, b))
+
+
+class _WindowSums:
+    """Everything `metrics._metric` needs of one window, for the rows seen so far."""
+
+    def __init__(self, after: float | None, before: float | None) -> None:
+        self.after, self.before = after, before
+        self.n = 0
+        self.sums: dict[str, list[float]] = {k: [] for k in (
+            "norm2", "x2", "y2", "z2", "att2", "roll2", "pitch2", "yaw2", "sat", "effort", "chatter")}
+        self.max = dict.fromkeys(("norm", "x", "y", "z", "att", "yaw", "tilt", "omega_cmd"), -math.inf)
+        self.t_first = self.t_last = math.nan
+        self.last_moment: np.ndarray | None = None  # wrench_cmd[1:] of the window's last row (for the diff)
+
+    def mask(self, t: np.ndarray) -> np.ndarray | None:
+        """Rows of this chunk inside the window (None: all of them)."""
+        if self.after is None and self.before is None:
+            return None
+        m = np.ones(len(t), dtype=bool)
+        if self.after is not None:
+            m &= t >= self.after
+        if self.before is not None:
+            m &= t < self.before
+        return m
+
+    def add(self, c: _Chunk) -> None:
+        m = self.mask(c.t)
+        pick = (lambda a: a) if m is None else (lambda a: a[m])  # noqa: E731
+        t = pick(c.t)
+        if len(t) == 0:
+            return
+        err, norm, att = pick(c.err), pick(c.norm), pick(c.att)
+        s, mx = self.sums, self.max
+        s["norm2"].append(float(np.sum(norm**2)))
+        for i, ax in enumerate("xyz"):
+            s[f"{ax}2"].append(float(np.sum(err[:, i] ** 2)))
+            mx[ax] = _max(mx[ax], np.abs(err[:, i]).max())
+        att2 = att**2
+        s["att2"].append(float(np.sum(att2.sum(axis=1))))
+        for i, ang in enumerate(("roll", "pitch", "yaw")):
+            s[f"{ang}2"].append(float(np.sum(att2[:, i])))
+        mx["norm"] = _max(mx["norm"], norm.max())
+        mx["att"] = _max(mx["att"], np.sqrt(att2.sum(axis=1)).max())
+        mx["yaw"] = _max(mx["yaw"], np.abs(att[:, 2]).max())
+        q = pick(c.log.quat)
+        cos = np.clip(1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1.0, 1.0)
+        mx["tilt"] = _max(mx["tilt"], np.arccos(cos).max())
+        mx["omega_cmd"] = _max(mx["omega_cmd"], pick(c.log.omega_cmd).max())
+        s["sat"].append(float(np.count_nonzero(pick(c.log.saturated))))
+        s["effort"].append(float((pick(c.log.omega_act) ** 2).sum()))
+        moments = pick(c.log.wrench_cmd)[:, 1:]
+        if self.last_moment is not None:
+            moments = np.concatenate((self.last_moment[None, :], moments))
+        s["chatter"].append(float(np.abs(np.diff(moments, axis=0)).sum()))
+        self.last_moment = moments[-1].copy()
+        if self.n == 0:
+            self.t_first = float(t[0])
+        self.t_last = float(t[-1])
+        self.n += len(t)
+
+    def total(self, key: str) -> float:
+        return math.fsum(self.sums[key])
+
+
+class _Chunk:
+    """The error arrays of one chunk, computed once for every window (as metrics._Window does)."""
+
+    def __init__(self, log: FlightLog) -> None:
+        n = log.n
+        self.log = log
+        self.t = log.t[:n]
+        self.err = log.pos[:n] - log.pos_ref[:n]
+        self.norm = np.sqrt((self.err**2).sum(axis=1))
+        self.att = metrics._wrap(log.euler[:n] - log.euler_ref[:n])
+
+
+class RunningMetrics:
+    """`metrics.metric(log, name, after, before)` for the windows given up front, fed chunk by chunk.
+
+    Feed consecutive chunks (FlightLogs of consecutive rows, each with its own `n`) with `add`, then call
+    `finish` with the flight's end; `metric` answers for the windows given to the constructor (and any metric
+    that needs no window). It has the interface of `metrics.Windows`, so `metrics.summarize` and
+    `metrics.check_assertions` take it in place of the batch windows.
+    """
+
+    def __init__(self, windows: Iterable[Window], fault_onset: float | None,
+                 band: float = metrics.RECOVERY_BAND) -> None:
+        self._windows: dict[Window, _WindowSums] = {}
+        for w in [(None, None), *windows]:
+            if w not in self._windows:
+                self._windows[w] = _WindowSums(*w)
+        self.fault_onset, self.band = fault_onset, band
+        self.n = 0
+        self._dt_counts: dict[float, int] = {}  # the time steps between rows, for the median of control_effort
+        self._t_prev: float | None = None
+        self._last_bad = -1  # the last row after the onset whose error is at least `band`
+        self._t_after_bad = math.nan  # t of the row after it
+        self._post = False  # a row at or after the onset was seen
+        self.crash_time: float | None = None
+        self.finished = False
+
+    def add(self, log: FlightLog) -> None:
+        if log.n == 0:
+            return
+        c = _Chunk(log)
+        for w in self._windows.values():
+            w.add(c)
+        t = c.t
+        steps = np.diff(t) if self._t_prev is None else np.diff(np.concatenate(([self._t_prev], t)))
+        for v, k in zip(*np.unique(steps, return_counts=True)):
+            self._dt_counts[float(v)] = self._dt_counts.get(float(v), 0) + int(k)
+        if self.fault_onset is not None:
+            post = t >= self.fault_onset
+            if self._last_bad == self.n - 1 and self._last_bad >= 0:  # the row after the previous chunk's last
+                self._t_after_bad = float(t[0])
+            bad = np.nonzero(post & (c.norm >= self.band))[0]
+            if bad.size:
+                last = int(bad[-1])
+                self._last_bad = self.n + last
+                self._t_after_bad = float(t[last + 1]) if last + 1 < len(t) else math.nan
+            self._post = self._post or bool(post.any())
+        self._t_prev = float(t[-1])
+        self.n += len(t)
+
+    def finish(self, crash_time: float | None) -> None:
+        self.crash_time = crash_time
+        self.finished = True
+
+    def _dt(self) -> float:
+        """np.median(np.diff(t)) of the whole flight, from the counts of each distinct time step."""
+        total = sum(self._dt_counts.values())
+        if total == 0:
+            return 0.0
+        values = sorted(self._dt_counts)
+        wanted = [(total - 1) // 2, total // 2]  # the middle one, or the two middle ones
+        found, seen = [], 0
+        for v in values:
+            seen += self._dt_counts[v]
+            while wanted and wanted[0] < seen:
+                found.append(v)
+                wanted.pop(0)
+        return found[0] if found[0] == found[1] else (found[0] + found[1]) / 2.0
+
+    def recovery_time(self) -> float:
+        """metrics.recovery_time of the flight."""
+        if self.fault_onset is None:
+            return math.nan
+        if not self._post or self.crash_time is not None:
+            return math.inf
+        if self._last_bad < 0:
+            return 0.0
+        if self._last_bad == self.n - 1:
+            return math.inf
+        return float(self._t_after_bad - self.fault_onset)
+
+    def metric(self, name: str, after: float | None = None, before: float | None = None) -> float:
+        if name == "crash_time":
+            return math.inf if self.crash_time is None else float(self.crash_time)
+        if name == "recovery_time":
+            return self.recovery_time()
+        w = self._windows.get((after, before))
+        if w is None:
+            raise KeyError(f"window after={after} before={before} was not declared before the flight")
+        if w.n == 0:
+            return math.nan
+        n, mx = w.n, w.max
+        rms = lambda key: math.sqrt(w.total(key) / n)  # noqa: E731
+        if name == "rmse_pos":
+            return rms("norm2")
+        if name == "max_pos_error":
+            return mx["norm"]
+        for ax in "xyz":
+            if name == f"rmse_{ax}":
+                return rms(f"{ax}2")
+            if name == f"max_err_{ax}":
+                return mx[ax]
+        if name == "rmse_att":
+            return rms("att2")
+        for ang in ("roll", "pitch", "yaw"):
+            if name == f"rmse_{ang}":
+                return rms(f"{ang}2")
+        simple = {"max_att_error": "att", "max_yaw_error": "yaw", "max_tilt": "tilt", "peak_omega_cmd": "omega_cmd"}
+        if name in simple:
+            return mx[simple[name]]
+        if name == "saturation_fraction":
+            return w.total("sat") / n
+        if name == "control_effort":
+            return w.total("effort") * (self._dt() if self.n > 1 else 0.0)
+        if name == "chattering_index":
+            span = w.t_last - w.t_first if n > 1 else 0.0
+            return w.total("chatter") / span if span > 0 else 0.0
+        raise KeyError(name)
+
+
+def windows_of(fault_onset: float | None, assertions: Iterable[dict]) -> list[Window]:
+    """The windows a run evaluates, known before it flies: the summary's and the assertions'."""
+    out: list[Window] = [(None, None)]
+    if fault_onset is not None:
+        out += [(None, fault_onset), (fault_onset, None)]
+    out += [(a["after"], a["before"]) for a in assertions if a["metric"] != "crashed"]
+    return out
