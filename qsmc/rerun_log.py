@@ -3,7 +3,9 @@
 Time series use the "sim_time" duration timeline (s). A series longer than `MAX_SERIES_ROWS` keeps, per
 bucket of consecutive samples, the samples holding the bucket's minimum and maximum, at their true
 times: the plot keeps every peak and the envelope of any chattering while the file stays small.
-Scalars are stored as float32 (the viewer casts them to float64 when plotting).
+Scalars are stored as Float64, Rerun's declared type of `Scalars:scalars`. A flight can be written while it
+flies (`RrdWriter`, chunk by chunk): the decimation is planned from the flight's length, so the file stays
+bounded however long the flight.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import colorsys
 import contextlib
 import functools
+import math
 import os
 import re
 import uuid
@@ -75,62 +78,226 @@ class _Index(_Arrow):
 
 def write_rrd(path: str | os.PathLike, flights: dict[str, FlightLog], *, scenario_name: str,
               scenario_text: str, params: dict, application_id: str = "qsmc") -> None:
-    """Write one .rrd holding every flight (one per controller name) plus a blueprint."""
-    if not flights:
-        raise ValueError("write_rrd needs at least one flight")
-    bad = [k for k in flights if not _NAME_RE.fullmatch(k) or k in RESERVED_NAMES]
-    if bad:
-        raise ValueError(f"invalid flight names {bad}: use [A-Za-z0-9_.-], not {sorted(RESERVED_NAMES)}")
-    path = os.fspath(path)
-    tmp = f"{path}.partial"
-    recording_id = uuid.uuid5(uuid.NAMESPACE_URL, f"qsmc:{application_id}:{scenario_name}")
-    rec = rr.RecordingStream(application_id, recording_id=recording_id)
-    try:
-        with rr.error_utils.catch_and_log_exceptions("qsmc.write_rrd", strict=True):
-            rec.save(tmp)
+    """Write one .rrd holding every flight (one per controller name) plus a blueprint: `RrdWriter` fed each
+    flight whole, so a flight streamed chunk by chunk while it flies gives the same samples."""
+    logs = {name: log.trimmed() for name, log in flights.items()}
+    with RrdWriter(path, {name: log.n for name, log in logs.items()}, scenario_name=scenario_name,
+                   scenario_text=scenario_text, params=params, application_id=application_id) as w:
+        for name, log in logs.items():
+            w.add(name, log)
+        w.close(logs)
+
+
+class RrdWriter:
+    """One .rrd written while its flights are flown: `add` each flight's rows, chunk by chunk, then `close`.
+
+    Each series is min/max-decimated per bucket of `bucket(name)` consecutive rows, fixed up front from the
+    rows the flight is planned to have (`rows`, as `_minmax_indices` would choose for that many), so the file
+    stays bounded however long the flight, and a flight fed whole or in chunks gives the same samples (chunks
+    of a multiple of the bucket are cheapest). The static parts (line styles, geometry, the paths, the phase
+    lane, the fault-onset markers, the blueprint) need the whole flight and go out at `close`. The file is
+    written under a temporary name and renamed at `close`; `abort`, or leaving the `with` block on an
+    exception, removes it: nothing is left under the final name.
+    """
+
+    def __init__(self, path: str | os.PathLike, rows: dict[str, int], *, scenario_name: str, scenario_text: str,
+                 params: dict, application_id: str = "qsmc") -> None:
+        if not rows:
+            raise ValueError("write_rrd needs at least one flight")
+        bad = [k for k in rows if not _NAME_RE.fullmatch(k) or k in RESERVED_NAMES]
+        if bad:
+            raise ValueError(f"invalid flight names {bad}: use [A-Za-z0-9_.-], not {sorted(RESERVED_NAMES)}")
+        self.path = os.fspath(path)
+        self.tmp = f"{self.path}.partial"
+        recording_id = uuid.uuid5(uuid.NAMESPACE_URL, f"qsmc:{application_id}:{scenario_name}")
+        self.rec = rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        self._flights = {name: _FlightStream(rec, name, FLIGHT_COLOURS[i % len(FLIGHT_COLOURS)], len(rows), n)
+                         for i, (name, n) in enumerate(rows.items())}
+        self._done = False
+        with self._guard():
+            rec.save(self.tmp)
             rec.send_recording_name(scenario_name)
-            logs = {name: log.trimmed() for name, log in flights.items()}
-            valid = [log for log in logs.values() if len(log.t)]
-            t_range = (min((float(log.t[0]) for log in valid), default=0.0),
-                       max((float(log.t[-1]) for log in valid), default=1.0))
-            rec.send_blueprint(_blueprint(list(logs), t_range, valid[0].pos[0] if valid else np.zeros(3)))
             _log_scenario(rec, scenario_text, params)
-            first = next(iter(logs.values()))
             rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-            rec.log("world/path_ref", rr.LineStrips3D([_thin(first.pos_ref, MAX_PATH_POINTS)], radii=0.004,
-                                                      colors=REF_COLOUR, labels="reference", show_labels=False),
-                    static=True)
-            for i, (name, log) in enumerate(logs.items()):
-                _log_flight(rec, name, log, FLIGHT_COLOURS[i % len(FLIGHT_COLOURS)], len(logs))
-            rec.flush()
-        rec.disconnect()
-        os.replace(tmp, path)
-    except BaseException:
+
+    @contextlib.contextmanager
+    def _guard(self):
+        """Rerun's errors raised (strict); on any exception the temporary file is removed."""
+        try:
+            with rr.error_utils.catch_and_log_exceptions("qsmc.write_rrd", strict=True):
+                yield
+        except BaseException:
+            self.abort()
+            raise
+
+    def bucket(self, name: str) -> int:
+        """Rows per min/max bucket of flight `name`: chunks of a multiple of it are sent without a copy."""
+        return self._flights[name].bucket
+
+    def add(self, name: str, chunk: FlightLog) -> None:
+        """The next consecutive rows of flight `name` (a FlightLog of `chunk.n` valid rows)."""
+        with self._guard():
+            _log_flight(self._flights[name], chunk.trimmed())
+
+    def close(self, flights: dict[str, FlightLog]) -> None:
+        """Finish and publish the file. `flights` gives each flight's end (crash, fault onset, rotor geometry);
+        their rows are not read."""
+        with self._guard():
+            streams = self._flights
+            valid = [s for s in streams.values() if s.n]
+            t_range = (min((s.t_first for s in valid), default=0.0), max((s.t_last for s in valid), default=1.0))
+            self.rec.send_blueprint(_blueprint(list(streams), t_range, valid[0].start if valid else np.zeros(3)))
+            first = next(iter(streams.values()))
+            self.rec.log("world/path_ref", rr.LineStrips3D([first.path_ref.points()], radii=0.004, colors=REF_COLOUR,
+                                                           labels="reference", show_labels=False), static=True)
+            for name, s in streams.items():
+                s.close(flights[name])
+            self.rec.flush()
+        self.rec.disconnect()
+        try:
+            os.replace(self.tmp, self.path)
+        except BaseException:
+            self.abort()
+            raise
+        self._done = True
+
+    def abort(self) -> None:
+        """Stop writing and remove the temporary file (nothing is left under the final name)."""
+        if self._done:
+            return
+        self._done = True
         with contextlib.suppress(Exception):
-            rec.disconnect()
+            self.rec.disconnect()
         with contextlib.suppress(FileNotFoundError):
-            os.remove(tmp)
-        raise
+            os.remove(self.tmp)
+
+    def __enter__(self) -> RrdWriter:
+        return self
+
+    def __exit__(self, kind, value, tb) -> None:
+        if kind is not None:
+            self.abort()
 
 
-def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colour, n_flights: int) -> None:
-    """All entities of one flight under /{name}/.
+class _Series:
+    """One scalar series being streamed: the min/max buckets of `_minmax_indices`, cut at chunk edges."""
+
+    def __init__(self, bucket: int) -> None:
+        self.bucket = bucket
+        self.sent = 0  # rows of the series already decimated
+        self.tail: tuple[np.ndarray, np.ndarray] | None = None  # the rows of an unfinished bucket (ns, y)
+        self.last: tuple[np.ndarray, np.ndarray] | None = None  # the last decimated row, if it was not kept
+        self.pushed = False  # the style was sent
+
+    def push(self, ns: np.ndarray, y: np.ndarray, final: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The samples to send of the next rows (ns, y); `final`: these end the series."""
+        if self.tail is not None:
+            ns, y = np.concatenate((self.tail[0], ns)), np.concatenate((self.tail[1], y))
+        n = len(y)
+        m = n if final else n - n % self.bucket
+        self.tail = (ns[m:].copy(), y[m:].copy()) if m < n else None
+        if m == 0:
+            if final and self.last is not None:  # the series' last row, kept as _minmax_indices keeps it
+                out, self.last = self.last, None
+                return out
+            return ns[:0], y[:0]
+        idx = _bucket_minmax(y[:m], self.bucket)
+        if self.sent == 0 and idx[0] != 0:
+            idx = np.concatenate(([0], idx))
+        self.sent += m
+        self.last = None
+        if idx[-1] != m - 1:
+            if final:
+                idx = np.concatenate((idx, [m - 1]))
+            else:
+                self.last = (ns[m - 1:m].copy(), y[m - 1:m].copy())
+        return ns[idx], y[idx]
+
+
+class _Thinned:
+    """Every `stride`-th point of a polyline fed in chunks, and the last one (as `_thin` keeps them)."""
+
+    def __init__(self, stride: int) -> None:
+        self.stride, self.n = stride, 0
+        self.kept: list[np.ndarray] = []
+        self.last: np.ndarray | None = None
+
+    def add(self, points: np.ndarray) -> None:
+        first = -self.n % self.stride
+        self.kept.append(np.asarray(points[first::self.stride], dtype=np.float64).copy())
+        self.n += len(points)
+        if len(points):
+            self.last = np.array(points[-1], dtype=np.float64)
+
+    def points(self) -> np.ndarray:
+        pts = np.concatenate(self.kept) if self.kept else np.zeros((0, 3))
+        if self.n and (self.n - 1) % self.stride != 0:
+            pts = np.concatenate((pts, self.last[None, :]))
+        return pts[np.all(np.isfinite(pts), axis=1)].astype(np.float32)
+
+
+class _FlightStream:
+    """What one flight's rows leave between chunks: series states, and the whole-flight facts `close` needs."""
+
+    def __init__(self, rec: rr.RecordingStream, name: str, colour: Colour, n_flights: int, rows: int) -> None:
+        self.rec, self.name, self.colour, self.n_flights = rec, name, colour, n_flights
+        self.bucket = 1 if rows <= MAX_SERIES_ROWS else -(-2 * rows // MAX_SERIES_ROWS)
+        self.stride = max(1, -(-rows // MAX_TRANSFORM_ROWS))  # of the drone's pose, as _stride_indices
+        self.path, self.path_ref = _Thinned(max(1, -(-rows // MAX_PATH_POINTS))), \
+            _Thinned(max(1, -(-rows // MAX_PATH_POINTS)))
+        self.series: dict[str, _Series] = {}
+        self.n = 0
+        self.t_first = self.t_last = 0.0
+        self.start = np.zeros(3)
+        self.last_pose: tuple[int, np.ndarray, np.ndarray] | None = None  # (ns, pos, quat) of the last row
+        self.saturated: bool | None = None  # of the last row
+        self.err_max = -math.inf  # finite extremes of the position error norm and of the attitude errors
+        self.att_lo, self.att_hi = math.inf, -math.inf
+
+    def send(self, path: str, ns: np.ndarray, y: np.ndarray, label: str, colour: Colour, width: float, *,
+             visible: bool = True) -> None:
+        """The next rows of one scalar series (its line style goes with the first)."""
+        s = self.series.get(path)
+        if s is None:
+            s = self.series[path] = _Series(self.bucket)
+            self.rec.send_columns(path, indexes=[], columns=_line_style(label, colour, width, visible, "MinMax"))
+        _send_scalars(self.rec, path, *s.push(ns, np.asarray(y, dtype=np.float64)))
+
+    def close(self, log: FlightLog) -> None:
+        rec, name = self.rec, self.name
+        if self.n == 0:
+            rec.log(f"{name}/events", rr.TextLog(f"{name}: empty flight log", level=rr.TextLogLevel.WARN), static=True)
+            return
+        for path, s in self.series.items():
+            _send_scalars(rec, path, *s.push(np.zeros(0, np.int64), np.zeros(0), final=True))
+        _log_drone_end(self, log)
+        _log_status(self, log)
+        if _onset_in_flight(log, self.t_first, self.t_last):
+            _marker(rec, f"{name}/position_error/fault_onset", log.fault_onset, 0.0,
+                    1.1 * self.err_max if math.isfinite(self.err_max) else 1.0, f"{name} fault onset")
+            lo, hi = (1.1 * self.att_lo, 1.1 * self.att_hi) if math.isfinite(self.att_hi) else (-1.0, 1.0)
+            _marker(rec, f"{name}/attitude_error/fault_onset", log.fault_onset, lo, hi, f"{name} fault onset")
+
+
+def _log_flight(fs: _FlightStream, log: FlightLog) -> None:
+    """The next rows of one flight under /{name}/: every scalar series, the pose, the saturation lane.
 
     Each scalar series is sent as soon as it is computed, so that Rerun's file writer thread (it compresses every
     chunk) works alongside the rest of this. The log's fields may be strided column views of a row buffer: each is
     read once, into one contiguous row per component."""
     t = np.asarray(log.t, dtype=np.float64)
     if len(t) == 0:
-        rec.log(f"{name}/events", rr.TextLog(f"{name}: empty flight log", level=rr.TextLogLevel.WARN), static=True)
         return
-    ns = _nanoseconds(t)  # once for the whole flight; every series and index column takes from it
-    offsets = np.arange(len(t) + 1, dtype=np.int32)
+    name, colour, n_flights = fs.name, fs.colour, fs.n_flights
+    if fs.n == 0:
+        fs.t_first, fs.start = float(t[0]), np.array(log.pos[0], dtype=np.float64)
+    ns = _nanoseconds(t)  # once for the chunk; every series and index column takes from it
     hue = lambda k, n: _component_colour(colour, k, n, 1)  # noqa: E731
     pale = _mix(colour, (255, 255, 255), 0.5)
-    _log_drone(rec, name, log, colour, ns)
+    _log_drone(fs, log, ns)
 
     def send(path: str, y: np.ndarray, label: str, c: Colour, width: float, *, visible: bool = True) -> None:
-        _send_series(rec, path, ns, offsets, y, _line_style(label, c, width, visible, "MinMax"))
+        fs.send(path, ns, y, label, c, width, visible=visible)
 
     pos, pos_ref = _rows(log.pos), _rows(log.pos_ref)
     pos_err = pos - pos_ref
@@ -169,27 +336,38 @@ def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colo
         send(f"{name}/controller/{rr.escape_entity_path_part(tel)}", telemetry[k], f"{name} {tel}",
              hue(k, len(log.telemetry_names)), 1.2)
 
-    _log_status(rec, name, log, t, ns)
-    if _onset_in_flight(log, t):
-        finite = err_norm[np.isfinite(err_norm)]
-        _marker(rec, f"{name}/position_error/fault_onset", log.fault_onset, 0.0,
-                1.1 * float(finite.max()) if finite.size else 1.0, f"{name} fault onset")
-        finite = att_err[np.isfinite(att_err)]
-        lo, hi = (1.1 * float(finite.min()), 1.1 * float(finite.max())) if finite.size else (-1.0, 1.0)
-        _marker(rec, f"{name}/attitude_error/fault_onset", log.fault_onset, lo, hi, f"{name} fault onset")
+    _log_saturation(fs, log, ns)
+    finite = err_norm[np.isfinite(err_norm)]
+    if finite.size:
+        fs.err_max = max(fs.err_max, float(finite.max()))
+    finite = att_err[np.isfinite(att_err)]
+    if finite.size:
+        fs.att_lo, fs.att_hi = min(fs.att_lo, float(finite.min())), max(fs.att_hi, float(finite.max()))
+    fs.path.add(log.pos)
+    fs.path_ref.add(log.pos_ref)
+    fs.n += len(t)
+    fs.t_last = float(t[-1])
 
 
-def _send_series(rec: rr.RecordingStream, path: str, ns: np.ndarray, offsets: np.ndarray, y: np.ndarray,
-                 style: list[_Described]) -> None:
-    """One scalar series (float32, min/max-decimated beyond MAX_SERIES_ROWS) on the index `ns` (int64 ns of every
-    row), then its static line style; `offsets` is arange(len(ns) + 1) as int32."""
-    y = np.asarray(y, dtype=np.float64)
-    idx = _minmax_indices(y, MAX_SERIES_ROWS)
-    values = pa.array(y[idx].astype(np.float32))
-    rec.send_columns(path, indexes=[_duration_index(ns[idx])],
+def _send_scalars(rec: rr.RecordingStream, path: str, ns: np.ndarray, y: np.ndarray) -> None:
+    """Samples of one scalar series (Float64) at the int64 nanoseconds `ns`."""
+    if len(y) == 0:
+        return
+    values = pa.array(np.asarray(y, dtype=np.float64))
+    rec.send_columns(path, indexes=[_duration_index(ns)],
                      columns=[_Described(rr.Scalars.descriptor_scalars(),
-                                         pa.ListArray.from_arrays(offsets[:len(idx) + 1], values))])
-    rec.send_columns(path, indexes=[], columns=style)  # static: no index
+                                         pa.ListArray.from_arrays(_offsets(len(y)), values))])
+
+
+def _offsets(n: int) -> np.ndarray:
+    """arange(n + 1) as int32: one scalar per row."""
+    global _OFFSETS
+    if len(_OFFSETS) <= n:
+        _OFFSETS = np.arange(max(n + 1, 2 * len(_OFFSETS)), dtype=np.int32)
+    return _OFFSETS[:n + 1]
+
+
+_OFFSETS = np.arange(1 << 16, dtype=np.int32)
 
 
 def _deg(rad: np.ndarray) -> np.ndarray:
@@ -208,19 +386,31 @@ def _wrap180(d: np.ndarray) -> np.ndarray:
     return d
 
 
-def _log_drone(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colour, ns: np.ndarray) -> None:
-    """Animated pose and static quadrotor geometry, path flown."""
-    base = f"{name}/world/drone"
-    idx = _stride_indices(len(log.t), MAX_TRANSFORM_ROWS)
-    quat = np.asarray(log.quat[idx], dtype=np.float64)
+def _send_pose(rec: rr.RecordingStream, base: str, ns: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> None:
+    quat = np.asarray(quat, dtype=np.float64)
     norm = np.linalg.norm(quat, axis=1, keepdims=True)
     quat = np.where(norm > 1e-9, quat / np.where(norm > 1e-9, norm, 1.0), [1.0, 0.0, 0.0, 0.0])
-    rec.send_columns(
-        base,
-        indexes=[_duration_index(ns[idx])],
-        columns=rr.Transform3D.columns(translation=log.pos[idx].astype(np.float32),
-                                       quaternion=quat[:, [1, 2, 3, 0]].astype(np.float32)),
-    )
+    rec.send_columns(base, indexes=[_duration_index(ns)],
+                     columns=rr.Transform3D.columns(translation=np.asarray(pos).astype(np.float32),
+                                                    quaternion=quat[:, [1, 2, 3, 0]].astype(np.float32)))
+
+
+def _log_drone(fs: _FlightStream, log: FlightLog, ns: np.ndarray) -> None:
+    """The animated pose: every `fs.stride`-th row of the flight (and its last, at close, as _stride_indices)."""
+    first = -fs.n % fs.stride
+    idx = np.arange(first, len(ns), fs.stride)
+    if len(idx):
+        _send_pose(fs.rec, f"{fs.name}/world/drone", ns[idx], log.pos[idx], log.quat[idx])
+    last = len(ns) - 1
+    fs.last_pose = None if (fs.n + last) % fs.stride == 0 else (ns[last:], log.pos[last:].copy(), log.quat[last:].copy())
+
+
+def _log_drone_end(fs: _FlightStream, log: FlightLog) -> None:
+    """The last pose, the static quadrotor geometry and the path flown."""
+    rec, name, colour = fs.rec, fs.name, fs.colour
+    base = f"{name}/world/drone"
+    if fs.last_pose is not None:
+        _send_pose(rec, base, *fs.last_pose)
     rotors = np.asarray(log.rotor_positions, dtype=np.float64)
     arm = float(np.max(np.linalg.norm(rotors[:, :2], axis=1))) if len(rotors) else 0.0
     arm = arm if arm > 1e-6 else 0.15
@@ -236,19 +426,31 @@ def _log_drone(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colou
             static=True)
     rec.log(f"{base}/heading", rr.Arrows3D(vectors=[[1.3 * arm, 0.0, 0.0]], colors=(255, 230, 80), radii=0.006),
             static=True)
-    rec.log(f"{name}/world/path_flown", rr.LineStrips3D([_thin(log.pos, MAX_PATH_POINTS)], radii=0.006, colors=colour,
+    rec.log(f"{name}/world/path_flown", rr.LineStrips3D([fs.path.points()], radii=0.006, colors=colour,
                                                         labels=f"{name} path", show_labels=False), static=True)
 
 
-def _onset_in_flight(log: FlightLog, t: np.ndarray) -> bool:
+def _onset_in_flight(log: FlightLog, t_first: float, t_last: float) -> bool:
     """A fault onset is marked only if the flight reached it (not after a crash, nor at t = 1e300 s)."""
-    return log.fault_onset is not None and float(t[0]) <= log.fault_onset <= float(t[-1])
+    return log.fault_onset is not None and t_first <= log.fault_onset <= t_last
 
 
-def _log_status(rec: rr.RecordingStream, name: str, log: FlightLog, t: np.ndarray, ns: np.ndarray) -> None:
-    """Flight phase and allocator saturation lanes, and the fault/crash events."""
-    times, states = [float(t[0])], ["nominal"]
-    if _onset_in_flight(log, t):
+def _log_saturation(fs: _FlightStream, log: FlightLog, ns: np.ndarray) -> None:
+    """The allocator saturation lane: a state change wherever `saturated` changes (and at the first row)."""
+    sat = np.asarray(log.saturated, dtype=bool)
+    head = fs.saturated is None or bool(sat[0]) != fs.saturated
+    change = np.flatnonzero(np.concatenate(([head], sat[1:] != sat[:-1])))
+    fs.saturated = bool(sat[-1])
+    if len(change):
+        fs.rec.send_columns(f"{fs.name}/status/saturation", indexes=[_duration_index(ns[change])],
+                            columns=rr.StateChange.columns(state=np.where(sat[change], "saturated", "ok").tolist()))
+
+
+def _log_status(fs: _FlightStream, log: FlightLog) -> None:
+    """Flight phase lane, the fault/crash events, and the lanes' configurations."""
+    rec, name = fs.rec, fs.name
+    times, states = [fs.t_first], ["nominal"]
+    if _onset_in_flight(log, fs.t_first, fs.t_last):
         times.append(float(log.fault_onset))
         states.append("fault")
         rec.send_columns(f"{name}/events", indexes=[_time_column([log.fault_onset])],
@@ -267,11 +469,6 @@ def _log_status(rec: rr.RecordingStream, name: str, log: FlightLog, t: np.ndarra
     rec.log(f"{name}/status/phase", rr.StateConfiguration(
         values=["nominal", "fault", "crashed"], labels=["nominal", "fault", "crashed"],
         colors=[(70, 160, 90), FAULT_COLOUR, (220, 50, 50)]), static=True)
-
-    sat = np.asarray(log.saturated, dtype=bool)
-    change = np.flatnonzero(np.concatenate(([True], sat[1:] != sat[:-1])))
-    rec.send_columns(f"{name}/status/saturation", indexes=[_duration_index(ns[change])],
-                     columns=rr.StateChange.columns(state=np.where(sat[change], "saturated", "ok").tolist()))
     rec.log(f"{name}/status/saturation", rr.StateConfiguration(
         values=["ok", "saturated"], labels=["", "saturated"],
         colors=[(90, 90, 90), (230, 120, 40)]), static=True)
@@ -385,7 +582,19 @@ def _minmax_indices(y: np.ndarray, max_rows: int) -> np.ndarray:
     n = len(y)
     if n <= max_rows:
         return np.arange(n)
-    size = -(-2 * n // max_rows)
+    idx = _bucket_minmax(y, -(-2 * n // max_rows))
+    first, last = idx[0] != 0, idx[-1] != n - 1
+    if first or last:
+        idx = np.concatenate((np.zeros(int(first), np.int64), idx, np.full(int(last), n - 1, np.int64)))
+    return idx
+
+
+def _bucket_minmax(y: np.ndarray, size: int) -> np.ndarray:
+    """Sorted indices of the first argmin and argmax of each bucket of `size` consecutive samples (the last may be
+    shorter; one index where both are the same)."""
+    n = len(y)
+    if size == 1:
+        return np.arange(n)
     n_full = n // size
     n_blocks = -(-n // size)
     blocks = np.ascontiguousarray(y[:n_full * size]).reshape(n_full, size)
@@ -403,11 +612,7 @@ def _minmax_indices(y: np.ndarray, max_rows: int) -> np.ndarray:
     keep = np.empty(2 * n_blocks, bool)
     keep[0::2] = True
     np.not_equal(pairs[1::2], pairs[0::2], out=keep[1::2])  # one sample only where both are the same
-    idx = pairs[keep]
-    first, last = idx[0] != 0, idx[-1] != n - 1
-    if first or last:
-        idx = np.concatenate((np.zeros(int(first), np.int64), idx, np.full(int(last), n - 1, np.int64)))
-    return idx
+    return pairs[keep]
 
 
 def _stride_indices(n: int, max_rows: int) -> np.ndarray:

@@ -267,3 +267,54 @@ def test_line_style_matches_series_lines(tmp_path: Path) -> None:
 
     for i in range(len(cases)):
         assert data(chunks[f"/new/{i}"]) == data(chunks[f"/ref/{i}"])
+
+
+def _content(path: Path) -> dict[str, list]:
+    """Every column's values per entity path (temporal and static), sorted by time: the file's content however
+    Rerun cut it into chunks."""
+    _, chunks, _ = read_back(path)
+    out: dict[str, list] = {}
+    for entity, cs in chunks.items():
+        if entity == "/__properties":  # the recording's start time
+            continue
+        for static in (True, False):
+            sel = [c for c in cs if c.is_static == static]
+            if not sel:
+                continue
+            names = sorted({n for c in sel for n in c.to_record_batch().schema.names} - {"rerun.controls.RowId"})
+            rows = list(zip(*(column(sel, n) for n in names))) if not static else [tuple(column(sel, n)[-1:])
+                                                                                     for n in names]
+            out[f"{entity} {static}"] = (names, sorted(rows, key=repr) if not static else rows)
+    return out
+
+
+@pytest.mark.parametrize("chunk", [333, 64, 1])
+def test_a_flight_streamed_in_chunks_gives_the_file_written_whole(tmp_path: Path, monkeypatch, chunk: int) -> None:
+    monkeypatch.setattr(rerun_log, "MAX_SERIES_ROWS", 200)  # buckets of 50 rows for the 5000 below
+    monkeypatch.setattr(rerun_log, "MAX_TRANSFORM_ROWS", 300)
+    monkeypatch.setattr(rerun_log, "MAX_PATH_POINTS", 70)
+    log = make_log(n=4999 if chunk != 1 else 997, capacity=5000, crash=0.9)
+    whole, streamed = tmp_path / "whole.rrd", tmp_path / "streamed.rrd"
+    write(whole, {"proposed": log})
+    with rerun_log.RrdWriter(streamed, {"proposed": log.n}, scenario_name="unit_circle",
+                             scenario_text="name: unit_circle\nduration: 0.4\n",
+                             params={"mass": 0.41, "gains": {"k1": 2.0}, "note": "a|b"}) as w:
+        for k in range(0, log.n, chunk):
+            w.add("proposed", log.rows(k, k + chunk))
+        w.close({"proposed": log})
+    a, b = _content(whole), _content(streamed)
+    assert a.keys() == b.keys()
+    for entity in a:
+        assert a[entity] == b[entity], entity
+    rows, _, _ = read_back(streamed)
+    assert 0 < rows["/proposed/position/x"] < 2 * 200 + 3 or chunk == 1
+
+
+def test_an_aborted_stream_leaves_nothing(tmp_path: Path) -> None:
+    log = make_log()
+    path = tmp_path / "x.rrd"
+    with pytest.raises(KeyboardInterrupt):
+        with rerun_log.RrdWriter(path, {"proposed": log.n}, scenario_name="s", scenario_text="", params={}) as w:
+            w.add("proposed", log.rows(0, 100))
+            raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
