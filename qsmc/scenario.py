@@ -7,7 +7,6 @@ No scenario string is ever evaluated: values are YAML scalars checked against th
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import difflib
 import math
@@ -25,7 +24,7 @@ from .controllers import registry
 from .controllers.registry import Gain
 from .spec import (  # noqa: F401  (re-exported: scenario.ScenarioError, scenario.Num, ... as before)
     _NULL_TAG, _STD_TAGS, MAX_DEPTH, MISSING, Bool, ListOf, Loc, Map, Num, ProfileSpec, ScenarioError, Spec, Str,
-    Tagged, Vec, _Ctx, _fail, _is_null, _join, _Loader, _loc, _Refused, _show, one_line,
+    Record, Tagged, Vec, _Ctx, freeze, _fail, _is_null, _join, _Loader, _loc, _Refused, _show, one_line,
 )
 from .vehicle import VehicleParams
 
@@ -220,12 +219,16 @@ SCHEMA = Map({
 
 
 # --------------------------------------------------------------------------- loading
-@dataclass
+@dataclass(frozen=True)
 class Scenario:
+    """A loaded scenario: `cfg` is the validated configuration, read-only (`spec.Record`), every
+    default filled in (from the schema, where each default is written once)."""
+
     path: Path
     name: str
     text: str
-    cfg: dict[str, Any]
+    cfg: Record
+    overrides: tuple[str, ...] = ()  # the --set items applied to `text`, in order
 
 
 def for_controller(sc: Scenario, kind: str) -> Scenario:
@@ -235,9 +238,7 @@ def for_controller(sc: Scenario, kind: str) -> Scenario:
     registry.get(kind)
     if kind == sc.cfg["controller"]["kind"]:
         return sc
-    cfg = copy.deepcopy(sc.cfg)
-    cfg["controller"] = {"kind": kind, **copy.deepcopy(cfg["compare"]["gains"][kind])}
-    return dataclasses.replace(sc, cfg=cfg)
+    return dataclasses.replace(sc, cfg=sc.cfg.replace(controller={"kind": kind, **sc.cfg.compare.gains[kind]}))
 
 
 def _compose_yaml(text: str, file: str, at_line: bool = True) -> Node | None:
@@ -466,7 +467,12 @@ def loads(text: str, file: str = "<scenario>", overrides: list[str] = (), path: 
     name = cfg["name"] or path.stem
     cfg["name"] = name
     _check_semantics(cfg, root, file)
-    return Scenario(path=path, name=name, text=text, cfg=cfg)
+    return Scenario(path=path, name=name, text=text, cfg=freeze(cfg), overrides=tuple(overrides))
+
+
+def with_overrides(sc: Scenario, overrides: list[str] | tuple[str, ...]) -> Scenario:
+    """`sc` with more ``--set`` items, validated as if given on the command line after its own."""
+    return loads(sc.text, str(sc.path), (*sc.overrides, *overrides), sc.path)
 
 
 def _node_at(root: Node, parts: list[str | int]) -> Node:
@@ -635,11 +641,28 @@ def update_doc(path: Path) -> bool:
     return new != text
 
 
+def json_schema_text() -> str:
+    """The scenario schema as JSON Schema (docs/scenario.schema.json): editors complete scenario files with it."""
+    import json
+
+    from .spec import json_schema
+
+    return json.dumps(json_schema(SCHEMA, "qsmc scenario"), indent=1, sort_keys=False, allow_nan=False) + "\n"
+
+
 if __name__ == "__main__":
     import sys
 
+    docs = Path(__file__).resolve().parent.parent / "docs"
     if sys.argv[1:] == ["--update-docs"]:
-        doc = Path(__file__).resolve().parent.parent / "docs" / "scenarios.md"
+        doc = docs / "scenarios.md"
         print(f"{doc}: {'updated' if update_doc(doc) else 'up to date'}")
+        js = docs / "scenario.schema.json"
+        new = json_schema_text()
+        if not js.exists() or js.read_text(encoding="utf-8") != new:
+            js.write_text(new, encoding="utf-8")
+            print(f"{js}: updated")
+    elif sys.argv[1:] == ["--json-schema"]:
+        print(json_schema_text(), end="")
     else:
         print(reference_table(), end="")

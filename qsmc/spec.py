@@ -388,3 +388,157 @@ class ProfileSpec(Spec):
         if kind == "window" and v["end"] <= v["start"]:
             raise _fail(_loc(vnode, ctx.file), sub, "end must be after start")
         return {kind: v}
+
+
+# --------------------------------------------------------------------------- frozen, typed values
+class Record(dict):
+    """A validated mapping: read-only, with attribute access (``cfg.vehicle.mass``) as well as items.
+
+    It is a `dict` for everything that reads one (json, ``**``, iteration), but it cannot be changed:
+    a different value is a new record (`replace`), or a ``--set`` override before loading. Lists in a
+    record are tuples, so nothing inside it changes either.
+    """
+
+    __slots__ = ()
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self[name]
+        except KeyError:
+            raise AttributeError(f"no key {name!r} here; keys: {', '.join(self)}") from None
+
+    def _frozen(self, *args, **kwargs):
+        raise TypeError("a scenario's configuration is read-only: use .replace(key=value), "
+                        "scenario.replace(sc, 'a.b=value') or a --set override")
+
+    __setitem__ = __delitem__ = __setattr__ = __delattr__ = _frozen
+    clear = pop = popitem = setdefault = update = __ior__ = _frozen  # type: ignore[assignment]
+
+    def replace(self, **changes: Any) -> "Record":
+        """A copy with `changes` (frozen in turn)."""
+        unknown = set(changes) - set(self)
+        if unknown:
+            raise KeyError(f"no such key: {', '.join(sorted(unknown))}")
+        return Record({**self, **{k: freeze(v) for k, v in changes.items()}})
+
+    def thaw(self) -> dict:
+        """A plain, mutable deep copy (dicts and lists)."""
+        return thaw(self)
+
+    def __reduce__(self):
+        return (Record, (dict(self),))
+
+    def __copy__(self) -> "Record":
+        return self
+
+    def __deepcopy__(self, memo) -> "Record":
+        return self  # immutable all the way down
+
+    def __repr__(self) -> str:
+        return f"Record({dict.__repr__(self)})"
+
+
+def freeze(value: Any) -> Any:
+    """Mappings become `Record`s and lists tuples, recursively."""
+    if isinstance(value, Record):
+        return value
+    if isinstance(value, dict):
+        return Record({k: freeze(v) for k, v in value.items()})
+    if isinstance(value, (list, tuple)):
+        return tuple(freeze(v) for v in value)
+    return value
+
+
+def thaw(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: thaw(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return [thaw(v) for v in value]
+    return value
+
+
+# --------------------------------------------------------------------------- JSON Schema
+def json_schema(spec: Spec, title: str = "") -> dict:
+    """A JSON Schema (draft 2020-12) of `spec`, for editors' completion and checks of YAML files.
+
+    It says what the specs say: types, bounds, choices, defaults, units and docs. Cross-field rules
+    (scenario semantics: hover below omega_max, ordered waypoints, ...) are qsmc's alone.
+    """
+    defs: dict[str, Any] = {}
+    out = {"$schema": "https://json-schema.org/draft/2020-12/schema", **_js(spec, defs)}
+    if title:
+        out["title"] = title
+    if defs:
+        out["$defs"] = defs
+    return out
+
+
+def _described(spec: Spec, d: dict) -> dict:
+    words = [spec.doc] if spec.doc else []
+    unit = getattr(spec, "unit", "")
+    if unit:
+        words.append(f"[{unit}]")
+    if words:
+        d["description"] = " ".join(words)
+    default = spec.default
+    infinite = isinstance(default, float) and not math.isfinite(default)  # JSON has no inf
+    if default is not MISSING and not infinite and not isinstance(spec, (Map, Tagged)):
+        d["default"] = thaw(default)
+    return d
+
+
+def _js(spec: Spec, defs: dict) -> dict:
+    if isinstance(spec, Num):
+        d: dict[str, Any] = {"type": ["integer"] if spec.integer else ["number"]}
+        for key, bound in (("exclusiveMinimum", spec.gt), ("minimum", spec.ge), ("exclusiveMaximum", spec.lt),
+                           ("maximum", spec.le)):
+            if bound is not None:
+                d[key] = bound
+        if spec.nullable:
+            d["type"].append("null")
+        d["type"] = d["type"][0] if len(d["type"]) == 1 else d["type"]
+        return _described(spec, d)
+    if isinstance(spec, Bool):
+        return _described(spec, {"type": ["boolean", "null"] if spec.default is None else "boolean"})
+    if isinstance(spec, Str):
+        d = {"type": ["string", "null"] if spec.nullable else "string"}
+        if spec.choices:
+            d["enum"] = list(spec.choices)
+        if spec.pattern:
+            d["pattern"] = f"^(?:{spec.pattern[0].pattern})$"
+        return _described(spec, d)
+    if isinstance(spec, Vec):
+        return _described(spec, {"type": "array", "items": _js(spec.elem, defs), "minItems": spec.n,
+                                 "maxItems": spec.n})
+    if isinstance(spec, ListOf):
+        d = {"type": ["array", "null"], "items": _js(spec.item, defs)}
+        if spec.min_len:
+            d["minItems"] = spec.min_len
+        return _described(spec, d)
+    if isinstance(spec, Tagged):
+        variants = []
+        for kind, fields in spec.kinds.items():
+            v = _js(Map(fields), defs)
+            v["properties"] = {"kind": {"const": kind}, **v["properties"]}
+            if kind != spec.default_kind:
+                v["required"] = ["kind", *v.get("required", [])]
+            variants.append(v)
+        return _described(spec, {"oneOf": variants} if variants else {"type": "object"})
+    if isinstance(spec, Map):
+        props = {k: _js(s, defs) for k, s in spec.fields.items()}
+        required = [k for k, s in spec.fields.items() if s.default is MISSING and not isinstance(s, (Map, Tagged))]
+        d = {"type": ["object", "null"] if spec.default_ok else "object", "properties": props,
+             "additionalProperties": False}
+        if required:
+            d["required"] = required
+        return _described(spec, d)
+    if isinstance(spec, ProfileSpec):
+        if "profile" not in defs:
+            defs["profile"] = {}  # placeholder while the recursive parts refer to it
+            parts = spec._parts()
+            defs["profile"] = {
+                "description": "a time profile: a number, or exactly one of constant, sine, window, sum",
+                "anyOf": [{"type": "number"}, *({"type": "object", "properties": {k: _js(p, defs)}, "required": [k],
+                                                 "additionalProperties": False} for k, p in parts.items())]}
+        return _described(spec, {"$ref": "#/$defs/profile"})
+    return _described(spec, {})

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import io
 import math
 import os
@@ -92,8 +93,8 @@ def _short_setup(real):
 
     def setup(sc, controller=None):
         cfg = sc.cfg
-        cfg["duration"] = min(cfg["duration"], 0.3, 300 * cfg["sim"]["timestep"])
-        return real(sc, controller)
+        short = dataclasses.replace(sc, cfg=cfg.replace(duration=min(cfg.duration, 0.3, 300 * cfg.sim.timestep)))
+        return real(short, controller)
 
     return setup
 
