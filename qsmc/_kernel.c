@@ -242,11 +242,12 @@ typedef struct {
   Params P;
   const double *tab, *noise;
   double *out;
-  long width;
+  long width, out_k0; /* row k goes to out + (k - out_k0) * width (set_out: a chunk buffer) */
   const mjModel *m;
   mjData *d;
   void (*mj_step)(const mjModel *, mjData *);
   void (**mju_user_error)(const char *); /* MuJoCo's error hook, set while advance() runs */
+  void (**mju_user_warning)(const char *); /* MuJoCo's warning hook: buffered while the GIL is released */
   Axis axis[6]; /* px py pz ax ay az */
   Filter filt[3]; /* roll pitch yaw */
   int hold_pos, hold_att, airborne, sat;
@@ -467,7 +468,7 @@ static int one_step(Flight *F, int *err) {
   xf[3] = F->tx; xf[4] = F->ty; xf[5] = F->tz;
 
   /* the log row: see sim.ROW_WIDTH and the log_row call of sim.simulate */
-  double *o = F->out + k * F->width;
+  double *o = F->out + (k - F->out_k0) * F->width;
   const double row[36] = {t, x, y, z, vx, vy, vz, qw, qx, qy, qz, roll, pitch, yaw,
                           F->meas_eul[0], F->meas_eul[1], F->meas_eul[2], F->ref[0], F->ref[1], F->ref[2],
                           F->euler_ref[0], F->euler_ref[1], F->euler_ref[2],
@@ -521,12 +522,43 @@ static PyObject *py_init(PyObject *self, PyObject *args) {
 }
 
 /* mju_error must not return: it jumps back into advance(), which reports C_FATAL with the message. */
-static jmp_buf *fatal_jump;
-static char fatal_message[1024];
+static _Thread_local jmp_buf *fatal_jump;
+static _Thread_local char fatal_message[1024];
 
 static void on_fatal(const char *msg) {
   snprintf(fatal_message, sizeof fatal_message, "%s", msg);
   longjmp(*fatal_jump, 1);
+}
+
+/* MuJoCo's warnings while advance() runs without the GIL: kept here, then given to the hook that was set (the
+   Python bindings' one calls Python, which needs the GIL). */
+#define N_WARNINGS 8
+static char warnings[N_WARNINGS][1024];
+static int n_warnings;
+
+static void on_warning(const char *msg) {
+  if (n_warnings < N_WARNINGS) snprintf(warnings[n_warnings++], sizeof warnings[0], "%s", msg);
+}
+
+static int gil_released; /* one advance() at a time runs without the GIL (MuJoCo's hooks are global) */
+
+/* Rows from step k0 on go to out (a buffer of rows of `width` doubles): set_out(flight, out, k0). */
+static PyObject *py_set_out(PyObject *self, PyObject *args) {
+  unsigned long long flight, out;
+  long k0;
+  if (!PyArg_ParseTuple(args, "KKl", &flight, &out, &k0)) return NULL;
+  Flight *F = (Flight *)(uintptr_t)flight;
+  F->out = (double *)(uintptr_t)out;
+  F->out_k0 = k0;
+  Py_RETURN_NONE;
+}
+
+/* The address of mju_user_warning: advance() then runs with the GIL released (set_warning_hook(flight, addr)). */
+static PyObject *py_set_warning_hook(PyObject *self, PyObject *args) {
+  unsigned long long flight, hook;
+  if (!PyArg_ParseTuple(args, "KK", &flight, &hook)) return NULL;
+  ((Flight *)(uintptr_t)flight)->mju_user_warning = (void (**)(const char *))(uintptr_t)hook;
+  Py_RETURN_NONE;
 }
 
 /* Fly steps until k_end or a crash: returns (k, crash code, error code, t of the crash, fatal message). */
@@ -539,6 +571,16 @@ static PyObject *py_advance(PyObject *self, PyObject *args) {
   volatile int code = C_NONE;
   volatile double t = 0.0;
   void (*previous)(const char *) = *F->mju_user_error;
+  void (*previous_warning)(const char *) = NULL;
+  int release = F->mju_user_warning != NULL && !gil_released;
+  PyThreadState *state = NULL;
+  if (release) {
+    gil_released = 1;
+    n_warnings = 0;
+    previous_warning = *F->mju_user_warning;
+    *F->mju_user_warning = on_warning;
+    state = PyEval_SaveThread();
+  }
   jmp_buf jump;
   fatal_message[0] = '\0';
   if (setjmp(jump) == 0) {
@@ -555,6 +597,12 @@ static PyObject *py_advance(PyObject *self, PyObject *args) {
   }
   *F->mju_user_error = previous;
   fatal_jump = NULL;
+  if (release) {
+    PyEval_RestoreThread(state);
+    *F->mju_user_warning = previous_warning;
+    gil_released = 0;
+    for (int i = 0; i < n_warnings && previous_warning != NULL; i++) previous_warning(warnings[i]);
+  }
   return Py_BuildValue("liids", F->k, (int)code, err, (double)t, fatal_message);
 }
 
@@ -562,6 +610,9 @@ static PyMethodDef methods[] = {
     {"init", py_init, METH_VARARGS,
      "init(flight, params, n_params, tab, noise, out, width, model, data, mj_step, &mju_user_error)"},
     {"advance", py_advance, METH_VARARGS, "advance(flight, k_end) -> (k, crash, error, t, fatal message)"},
+    {"set_out", py_set_out, METH_VARARGS, "set_out(flight, out, k0): rows from step k0 on go to out"},
+    {"set_warning_hook", py_set_warning_hook, METH_VARARGS,
+     "set_warning_hook(flight, &mju_user_warning): advance() releases the GIL, buffering MuJoCo's warnings"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernel",

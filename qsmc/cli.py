@@ -180,12 +180,12 @@ def _print_summary(result, out=None) -> None:
     out = out or sys.stdout
 
     log = result.log
-    s = metrics.summarize(log)
+    s = metrics.summarize(log, result.metrics)
     onset = log.fault_onset
     w = max(len(r[0]) for r in s.rows)
     pre = f"t < {onset:g} s" if onset is not None else "before fault"
     post = f"t >= {onset:g} s" if onset is not None else "after fault"
-    print(f"\n{result.scenario.name}: {log.controller}, {log.t[log.n - 1] if log.n else 0.0:.2f} s flown "
+    print(f"\n{result.scenario.name}: {log.controller}, {log.t_end if log.rows_flown else 0.0:.2f} s flown "
           f"in {result.wall_time:.2f} s wall, "
           f"{'compiled loop' if log.loop == 'compiled' else f'Python loop ({log.loop_note})'}", file=out)
     print(f"  {'':<{w}}  {'whole flight':>12}  {pre:>12}  {post:>12}", file=out)
@@ -217,7 +217,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.quiet and sys.stderr.isatty():
         progress = sim.progress_printer(sc.cfg["duration"])
     try:
-        result = sim.run(sc, None, progress=progress)
+        result = sim.run(sc, None if out is None else str(out), progress=progress, defer_rrd_error=True)
     finally:
         if progress is not None:
             sys.stderr.write("\r" + " " * 60 + "\r")
@@ -229,10 +229,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         v = "" if a.text.startswith("crashed") or math.isnan(a.value) else f": measured {a.value:.4g}"
         print(f"assertion failed: {a.text}{v}", file=sys.stderr)
     if out is not None:
-        try:
-            sim.write_rrd(result, str(out))
-        except OSError as e:  # the metrics above are printed; nothing is left under the name
+        e = result.rrd_error
+        if isinstance(e, OSError):  # the metrics above are printed; nothing is left under the name
             raise BadInput(f"{out}: cannot write the .rrd: {e.strerror or e}") from None
+        if e is not None:
+            raise e
         args.written = out  # for the message if Ctrl-C comes now: the .rrd is complete
         print(f"wrote {out}")
     return EXIT_FAILED if failed else EXIT_OK

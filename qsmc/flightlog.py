@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,6 +40,8 @@ class FlightLog:
     rotor_radius: float = 0.06  # m, for drawing only
     loop: str = "python"  # which closed loop flew it: "compiled" (qsmc/_kernel.c) or "python"
     loop_note: str = ""  # why the Python loop flew it
+    rows_flown: int = -1  # rows the flight logged (-1: n); more than n when the log was not kept (sim.simulate keep=)
+    t_end: float = math.nan  # s, the time of the last row flown (also when the rows were not kept)
 
     @classmethod
     def allocate(cls, n_rows: int, telemetry_names: tuple[str, ...], **kw) -> "FlightLog":

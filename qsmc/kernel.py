@@ -23,7 +23,7 @@ from typing import Callable
 import mujoco
 import numpy as np
 
-from . import trajectories
+from . import logstore, trajectories
 from .controllers.aibs import AIBS, ABFNITSMAxis, AIBSAxis
 from .controllers.btsmc import BTSMC, BTSMCAxis
 from .controllers.command_filter import CommandFilter
@@ -89,15 +89,17 @@ def unavailable() -> str | None:
     return None
 
 
-def _mujoco_addresses() -> tuple[int, int]:
-    """mj_step and the mju_user_error hook of the MuJoCo library the bindings loaded (dlopen: same handle)."""
+def _mujoco_addresses() -> tuple[int, int, int]:
+    """mj_step and the mju_user_error and mju_user_warning hooks of the MuJoCo library the bindings loaded (dlopen:
+    same handle)."""
     pkg = Path(mujoco.__file__).parent
     libs = sorted(pkg.glob("libmujoco.so*")) + sorted(pkg.glob("libmujoco*.dylib")) + sorted(pkg.glob("mujoco.dll"))
     if not libs:
         raise Unsupported("the MuJoCo shared library was not found beside the bindings")
     lib = ctypes.CDLL(str(libs[0]))
     return (ctypes.cast(lib["mj_step"], ctypes.c_void_p).value,
-            ctypes.addressof(ctypes.c_void_p.in_dll(lib, "mju_user_error")))
+            ctypes.addressof(ctypes.c_void_p.in_dll(lib, "mju_user_error")),
+            ctypes.addressof(ctypes.c_void_p.in_dll(lib, "mju_user_warning")))
 
 
 def _program(p: Profile) -> list[float]:
@@ -220,10 +222,13 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
 
 
 def simulate(s, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_crash: float,
-             progress: Callable[[float], None] | None) -> tuple[np.ndarray, tuple[float, str, str] | None]:
+             progress: Callable[[float], None] | None,
+             out: logstore.Rows | None = None) -> tuple[np.ndarray | None, tuple[float, str, str] | None]:
     """Fly `s` on `data`; returns (log rows, crash) exactly as `sim._python_loop` does.
 
-    `takeoff` (m above the start) and `cos_crash` (cosine of the tilt limit) are sim's crash limits.
+    `takeoff` (m above the start) and `cos_crash` (cosine of the tilt limit) are sim's crash limits. The rows go
+    to `out` (by default all of them kept in memory), whose buffers the C side writes into directly; advance()
+    runs with the GIL released, so `out`'s consumer thread works meanwhile.
     Raises Unsupported (before touching `data`) when the flight needs the Python loop.
     """
     model = s.model
@@ -231,24 +236,36 @@ def simulate(s, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_
     block = np.array([params[name] for name in _kernel.PARAM_NAMES], dtype=float)
     table = np.array(tab.values if tab.values else [0.0], dtype=float)
     n_steps = int(params["n_steps"])
-    rows = np.empty((n_steps, width), dtype=float)
+    out = out if out is not None else logstore.Rows(n_steps, width)
     flight = np.zeros(_kernel.FLIGHT_SIZE, dtype=np.uint8)
     noise_addr = samples.ctypes.data if samples is not None else 0
-    _kernel.init(flight.ctypes.data, block.ctypes.data, len(block), table.ctypes.data, noise_addr, rows.ctypes.data,
-                 width, model._address, data._address, *_mujoco_addresses())
-    chunk = max(1, n_steps // 200)
+    step, on_error, on_warning = _mujoco_addresses()
+    buf, k0, k_stop = out.start()
+    _kernel.init(flight.ctypes.data, block.ctypes.data, len(block), table.ctypes.data, noise_addr, buf.ctypes.data,
+                 width, model._address, data._address, step, on_error)
+    _kernel.set_out(flight.ctypes.data, buf.ctypes.data, k0)
+    _kernel.set_warning_hook(flight.ctypes.data, on_warning)
+    every = max(1, n_steps // 200)  # progress shows and Ctrl-C is seen between these
     k, code, err, t, fatal = 0, 0, 0, 0.0, ""
-    while k < n_steps:  # in chunks, so that progress shows and Ctrl-C is seen between them
-        k, code, err, t, fatal = _kernel.advance(flight.ctypes.data, min(n_steps, k + chunk))
-        if code:
-            break
-        if progress is not None:
-            progress(data.time)
+    try:
+        while k < n_steps:
+            k, code, err, t, fatal = _kernel.advance(flight.ctypes.data, min(k_stop, k + every))
+            if code:
+                break
+            if k == k_stop and k < n_steps:
+                buf, k0, k_stop = out.filled(k)
+                _kernel.set_out(flight.ctypes.data, buf.ctypes.data, k0)
+            if progress is not None:
+                progress(data.time)
+    except BaseException:
+        out.abort()
+        raise
     del samples, table, block  # kept alive until here: the kernel reads them through raw pointers
     if not code:
-        return rows, None
+        return out.finish(n_steps), None
     if code == _FATAL:  # as mujoco.mj_step raises it in the Python loop
+        out.abort()
         raise mujoco.FatalError(fatal)
     kind = _CRASHES[code]
     n = k + 1 if kind in _LOGGED_AFTER_STEP else k
-    return rows[:n], (t, kind, _ERRORS[err] if kind == "numeric" else "")
+    return out.finish(n), (t, kind, _ERRORS[err] if kind == "numeric" else "")

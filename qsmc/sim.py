@@ -12,7 +12,7 @@ from typing import Callable, Iterator
 import mujoco
 import numpy as np
 
-from . import controllers, trajectories
+from . import controllers, logstore, trajectories
 from .flightlog import FlightLog
 from .model import BODY, ROTOR_SPIN, Allocator, VehicleParams, allocation_matrix, build_model, rotor_positions
 from .plant import AttitudeNoise, Disturbance, RotorFaults, profile_from_config
@@ -168,14 +168,41 @@ def quat_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float,
 LOOPS = ("auto", "compiled", "python")
 
 
-def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: str = "auto") -> FlightLog:
+LOG_MEMORY = 1 << 30  # bytes: a flight whose log needs more is not kept in memory (QSMC_LOG_MEMORY_MB overrides)
+
+
+def log_fits_in_memory(n_steps: int, width: int) -> bool:
+    """Whether a flight of n_steps rows of `width` doubles keeps its whole log in memory (keep="auto"): the rows
+    and the FlightLog's copies of them must fit in LOG_MEMORY and in half the memory available."""
+    import os
+
+    from .scenario import available_memory
+
+    need = 2 * n_steps * width * 8
+    limit = int(float(os.environ.get("QSMC_LOG_MEMORY_MB", LOG_MEMORY / 2**20)) * 2**20)
+    free = available_memory()
+    return need <= limit and (free is None or need <= free // 2)
+
+
+def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: str = "auto", *, keep: str = "auto",
+             on_chunk: Callable[[FlightLog], None] | None = None, chunk: int | None = None,
+             spill_dir: str | None = None) -> FlightLog:
     """Fly the scenario; stops early at a crash (floor hit after take-off, tilt > 80°, divergence).
 
     ``loop``: "auto" flies the compiled loop (`kernel`) when it can and the Python loop otherwise;
     "python" forces the Python loop; "compiled" raises `kernel.Unsupported` where it cannot be used.
     Both loops give bit-identical flights.
+
+    ``keep``: what the returned FlightLog holds (docs/long_flights.md). "memory": every row, in memory;
+    "file": every row, in a temporary file (`spill_dir`, default the system's) mapped read-only (np.memmap
+    columns: file-backed access to a flight too long for memory); "none": no rows (n = 0; `rows_flown` and
+    `t_end` say how far it flew), for a caller that takes the chunks; "auto": memory if the log fits
+    (`log_fits_in_memory`), else file.
+    ``on_chunk(log)``: each block of `chunk` consecutive rows as they are flown, as a FlightLog of its own
+    rows (its arrays are its own; crash_time is not known yet). While the compiled loop flies it is called from
+    a worker thread (the loop runs without the GIL meanwhile); an exception in it ends the flight.
     """
-    from . import kernel
+    from . import kernel, logstore
 
     if loop not in LOOPS:
         raise ValueError(f"loop must be one of {LOOPS}, not {loop!r}")
@@ -185,18 +212,35 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     takeoff = -math.inf if s.initial.airborne else TAKEOFF_HEIGHT  # airborne from the first step
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BODY)
     width = ROW_WIDTH + len(s.controller.telemetry_names)
+    n_steps = int(round(s.duration / model.opt.timestep))
+    if keep == "auto":
+        keep = "memory" if log_fits_in_memory(n_steps, width) else "file"
+    if keep == "file":
+        why = logstore.spill_check(n_steps, width, spill_dir)
+        if why is not None:
+            raise ScenarioError(f"duration: {why}")
+    consume = None
+    if on_chunk is not None:
+        decode = _decoder(s, model)
+        consume = lambda rows, k0: on_chunk(decode(rows))  # noqa: E731
+    out = logstore.Rows(n_steps, width, keep=keep, chunk=chunk or logstore.CHUNK_ROWS, consume=consume,
+                        threaded=True, spill_dir=spill_dir)
     with _mujoco_warnings() as mj_messages:
         why = "loop=python" if loop == "python" else kernel.unavailable()
         flown = None
         if why is None:
             try:
-                flown = kernel.simulate(s, data, body, width, takeoff, math.cos(MAX_TILT_CRASH), progress)
+                flown = kernel.simulate(s, data, body, width, takeoff, math.cos(MAX_TILT_CRASH), progress, out)
             except kernel.Unsupported as e:  # raised before the first step
                 why = str(e)
         if flown is None:
             if loop == "compiled":
                 raise kernel.Unsupported(why)
-            flown = _python_loop(s, data, body, progress, takeoff)
+            try:
+                flown = _python_loop(s, data, body, progress, takeoff, out)
+            except BaseException:
+                out.abort()
+                raise
     rows, crash = flown
     crash_time = crash_reason = None
     if crash is not None:
@@ -204,14 +248,25 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     for msg in dict.fromkeys(_short(m) for m in mj_messages):
         if crash_reason is None or msg not in crash_reason:
             print(f"qsmc: MuJoCo warning: {msg}", file=sys.stderr)
-    log = _to_log(rows, s.controller, s, crash_time, crash_reason, model)
+    if rows is None:  # keep="none"
+        rows = np.zeros((0, width))
+    log = _to_log(rows, s.controller, s, crash_time, crash_reason, model, copy=keep == "memory")
     log.loop, log.loop_note = ("compiled", "") if why is None else ("python", why)
+    log.rows_flown, log.t_end = out.emitted, out.t_end
     return log
 
 
+def _decoder(s: Setup, model: mujoco.MjModel) -> Callable[[np.ndarray], FlightLog]:
+    """Rows (k, width) to a FlightLog of its own arrays (a chunk of the flight)."""
+    return lambda rows: _to_log(rows, s.controller, s, None, None, model)
+
+
 def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[float], None] | None,
-                 takeoff: float = TAKEOFF_HEIGHT) -> tuple[np.ndarray, Crash | None]:
-    """The closed loop in Python: the reference for `kernel` (qsmc/_kernel.c mirrors it line by line)."""
+                 takeoff: float = TAKEOFF_HEIGHT, out: logstore.Rows | None = None) -> tuple[np.ndarray | None,
+                                                                                            Crash | None]:
+    """The closed loop in Python: the reference for `kernel` (qsmc/_kernel.c mirrors it line by line).
+
+    The rows go to `out` in blocks of `out.chunk` rows (by default all kept in memory); returns what it kept."""
     model = s.model
     ctrl, alloc, traj, faults, dist, noise = s.controller, s.allocator, s.trajectory, s.faults, s.disturbance, s.noise
     step = mujoco.mj_step
@@ -227,7 +282,10 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[f
     z0 = data.qpos[2]
     airborne = False
     crash: Crash | None = None
-    rows = array("d")  # one flat row of floats per step; 8 bytes a value
+    width = ROW_WIDTH + len(ctrl.telemetry_names)
+    out = out if out is not None else logstore.Rows(n_steps, width)
+    block_end = out.chunk
+    rows = array("d")  # one flat row of floats per step; 8 bytes a value, handed to `out` every out.chunk rows
     log_row = rows.extend
     every = s.control_every
     omega_cmd = [0.0, 0.0, 0.0, 0.0]
@@ -238,6 +296,11 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[f
     progress_every = max(1, n_steps // 200)
 
     for k in range(n_steps):
+        if k == block_end:
+            out.append(np.frombuffer(rows, dtype=float).reshape(-1, width))
+            rows = array("d")
+            log_row = rows.extend
+            block_end += out.chunk
         t = data.time
         x, y, z, qw, qx, qy, qz = data.qpos.tolist()
         vx, vy, vz, p, q, r = data.qvel.tolist()
@@ -290,8 +353,8 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[f
             break
         if progress is not None and k % progress_every == 0:
             progress(t)
-    width = ROW_WIDTH + len(ctrl.telemetry_names)
-    return np.frombuffer(rows, dtype=float).reshape(-1, width), crash
+    out.append(np.frombuffer(rows, dtype=float).reshape(-1, width))
+    return out.finish(out.emitted), crash
 
 
 def _rotate(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: float) -> tuple[float, float, float]:
@@ -306,10 +369,19 @@ ROW_WIDTH = 36  # floats per logged step before the controller's telemetry; see 
 
 
 def _to_log(a: np.ndarray, ctrl: controllers.Controller, s: Setup, crash_time: float | None,
-            crash_reason: str | None, model: mujoco.MjModel) -> FlightLog:
+            crash_reason: str | None, model: mujoco.MjModel, copy: bool = True) -> FlightLog:
+    """The FlightLog of rows `a`: each field a copy (metrics are faster on them), or with copy=False (a log spilled
+    to a file) a view of its columns."""
     k = len(ctrl.telemetry_names)
     cols = iter(range(a.shape[1]))
-    take = lambda n: a[:, [next(cols) for _ in range(n)]]  # noqa: E731 (copies: metrics are faster on them)
+    if copy:
+        take = lambda n: a[:, [next(cols) for _ in range(n)]]  # noqa: E731
+    else:
+        def take(n: int) -> np.ndarray:
+            i = next(cols)
+            for _ in range(n - 1):
+                next(cols)
+            return a[:, i:i + n]
     t = take(1)[:, 0]
     fields = dict(pos=take(3), vel=take(3), quat=take(4), euler=take(3), euler_meas=take(3), pos_ref=take(3),
                   euler_ref=take(3), omega_cmd=take(4), omega_act=take(4), wrench_cmd=take(4))
@@ -319,10 +391,15 @@ def _to_log(a: np.ndarray, ctrl: controllers.Controller, s: Setup, crash_time: f
     return FlightLog(
         t=t, **fields, wrench_act=wrench_act, saturated=saturated, telemetry=telemetry,
         telemetry_names=tuple(ctrl.telemetry_names), n=len(t),
-        fault_onset=s.faults.onset if any(getattr(d, "terms", ()) for d in s.faults.delta) else None,
+        fault_onset=fault_onset(s),
         crash_time=crash_time, crash_reason=crash_reason, controller=ctrl.name,
         rotor_positions=rotor_positions(model), rotor_spin=ROTOR_SPIN,
     )
+
+
+def fault_onset(s: Setup) -> float | None:
+    """The onset of the scenario's rotor faults, None if it has none."""
+    return s.faults.onset if any(getattr(d, "terms", ()) for d in s.faults.delta) else None
 
 
 def progress_printer(duration: float, stream=sys.stderr) -> Callable[[float], None]:
@@ -338,8 +415,10 @@ class RunResult:
     log: FlightLog
     assertions: list  # list[metrics.AssertionResult]
     rrd_path: str | None
-    wall_time: float  # s, simulation only
+    wall_time: float  # s, simulation only (with the .rrd streamed meanwhile)
     plant: VehicleParams
+    metrics: object = None  # where the metrics come from: running.RunningMetrics for a log not kept, else None
+    rrd_error: BaseException | None = None  # why the .rrd could not be written (run(defer_rrd_error=True))
 
     @property
     def passed(self) -> bool:
@@ -359,22 +438,127 @@ def flat_params(cfg: dict, prefix: str = "") -> dict[str, object]:
 
 
 def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Controller | None = None,
-        progress: Callable[[float], None] | None = None, loop: str = "auto") -> RunResult:
-    """Fly, check the scenario's assertions, and write the .rrd (atomically) when `rrd_path` is given."""
+        progress: Callable[[float], None] | None = None, loop: str = "auto", *, keep: str = "auto",
+        defer_rrd_error: bool = False) -> RunResult:
+    """Fly, check the scenario's assertions, and write the .rrd when `rrd_path` is given.
+
+    The .rrd is streamed while the flight flies (`rerun_log.RrdWriter`, fed from the loop's chunks), under a
+    temporary name renamed at the end: nothing is left under the name on failure. If it cannot be written the
+    error is raised after the flight, or with `defer_rrd_error` kept in `result.rrd_error` (the metrics are
+    still good). ``keep``: "auto" keeps the log in memory when it fits (`log_fits_in_memory`; the metrics are
+    the batch ones, bit for bit), else "none": no rows are kept, the metrics are accumulated while flying
+    (`running.RunningMetrics`, in `result.metrics`) and `result.log` holds the flight's end but no rows.
+    """
     import time
 
-    from . import metrics
+    from . import metrics, running
 
     s = setup(scenario, controller)
+    asserted = [a for a in scenario.cfg["assertions"] if a["controller"] in (s.controller.name, "any")]
+    width = ROW_WIDTH + len(s.controller.telemetry_names)
+    n_steps = int(round(s.duration / s.model.opt.timestep))
+    if keep == "auto":
+        keep = "memory" if log_fits_in_memory(n_steps, width) else "none"
+    onset = fault_onset(s)
+    acc = running.RunningMetrics(running.windows_of(onset, asserted), onset) if keep != "memory" else None
+    stream = _RrdStream(scenario, s, rrd_path, n_steps, keep) if rrd_path is not None else None
+    sinks = [f for f in (acc.add if acc else None, stream.add if stream else None) if f is not None]
+
+    def on_chunk(c: FlightLog) -> None:
+        for f in sinks:
+            f(c)
+
     t0 = time.perf_counter()
-    log = simulate(s, progress, loop)
+    try:
+        log = simulate(s, progress, loop, keep=keep, on_chunk=on_chunk if sinks else None,
+                       chunk=stream.chunk if stream else None)
+    except BaseException:
+        if stream is not None:
+            stream.abort()
+        raise
     wall = time.perf_counter() - t0
-    results = metrics.check_assertions(log, [a for a in scenario.cfg["assertions"]
-                                             if a["controller"] in (log.controller, "any")])
-    result = RunResult(scenario, log, results, None, wall, s.plant)
-    if rrd_path is not None:
-        write_rrd(result, rrd_path)
+    if acc is not None:
+        acc.finish(log.crash_time)
+    result = RunResult(scenario, log, metrics.check_assertions(log, asserted, acc), None, wall, s.plant, acc)
+    if stream is not None:
+        try:
+            if keep == "memory" and log.n < n_steps:  # ended early: decimate by the rows it has, not the planned
+                stream.abort()
+                write_rrd(result, rrd_path)
+            else:
+                stream.close(log)
+                result.rrd_path = rrd_path
+        except Exception as e:  # noqa: BLE001 (an output failure: the flight and its metrics are good)
+            if not defer_rrd_error:
+                raise
+            result.rrd_error = e
     return result
+
+
+def _rrd_params(sc: Scenario, plant: VehicleParams, controller: str) -> dict:
+    params = flat_params(sc.cfg)
+    params.update({"plant.mass": plant.mass, "plant.inertia": plant.inertia,
+                   "plant.hover_omega": round(plant.hover_omega, 2), "controller.name": controller})
+    return params
+
+
+def _log_every(sc: Scenario) -> int:
+    """Steps per row sent to the .rrd (output.log_rate_hz)."""
+    return max(1, round(1.0 / (sc.cfg["output"]["log_rate_hz"] * sc.cfg["sim"]["timestep"])))
+
+
+def _pick(log: FlightLog, idx: np.ndarray) -> FlightLog:
+    """The rows idx of a chunk."""
+    kw = {k: getattr(log, k) for k in log.__dataclass_fields__}
+    for k in log.SERIES:
+        kw[k] = kw[k][:log.n][idx]
+    kw["n"] = len(idx)
+    return FlightLog(**kw)
+
+
+class _RrdStream:
+    """The .rrd of one flight, fed its chunks while it flies: every `every`-th row (output.log_rate_hz) and the
+    last, as `write_rrd` sends `log.decimated(every)`. A failure stops the stream (its temporary file removed) and
+    is raised by `close`; the flight goes on."""
+
+    TARGET_CHUNK = {"memory": 8192, "file": 32_768, "none": 32_768}  # steps per chunk
+
+    def __init__(self, sc: Scenario, s: Setup, path: str, n_steps: int, keep: str) -> None:
+        from . import rerun_log
+
+        self.name = s.controller.name
+        self.every = every = _log_every(sc)
+        planned = -(-n_steps // every) + (1 if n_steps and (n_steps - 1) % every else 0)
+        self.writer = rerun_log.RrdWriter(path, {self.name: planned}, scenario_name=sc.name, scenario_text=sc.text,
+                                          params=_rrd_params(sc, s.plant, self.name))
+        unit = every * self.writer.bucket(self.name)  # chunks of whole buckets are sent without a copy
+        self.chunk = unit * max(1, round(self.TARGET_CHUNK[keep] / unit))
+        self.k = 0  # rows seen
+        self.last: FlightLog | None = None  # the last row seen, if it was not sent
+        self.error: BaseException | None = None
+
+    def add(self, c: FlightLog) -> None:
+        if self.error is not None or c.n == 0:
+            return
+        try:
+            first = -self.k % self.every
+            sel = c if self.every == 1 else _pick(c, np.arange(first, c.n, self.every))
+            self.writer.add(self.name, sel)
+            self.last = None if (self.k + c.n - 1) % self.every == 0 else c.rows(c.n - 1, c.n)
+            self.k += c.n
+        except Exception as e:  # noqa: BLE001 (raised by close, after the flight)
+            self.error = e
+            self.writer.abort()
+
+    def close(self, log: FlightLog) -> None:
+        if self.error is not None:
+            raise self.error
+        if self.last is not None:
+            self.writer.add(self.name, self.last)
+        self.writer.close({self.name: log})
+
+    def abort(self) -> None:
+        self.writer.abort()
 
 
 def write_rrd(result: RunResult, rrd_path: str) -> None:
@@ -382,10 +566,6 @@ def write_rrd(result: RunResult, rrd_path: str) -> None:
     from . import rerun_log
 
     sc, log = result.scenario, result.log
-    params = flat_params(sc.cfg)
-    params.update({"plant.mass": result.plant.mass, "plant.inertia": result.plant.inertia,
-                   "plant.hover_omega": round(result.plant.hover_omega, 2), "controller.name": log.controller})
-    every = max(1, round(1.0 / (sc.cfg["output"]["log_rate_hz"] * sc.cfg["sim"]["timestep"])))
-    rerun_log.write_rrd(rrd_path, {log.controller: log.decimated(every)}, scenario_name=sc.name,
-                        scenario_text=sc.text, params=params)
+    rerun_log.write_rrd(rrd_path, {log.controller: log.decimated(_log_every(sc))}, scenario_name=sc.name,
+                        scenario_text=sc.text, params=_rrd_params(sc, result.plant, log.controller))
     result.rrd_path = rrd_path
