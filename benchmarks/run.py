@@ -10,6 +10,12 @@
   (d) comparison: `qsmc compare` with 4 controllers and --jobs 2 (a subprocess; skipped if the
                   command is not available), against the sum of the 4 single runs
 
+  (e) long flight: a 1-hour flight of the scenario (--long-duration, 3600 s: 3.6 M steps at 1 kHz) in one
+                  `qsmc run` with its .rrd (a fresh process), against its floor: raw mj_step of the same steps,
+                  measured just before and just after it in this process (their mean); prints the wall ratio,
+                  the run's peak RSS, the .rrd size and whether `rerun rrd verify` passes. --long-only runs just
+                  this; --no-long skips it.
+
 Prints the median wall time over --repeat runs, the real-time factor, the ratios b/a and c/a,
 the peak RSS of one `qsmc run` and the .rrd size. (a), (b) and (c) run interleaved, one of each per
 round, and b/a, c/a are the medians of the per-round ratios: on a shared machine whose speed drifts
@@ -65,7 +71,12 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--scenario", default=str(SCENARIO))
     ap.add_argument("--no-compare", action="store_true", help="skip (d)")
+    ap.add_argument("--no-long", action="store_true", help="skip (e)")
+    ap.add_argument("--long-only", action="store_true", help="only (e)")
+    ap.add_argument("--long-duration", type=float, default=3600.0, help="s of flight for (e)")
     args = ap.parse_args()
+    if args.long_only:
+        return long_flight(args)
 
     tmp = Path(tempfile.mkdtemp(prefix="qsmc-bench-"))
     # First, while this process is still small: a forked child counts its parent's pages until it
@@ -165,6 +176,55 @@ def main() -> int:
     subprocess.run([sys.executable, "-m", "qsmc", "run", "--help"], env=dict(os.environ, PYTHONPATH=str(ROOT)),
                    capture_output=True, check=True)
     print(f"startup of `qsmc run --help`: {time.perf_counter() - t0:.2f} s")
+    return 0 if args.no_long else long_flight(args)
+
+
+# the child reports its own peak RSS: RUSAGE_CHILDREN would give the largest of all children so far
+_RUN_AND_REPORT_RSS = ("import resource, sys\nfrom qsmc import cli\ncode = cli.main(sys.argv[1:])\n"
+                       "print(f'MAXRSS_KB {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}', file=sys.stderr)\n"
+                       "sys.exit(code)")
+
+
+def long_flight(args) -> int:
+    """(e): a long flight in one `qsmc run` with the .rrd, against raw mj_step of the same steps."""
+    sc = scenario.load(args.scenario, [f"duration={args.long_duration:g}"])
+    cfg = sc.cfg
+    _, plant = sim.vehicle_params(cfg)
+    model = build_model(plant, cfg["sim"]["timestep"], cfg["sim"]["integrator"])
+    n_steps = int(round(cfg["duration"] / model.opt.timestep))
+    hover = plant.mass * plant.gravity / (4.0 * plant.c_t)
+
+    def floor() -> None:
+        data = mujoco.MjData(model)
+        data.qpos[2] = 0.5
+        data.ctrl[:] = hover
+        step = mujoco.mj_step
+        for _ in range(n_steps):
+            step(model, data)
+
+    tmp = Path(tempfile.mkdtemp(prefix="qsmc-bench-long-"))
+    rrd = tmp / "long.rrd"
+    cmd = [sys.executable, "-c", _RUN_AND_REPORT_RSS, "run", args.scenario, "--set",
+           f"duration={args.long_duration:g}", "--quiet", "--out", str(rrd)]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    a1 = timed(floor)
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    run_wall = time.perf_counter() - t0
+    a2 = timed(floor)
+    rss = [int(line.split()[1]) / 1024.0 for line in proc.stderr.splitlines() if line.startswith("MAXRSS_KB")]
+    loop = "compiled" if "compiled loop" in proc.stdout else "Python"
+    verify = subprocess.run(["rerun", "rrd", "verify", str(rrd)], capture_output=True, text=True) \
+        if rrd.exists() else None
+    floor_mean = (a1 + a2) / 2.0
+    print(f"(e) long flight: {Path(args.scenario).name} for {args.long_duration:g} s ({n_steps} steps), one `qsmc run` "
+          f"with the .rrd ({loop} loop, exit {proc.returncode}); {os.cpu_count()} cores, load average "
+          f"{os.getloadavg()[0]:.1f}")
+    print(f"    raw mj_step of the same steps: {a1:.2f} s before, {a2:.2f} s after (mean {floor_mean:.2f} s)")
+    print(f"    qsmc run: {run_wall:.2f} s wall = {run_wall / floor_mean:.2f} x the floor (target <= 1.6);  peak RSS "
+          f"{rss[0] if rss else float('nan'):.0f} MB (target <= 250);  .rrd "
+          f"{rrd.stat().st_size / 1e6 if rrd.exists() else float('nan'):.1f} MB (target <= 50);  rerun rrd verify: "
+          f"{'clean' if verify is not None and verify.returncode == 0 else 'FAILED'}")
     return 0
 
 

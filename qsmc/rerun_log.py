@@ -571,8 +571,8 @@ def _rgba(colour: Colour) -> int:
 
 
 def _scalar_column(values: np.ndarray) -> rr.ComponentColumn:
-    """A Scalars:scalars column of one float32 per row."""
-    return rr.ComponentColumn(rr.Scalars.descriptor_scalars(), _Arrow(pa.array(values.astype(np.float32))),
+    """A Scalars:scalars column of one float64 per row (Rerun's declared type)."""
+    return rr.ComponentColumn(rr.Scalars.descriptor_scalars(), _Arrow(pa.array(values.astype(np.float64))),
                               offsets=np.arange(len(values) + 1, dtype=np.int32))
 
 

@@ -27,6 +27,39 @@ def _max(a: float, b: float) -> float:
     return float(np.maximum(a, b))
 
 
+class _Stats:
+    """The sums, maxima and counts of some consecutive rows of one chunk (all of them, or a window's)."""
+
+    def __init__(self, c: _Chunk, m: np.ndarray | None) -> None:
+        pick = (lambda a: a) if m is None else (lambda a: a[m])  # noqa: E731
+        t = pick(c.t)
+        err, norm, att = pick(c.err), pick(c.norm), pick(c.att)
+        self.n = len(t)
+        self.t_first, self.t_last = float(t[0]), float(t[-1])
+        sums = {"norm2": float(np.sum(norm**2))}
+        mx = {"norm": float(norm.max())}
+        e2 = err**2
+        for i, ax in enumerate("xyz"):
+            sums[f"{ax}2"] = float(np.sum(e2[:, i]))
+            mx[ax] = float(np.abs(err[:, i]).max())
+        att2 = att**2
+        sums["att2"] = float(np.sum(att2.sum(axis=1)))
+        for i, ang in enumerate(("roll", "pitch", "yaw")):
+            sums[f"{ang}2"] = float(np.sum(att2[:, i]))
+        mx["att"] = float(np.sqrt(att2.sum(axis=1)).max())
+        mx["yaw"] = float(np.abs(att[:, 2]).max())
+        q = pick(c.log.quat)
+        cos = np.clip(1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1.0, 1.0)
+        mx["tilt"] = float(np.arccos(cos).max())
+        mx["omega_cmd"] = float(pick(c.log.omega_cmd).max())
+        sums["sat"] = float(np.count_nonzero(pick(c.log.saturated)))
+        sums["effort"] = float((pick(c.log.omega_act) ** 2).sum())
+        moments = pick(c.log.wrench_cmd)[:, 1:]
+        sums["chatter"] = float(np.abs(np.diff(moments, axis=0)).sum())
+        self.first_moment, self.last_moment = moments[0].copy(), moments[-1].copy()
+        self.sums, self.max = sums, mx
+
+
 class _WindowSums:
     """Everything `metrics._metric` needs of one window, for the rows seen so far."""
 
@@ -39,51 +72,35 @@ class _WindowSums:
         self.t_first = self.t_last = math.nan
         self.last_moment: np.ndarray | None = None  # wrench_cmd[1:] of the window's last row (for the diff)
 
-    def mask(self, t: np.ndarray) -> np.ndarray | None:
-        """Rows of this chunk inside the window (None: all of them)."""
-        if self.after is None and self.before is None:
-            return None
-        m = np.ones(len(t), dtype=bool)
-        if self.after is not None:
-            m &= t >= self.after
-        if self.before is not None:
-            m &= t < self.before
-        return m
-
     def add(self, c: _Chunk) -> None:
-        m = self.mask(c.t)
-        pick = (lambda a: a) if m is None else (lambda a: a[m])  # noqa: E731
-        t = pick(c.t)
-        if len(t) == 0:
-            return
-        err, norm, att = pick(c.err), pick(c.norm), pick(c.att)
-        s, mx = self.sums, self.max
-        s["norm2"].append(float(np.sum(norm**2)))
-        for i, ax in enumerate("xyz"):
-            s[f"{ax}2"].append(float(np.sum(err[:, i] ** 2)))
-            mx[ax] = _max(mx[ax], np.abs(err[:, i]).max())
-        att2 = att**2
-        s["att2"].append(float(np.sum(att2.sum(axis=1))))
-        for i, ang in enumerate(("roll", "pitch", "yaw")):
-            s[f"{ang}2"].append(float(np.sum(att2[:, i])))
-        mx["norm"] = _max(mx["norm"], norm.max())
-        mx["att"] = _max(mx["att"], np.sqrt(att2.sum(axis=1)).max())
-        mx["yaw"] = _max(mx["yaw"], np.abs(att[:, 2]).max())
-        q = pick(c.log.quat)
-        cos = np.clip(1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1.0, 1.0)
-        mx["tilt"] = _max(mx["tilt"], np.arccos(cos).max())
-        mx["omega_cmd"] = _max(mx["omega_cmd"], pick(c.log.omega_cmd).max())
-        s["sat"].append(float(np.count_nonzero(pick(c.log.saturated))))
-        s["effort"].append(float((pick(c.log.omega_act) ** 2).sum()))
-        moments = pick(c.log.wrench_cmd)[:, 1:]
-        if self.last_moment is not None:
-            moments = np.concatenate((self.last_moment[None, :], moments))
-        s["chatter"].append(float(np.abs(np.diff(moments, axis=0)).sum()))
-        self.last_moment = moments[-1].copy()
+        t = c.t
+        if self.after is None and self.before is None:
+            st = c.whole()
+        else:  # most chunks lie wholly inside or outside a window: then no rows are gathered
+            lo = self.after is None or t[0] >= self.after
+            hi = self.before is None or t[-1] < self.before
+            if lo and hi:  # t increases: every row is inside
+                st = c.whole()
+            else:
+                m = np.ones(len(t), dtype=bool)
+                if self.after is not None:
+                    m &= t >= self.after
+                if self.before is not None:
+                    m &= t < self.before
+                if not m.any():
+                    return
+                st = _Stats(c, m)
+        for k, v in st.sums.items():
+            self.sums[k].append(v)
+        for k, v in st.max.items():
+            self.max[k] = _max(self.max[k], v)
+        if self.last_moment is not None:  # the step from the window's previous row to this chunk's first
+            self.sums["chatter"].append(float(np.abs(st.first_moment - self.last_moment).sum()))
+        self.last_moment = st.last_moment
         if self.n == 0:
-            self.t_first = float(t[0])
-        self.t_last = float(t[-1])
-        self.n += len(t)
+            self.t_first = st.t_first
+        self.t_last = st.t_last
+        self.n += st.n
 
     def total(self, key: str) -> float:
         return math.fsum(self.sums[key])
@@ -99,6 +116,13 @@ class _Chunk:
         self.err = log.pos[:n] - log.pos_ref[:n]
         self.norm = np.sqrt((self.err**2).sum(axis=1))
         self.att = metrics._wrap(log.euler[:n] - log.euler_ref[:n])
+        self._whole: _Stats | None = None
+
+    def whole(self) -> _Stats:
+        """The stats of all its rows, computed once for every window that holds the whole chunk."""
+        if self._whole is None:
+            self._whole = _Stats(self, None)
+        return self._whole
 
 
 class RunningMetrics:

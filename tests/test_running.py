@@ -12,7 +12,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from qsmc import metrics, running, scenario, sim  # noqa: E402
-from qsmc.compare import flight_scenario  # noqa: E402
 from tests.test_metrics_shared import synthetic_log  # noqa: E402
 
 WINDOWS = [(None, None), (None, 40.0), (40.0, None), (45.0, None), (10.0, 40.0), (10.0, None), (1e6, None)]
@@ -35,13 +34,15 @@ def running_of(log, chunk: int, windows=WINDOWS) -> running.RunningMetrics:
 @pytest.fixture(scope="module")
 def flights():
     out = {}
-    for kind in ("proposed", "tsmc"):  # tsmc crashes after the fault: a window past the crash, recovery inf
-        sc = flight_scenario(scenario.load(ROOT / "scenarios/hexagon_fault.yaml", ["duration=44"]), kind)
+    crash = "disturbance.torque.x={window: {start: 42.0, end: 42.3, value: 5.0}}"  # flips it: a tilt crash
+    for kind in ("proposed", "crash"):  # a crash: a window past it, recovery inf
+        sc = scenario.load(ROOT / "scenarios/hexagon_fault.yaml", ["duration=44"] + [crash] * (kind == "crash"))
         out[kind] = sim.simulate(sim.setup(sc))
+    assert out["crash"].crash_time is not None
     return out
 
 
-@pytest.mark.parametrize("kind", ["proposed", "tsmc"])
+@pytest.mark.parametrize("kind", ["proposed", "crash"])
 @pytest.mark.parametrize("chunk", [997, 4096, 10**9])
 def test_running_metrics_agree_with_the_batch_ones(flights, kind, chunk):
     log = flights[kind]

@@ -1,0 +1,138 @@
+"""Long flights (docs/long_flights.md): the log in chunks, kept in memory, spilled to a file or not kept; metrics
+accumulated while flying; the .rrd streamed. CI flies short flights with small chunks so that every chunk path
+runs (unaligned chunk edges, the last short chunk, a crash); the 1-hour flight is in benchmarks/run.py (e)."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from qsmc import logstore, metrics, scenario, sim  # noqa: E402
+from tests.test_rerun_log import _content  # noqa: E402
+
+FAULT = ROOT / "scenarios" / "hexagon_fault.yaml"
+CRASH = "disturbance.torque.x={window: {start: 20.0, end: 20.3, value: 5.0}}"  # flips it: tilt crash at 20.03 s
+
+
+def series(log) -> dict[str, bytes]:
+    return {k: np.ascontiguousarray(getattr(log, k)[: log.n]).tobytes() for k in log.SERIES}
+
+
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+def test_the_rows_are_the_same_kept_in_memory_in_a_file_or_in_chunks(loop, tmp_path):
+    sc = scenario.load(FAULT, ["duration=41" if loop == "compiled" else "duration=1.5"])
+    whole = sim.simulate(sim.setup(sc), loop=loop, keep="memory")
+    chunk = 7_777 if loop == "compiled" else 333  # not a divisor of the flight: a short last chunk
+    spilled = sim.simulate(sim.setup(sc), loop=loop, keep="file", chunk=chunk, spill_dir=str(tmp_path))
+    assert isinstance(spilled.pos, np.memmap) or isinstance(spilled.pos.base, np.memmap)
+    assert list(tmp_path.iterdir()) == []  # the spill file is unlinked, mapped until the log goes
+    chunks = []
+    none = sim.simulate(sim.setup(sc), loop=loop, keep="none", chunk=chunk, on_chunk=chunks.append)
+    assert none.n == 0 and none.rows_flown == whole.n and none.t_end == whole.t[whole.n - 1]
+    assert [c.n for c in chunks[:-1]] == [chunk] * (len(chunks) - 1) and sum(c.n for c in chunks) == whole.n
+    joined = {k: b"".join(np.ascontiguousarray(getattr(c, k)[: c.n]).tobytes() for c in chunks)
+              for k in whole.SERIES if k != "wrench_act"}
+    want = series(whole)
+    assert {k: v for k, v in series(spilled).items() if k != "wrench_act"} == {k: want[k] for k in joined}
+    assert joined == {k: want[k] for k in joined}
+    for name in scenario.METRICS:  # batch metrics on the file-backed log: the same bits
+        assert metrics.metric(spilled, name).hex() == metrics.metric(whole, name).hex(), name
+
+
+def test_a_crash_in_a_chunked_flight_ends_it_where_the_whole_one_ends():
+    sc = scenario.load(FAULT, ["duration=30", CRASH])
+    whole = sim.simulate(sim.setup(sc), keep="memory")
+    assert whole.crash_time is not None
+    chunks = []
+    none = sim.simulate(sim.setup(sc), keep="none", chunk=4_096, on_chunk=chunks.append)
+    assert (none.crash_time, none.crash_reason, none.rows_flown) == (whole.crash_time, whole.crash_reason, whole.n)
+    assert np.concatenate([c.pos for c in chunks]).tobytes() == whole.pos[: whole.n].tobytes()
+
+
+@pytest.mark.parametrize("crash", [False, True])
+def test_a_run_that_keeps_no_rows_gives_the_batch_metrics_and_a_valid_rrd(crash, tmp_path, monkeypatch):
+    """200 s with chunks of 5 000 steps (40 chunks): metrics accumulated while flying agree with the batch ones to
+    1e-12, the .rrd is streamed, bounded and passes `rerun rrd verify`."""
+    monkeypatch.setitem(sim._RrdStream.TARGET_CHUNK, "none", 5_000)
+    sc = scenario.load(FAULT, ["duration=200"] + [CRASH.replace("20.", "150.")] * crash)
+    batch = sim.run(sc, str(tmp_path / "batch.rrd"), keep="memory")
+    long = sim.run(sc, str(tmp_path / "long.rrd"), keep="none")
+    assert long.log.n == 0 and long.metrics is not None and long.log.rows_flown == batch.log.n
+    assert [(a.text, a.passed) for a in long.assertions] == [(a.text, a.passed) for a in batch.assertions]
+    for a, b in zip(long.assertions, batch.assertions):
+        assert a.value == b.value or abs(a.value - b.value) <= 1e-12 * abs(b.value), a.text
+    s_long, s_batch = metrics.summarize(long.log, long.metrics), metrics.summarize(batch.log)
+    assert s_long.rows == s_batch.rows and s_long.peak_omega_cmd == s_batch.peak_omega_cmd
+    size = (tmp_path / "long.rrd").stat().st_size
+    assert size < 1.5 * (tmp_path / "batch.rrd").stat().st_size
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["batch.rrd", "long.rrd"]
+    verify = subprocess.run(["rerun", "rrd", "verify", str(tmp_path / "long.rrd")], capture_output=True, text=True)
+    assert verify.returncode == 0, verify.stdout + verify.stderr
+
+
+@pytest.mark.parametrize("log_rate", [1000.0, 250.0])
+def test_the_rrd_streamed_while_flying_is_the_one_written_after(log_rate, tmp_path):
+    sc = scenario.load(FAULT, ["duration=12", f"output.log_rate_hz={log_rate:g}"])  # 12 000 rows: decimated
+    streamed = sim.run(sc, str(tmp_path / "streamed.rrd"))
+    sim.write_rrd(streamed, str(tmp_path / "after.rrd"))
+    a, b = _content(tmp_path / "streamed.rrd"), _content(tmp_path / "after.rrd")
+    assert a.keys() == b.keys()
+    for entity in a:
+        assert a[entity] == b[entity], entity
+
+
+def test_an_interrupt_mid_flight_leaves_no_rrd_and_no_spill_file(tmp_path, monkeypatch):
+    monkeypatch.setattr(logstore.tempfile, "gettempdir", lambda: str(tmp_path))
+    sc = scenario.load(FAULT, ["duration=20"])
+    seen = []
+
+    def progress(t: float) -> None:
+        seen.append(t)
+        if t > 8.0:
+            assert any(p.name.endswith(".partial") for p in tmp_path.iterdir())  # the .rrd is being streamed
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(sc, str(tmp_path / "x.rrd"), progress=progress, keep="none")
+    assert seen and list(tmp_path.iterdir()) == []
+
+    def interrupt(t: float) -> None:
+        if t > 8.0:
+            assert len(list(tmp_path.iterdir())) == 1  # the spill file
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        sim.simulate(sim.setup(sc), interrupt, keep="file")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_exception_in_on_chunk_ends_the_flight():
+    def boom(chunk):
+        raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError, match="boom"):
+        sim.simulate(sim.setup(scenario.load(FAULT, ["duration=30"])), keep="none", chunk=1000, on_chunk=boom)
+
+
+def test_auto_keeps_a_long_flight_out_of_memory(monkeypatch):
+    monkeypatch.setenv("QSMC_LOG_MEMORY_MB", "1")  # 1 MB: a 2 s flight (2 000 rows, ~1.8 MB) does not fit
+    log = sim.simulate(sim.setup(scenario.load(FAULT, ["duration=2"])))
+    assert log.n == 2000 and isinstance(log.t.base, np.memmap)
+    r = sim.run(scenario.load(FAULT, ["duration=2"]), None)
+    assert r.log.n == 0 and r.log.rows_flown == 2000 and not math.isnan(r.metrics.metric("rmse_pos"))
+
+
+def test_cli_long_flight_prints_its_metrics(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), QSMC_LOG_MEMORY_MB="1")
+    p = subprocess.run([sys.executable, "-m", "qsmc", "run", str(FAULT), "--set", "duration=3", "-q", "--out",
+                        str(tmp_path / "x.rrd")], env=env, capture_output=True, text=True, timeout=120)
+    assert "3.00 s flown" in p.stdout and "RMSE |p| [m]" in p.stdout and (tmp_path / "x.rrd").exists(), p.stderr
