@@ -1,18 +1,19 @@
-"""Command line: ``qsmc run SCENARIO``. Exit status 0 = assertions hold, 1 = one failed, 2 = bad input."""
+"""Command line: ``qsmc run SCENARIO``. Exit status 0 = assertions hold, 1 = one failed, 2 = bad input,
+3 = an output file could not be written, 130 = interrupted."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
 import math
-import os
 import signal
 import sys
-import tempfile
 import threading
 from pathlib import Path
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+from . import output
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 
 class BadInput(Exception):
@@ -24,7 +25,8 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     r = sub.add_parser("run", help="fly one scenario and check its assertions",
                        description="Fly one scenario headless, print metrics, check its assertions and write "
-                                   "a Rerun .rrd. Exit 0 if every assertion holds, 1 if one fails, 2 on bad input.")
+                                   "a Rerun .rrd. Exit 0 if every assertion holds, 1 if one fails, 2 on bad input, "
+                                   "3 if the .rrd cannot be written.")
     r.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override a scenario value, e.g. --set controller.attitude.K=6 (repeatable)")
@@ -43,7 +45,8 @@ def _parser() -> argparse.ArgumentParser:
                     "one metrics table, write it as table.md and table.csv, one compare.rrd with every flight "
                     "under its own entity path, and PNG figures (with matplotlib, the 'plots' extra). Exit 0 if "
                     "every assertion holds (the per-flight assertions of each flown controller and the "
-                    "scenario's compare.assertions), 1 if one fails, 2 on bad input.",
+                    "scenario's compare.assertions), 1 if one fails, 2 on bad input, 3 if an output file "
+                    "cannot be written.",
         epilog="controllers:\n"
                "  proposed  STATSMC-STABATSMC of Zhang et al., Drones 2025, 9, 82\n"
                "  tsmc      non-singular terminal sliding mode (Feng-Yu-Man; eqs. 20-21) in both loops\n"
@@ -73,7 +76,7 @@ def _compare_dir(arg: str | None, name: str) -> Path:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise BadInput(f"{path}: cannot create the output directory: {e.strerror}") from None
-    why = _cannot_create_in(path)
+    why = output.cannot_create_in(path)
     if why:
         raise BadInput(f"{path}: cannot write in the output directory: {why}")
     return path
@@ -104,11 +107,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
     result = compare.run(sc, kinds, args.jobs)
     print(f"\n{sc.name}: qsmc compare, {sc.cfg['duration']:g} s, seed {sc.cfg['seed']}")
     print(compare.table_text(result))
-    written = compare.write_tables(result, out)
-    if not args.no_rrd:
-        written.append(compare.write_rrd(result, out / "compare.rrd"))
-    if not args.no_figures:
-        written.extend(compare.write_figures(result, out))
     for f in result.flights.values():
         if f.crashed:
             print(f"{f.kind}: crashed at t = {f.log.crash_time:.3f} s: {f.log.crash_reason}")
@@ -119,33 +117,25 @@ def cmd_compare(args: argparse.Namespace) -> int:
             print(f"  {'PASS' if a.passed else 'FAIL'}  {who + ': ' if who != 'compare' else ''}{a.text}{val}")
         for s in result.skipped:
             print(f"  SKIP  {s}")
-    for p in written:
-        print(f"wrote {p}")
     failed = [(w, a) for w, a in result.results if not a.passed]
     for who, a in failed:
         print(f"assertion failed: {who + ': ' if who != 'compare' else ''}{a.text}", file=sys.stderr)
+    sys.stdout.flush()  # every result is out before the files are written (an OutputError ends the run)
+    written = compare.write_tables(result, out)
+    if not args.no_rrd:
+        written.append(compare.write_rrd(result, out / "compare.rrd"))
+    if not args.no_figures:
+        written.extend(compare.write_figures(result, out))
+    for p in written:
+        print(f"wrote {p}")
     return EXIT_FAILED if failed else EXIT_OK
-
-
-def _cannot_create_in(directory: Path) -> str | None:
-    """Why no file can be created in `directory`, or None if one can.
-
-    Tried for real with a temporary file: os.access is wrong for root and for read-only mounts.
-    """
-    try:
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".qsmc-write-test-")
-    except OSError as e:
-        return e.strerror or str(e)
-    os.close(fd)
-    os.unlink(tmp)
-    return None
 
 
 def _output_path(arg: str | None, cfg_rrd: str | None, name: str) -> Path:
     """Resolve and check the .rrd path before any simulation work.
 
     --out must name a file in an existing directory; the scenario's output.rrd and the default
-    runs/<name>.rrd get their directory created. The file is written as <path>.partial, then renamed.
+    runs/<name>.rrd get their directory created. The file is written by `qsmc.output` (atomically).
     """
     path = Path(arg) if arg is not None else Path(cfg_rrd) if cfg_rrd else Path("runs") / f"{name}.rrd"
     where = f"--out {arg}" if arg is not None else f"output.rrd {path}" if cfg_rrd else str(path)
@@ -162,7 +152,7 @@ def _output_path(arg: str | None, cfg_rrd: str | None, name: str) -> Path:
     if not parent.is_dir():
         raise BadInput(f"{where}: {parent} is not a directory" if parent.exists() else
                        f"{where}: the directory {parent} does not exist")
-    why = _cannot_create_in(parent)
+    why = output.cannot_create_in(parent)
     if why:
         raise BadInput(f"{where}: cannot write in the directory {parent}: {why}")
     return path
@@ -225,10 +215,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         v = "" if a.text.startswith("crashed") or math.isnan(a.value) else f": measured {a.value:.4g}"
         print(f"assertion failed: {a.text}{v}", file=sys.stderr)
     if out is not None:
-        try:
-            sim.write_rrd(result, str(out))
-        except OSError as e:  # the metrics above are printed; nothing is left under the name
-            raise BadInput(f"{out}: cannot write the .rrd: {e.strerror or e}") from None
+        sys.stdout.flush()  # the metrics are out before the .rrd is written (an OutputError ends the run)
+        sim.write_rrd(result, str(out))
         args.written = out  # for the message if Ctrl-C comes now: the .rrd is complete
         print(f"wrote {out}")
     return EXIT_FAILED if failed else EXIT_OK
@@ -273,6 +261,9 @@ def main(argv: list[str] | None = None) -> int:
                 except (ScenarioError, BadInput) as e:
                     print(f"qsmc: {one_line(str(e))}", file=sys.stderr)
                     return EXIT_BAD_INPUT
+                except output.OutputError as e:  # the results are printed; nothing is left under the name
+                    print(f"qsmc: {one_line(str(e))}", file=sys.stderr)
+                    return EXIT_OUTPUT
             except BaseException:
                 if not _Signals.received:
                     raise

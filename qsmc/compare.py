@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
-from . import metrics
+from . import metrics, output
 from .controllers import KINDS, TITLES
 from .flightlog import FlightLog
 from .scenario import Scenario
@@ -503,9 +503,7 @@ def write_tables(c: Comparison, out_dir: Path) -> list[Path]:
     for name, text in (("table.md", f"# {c.scenario.name}: qsmc compare\n\n{table_markdown(c)}"),
                        ("table.csv", table_csv(c))):
         p = out_dir / name
-        tmp = p.with_name(p.name + ".partial")
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, p)
+        output.write_text(p, text)
         paths.append(p)
     return paths
 
@@ -683,7 +681,8 @@ def _draw(chart: _Chart) -> bool:
         axes[-1].set_xlabel("t [s]")
         axes[0].set_title(chart.title, fontsize=10)
         axes[0].legend(fontsize=8, ncol=3, loc="best")
-    fig.savefig(chart.path)
+    with output.atomic(chart.path) as f:  # in a worker process: an OutputError comes back to write_figures
+        fig.savefig(f, format="png")
     return True
 
 

@@ -20,7 +20,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import compare, scenario
+from . import compare, output, scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 TRACK_RMSE = 0.02  # m: "tracks" in a noise-free case means RMSE |e_p| after the take-off below 2 cm
@@ -476,9 +476,7 @@ def main(argv: list[str] | None = None) -> int:
     docs = args.docs or (ROOT / "docs")
     text, _ = build(args.jobs, docs, args.overrides)
     out = docs / "reproduction.md"
-    tmp = out.with_name(out.name + ".partial")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, out)
+    output.write_text(out, text)
     print(f"wrote {out}", file=sys.stderr)
     return 0
 

@@ -3,7 +3,8 @@
 Time series use the "sim_time" duration timeline (s). A series longer than `MAX_SERIES_ROWS` keeps, per
 bucket of consecutive samples, the samples holding the bucket's minimum and maximum, at their true
 times: the plot keeps every peak and the envelope of any chattering while the file stays small.
-Scalars are stored as float32 (the viewer casts them to float64 when plotting).
+Scalars are stored as Float64, Rerun's declared type of `Scalars:scalars` (`rerun rrd verify` checks it).
+The file is written atomically by `qsmc.output`.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import contextlib
 import functools
 import os
 import re
+import struct
 import uuid
 from collections.abc import Sequence
 
@@ -21,6 +23,7 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
+from qsmc import output
 from qsmc.flightlog import FlightLog
 
 TIMELINE = "sim_time"
@@ -81,13 +84,15 @@ def write_rrd(path: str | os.PathLike, flights: dict[str, FlightLog], *, scenari
     bad = [k for k in flights if not _NAME_RE.fullmatch(k) or k in RESERVED_NAMES]
     if bad:
         raise ValueError(f"invalid flight names {bad}: use [A-Za-z0-9_.-], not {sorted(RESERVED_NAMES)}")
-    path = os.fspath(path)
-    tmp = f"{path}.partial"
     recording_id = uuid.uuid5(uuid.NAMESPACE_URL, f"qsmc:{application_id}:{scenario_name}")
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
+    # The recording is encoded in memory and written by `output`, not by Rerun's file sink: that sink only
+    # logs a failed write or finish (a full disk) and carries on, so the failure could not be seen. And
+    # `output` names the file only once it is complete on disk.
+    stream = rec.binary_stream()
+    data = None
     try:
         with rr.error_utils.catch_and_log_exceptions("qsmc.write_rrd", strict=True):
-            rec.save(tmp)
             rec.send_recording_name(scenario_name)
             logs = {name: log.trimmed() for name, log in flights.items()}
             valid = [log for log in logs.values() if len(log.t)]
@@ -102,15 +107,43 @@ def write_rrd(path: str | os.PathLike, flights: dict[str, FlightLog], *, scenari
                     static=True)
             for i, (name, log) in enumerate(logs.items()):
                 _log_flight(rec, name, log, FLIGHT_COLOURS[i % len(FLIGHT_COLOURS)], len(logs))
-            rec.flush()
+        data = stream.read(flush=True) or b""
+    finally:
         rec.disconnect()
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(Exception):
-            rec.disconnect()
-        with contextlib.suppress(FileNotFoundError):
-            os.remove(tmp)
-        raise
+        if data is None:  # failed or interrupted: drop what was encoded, without Rerun's warning about it
+            with contextlib.suppress(Exception):
+                stream.read(flush=True)
+    check_rrd_bytes(data)  # what Rerun handed over is one complete stream with its footer
+    output.write_bytes(path, data, verify=lambda tmp: check_rrd_file(tmp, len(data)))
+
+
+_MAGIC, _FOOTER_MAGIC, _FOOTER_TAIL = b"RRF2", b"RRF2FOOT", 32
+
+
+def check_rrd_bytes(head: bytes, tail: bytes | None = None, size: int | None = None) -> None:
+    """Raise ValueError unless this is one complete .rrd stream of Rerun 0.41's format: the stream header, and
+    the footer at the very end (u64 offset, u64 length of the footer payload, u32 checksum, "RRF2FOOT", u32
+    version) whose payload ends where the footer tail begins. Without `tail` and `size`, `head` is the whole."""
+    tail = head[-_FOOTER_TAIL:] if tail is None else tail
+    size = len(head) if size is None else size
+    if size < len(_MAGIC) + _FOOTER_TAIL or not head.startswith(_MAGIC):
+        raise ValueError(f"not a Rerun .rrd stream ({size} bytes)")
+    if len(tail) != _FOOTER_TAIL or tail[16 + 4:16 + 4 + 8] != _FOOTER_MAGIC:
+        raise ValueError("no .rrd footer at the end")
+    offset, length = struct.unpack_from("<QQ", tail)
+    if offset + length + _FOOTER_TAIL != size:
+        raise ValueError(f"the .rrd footer does not match the size ({offset} + {length} + {_FOOTER_TAIL} != {size})")
+
+
+def check_rrd_file(path: str | os.PathLike, size: int | None = None) -> None:
+    """`check_rrd_bytes` on a file, read back from disk; and its size is `size` if given."""
+    with open(path, "rb") as f:
+        actual = os.fstat(f.fileno()).st_size
+        if size is not None and actual != size:
+            raise ValueError(f"{actual} bytes on disk, {size} expected")
+        head = f.read(len(_MAGIC))
+        f.seek(max(0, actual - _FOOTER_TAIL))
+        check_rrd_bytes(head, f.read(_FOOTER_TAIL), actual)
 
 
 def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colour, n_flights: int) -> None:
@@ -181,11 +214,11 @@ def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colo
 
 def _send_series(rec: rr.RecordingStream, path: str, ns: np.ndarray, offsets: np.ndarray, y: np.ndarray,
                  style: list[_Described]) -> None:
-    """One scalar series (float32, min/max-decimated beyond MAX_SERIES_ROWS) on the index `ns` (int64 ns of every
+    """One scalar series (float64, min/max-decimated beyond MAX_SERIES_ROWS) on the index `ns` (int64 ns of every
     row), then its static line style; `offsets` is arange(len(ns) + 1) as int32."""
     y = np.asarray(y, dtype=np.float64)
     idx = _minmax_indices(y, MAX_SERIES_ROWS)
-    values = pa.array(y[idx].astype(np.float32))
+    values = pa.array(y[idx])
     rec.send_columns(path, indexes=[_duration_index(ns[idx])],
                      columns=[_Described(rr.Scalars.descriptor_scalars(),
                                          pa.ListArray.from_arrays(offsets[:len(idx) + 1], values))])
@@ -374,8 +407,8 @@ def _rgba(colour: Colour) -> int:
 
 
 def _scalar_column(values: np.ndarray) -> rr.ComponentColumn:
-    """A Scalars:scalars column of one float32 per row."""
-    return rr.ComponentColumn(rr.Scalars.descriptor_scalars(), _Arrow(pa.array(values.astype(np.float32))),
+    """A Scalars:scalars column of one float64 per row."""
+    return rr.ComponentColumn(rr.Scalars.descriptor_scalars(), _Arrow(pa.array(values.astype(np.float64))),
                               offsets=np.arange(len(values) + 1, dtype=np.int32))
 
 

@@ -318,11 +318,16 @@ def flat_params(cfg: dict, prefix: str = "") -> dict[str, object]:
 
 def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Controller | None = None,
         progress: Callable[[float], None] | None = None, loop: str = "auto") -> RunResult:
-    """Fly, check the scenario's assertions, and write the .rrd (atomically) when `rrd_path` is given."""
+    """Fly, check the scenario's assertions, and write the .rrd (atomically) when `rrd_path` is given.
+
+    Raises `output.OutputError` before flying if no file can be created at `rrd_path` (e.g. its directory does
+    not exist), and after the flight if the .rrd cannot be written (nothing is then left under its name)."""
     import time
 
-    from . import metrics
+    from . import metrics, output
 
+    if rrd_path is not None:
+        output.check_target(rrd_path)
     s = setup(scenario, controller)
     t0 = time.perf_counter()
     log = simulate(s, progress, loop)
@@ -336,7 +341,8 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
 
 
 def write_rrd(result: RunResult, rrd_path: str) -> None:
-    """Write the flight of `result` as a Rerun .rrd (atomically: nothing under the name on failure)."""
+    """Write the flight of `result` as a Rerun .rrd, atomically (`qsmc.output`): on failure, nothing is left
+    under the name and `output.OutputError` is raised."""
     from . import rerun_log
 
     sc, log = result.scenario, result.log

@@ -45,7 +45,7 @@ def assert_bad_input(proc: subprocess.CompletedProcess, expect: str, out: Path, 
     assert lines[0].startswith("qsmc: "), lines[0]
     assert expect in lines[0], f"\nexpected: {expect}\n     got: {lines[0]}"
     assert proc.stdout == "", "nothing may be simulated or printed on bad input"
-    assert not out.exists() and not Path(f"{out}.partial").exists()
+    assert not out.exists() and not (out.parent.is_dir() and [p for p in out.parent.iterdir() if p.name.endswith(".partial")])
     if out_dir_empty:
         assert list(out.parent.iterdir()) == [], list(out.parent.iterdir())
     return lines[0]
@@ -78,7 +78,7 @@ def test_bad_scenario_file(path: Path, out: Path, tmp_path: Path) -> None:
 def test_base_scenario_is_valid_and_flies(out: Path, tmp_path: Path) -> None:
     proc = qsmc(str(BASE), "--out", str(out), "-q", cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert out.exists() and not Path(f"{out}.partial").exists()
+    assert list(out.parent.iterdir()) == [out]  # and no temporary file
 
 
 # --------------------------------------------------------------------------- files that cannot be in git

@@ -111,7 +111,7 @@ def test_single_flight_entities_and_rows(tmp_path: Path) -> None:
     assert rec[0].recording_id == str(uuid.uuid5(uuid.NAMESPACE_URL, "qsmc:qsmc:unit_circle"))
     assert len(reader.blueprints()) == 1
     assert len(reader.store()) > 0  # needs the footer, so the file was closed properly
-    assert not (tmp_path / "run.rrd.partial").exists()
+    assert list(tmp_path.iterdir()) == [path]  # and no temporary file
 
 
 def test_two_flights_have_both_prefixes(tmp_path: Path) -> None:
@@ -142,19 +142,20 @@ def test_long_series_are_decimated_keeping_extremes(tmp_path: Path, monkeypatch:
     assert times == sorted(times) and times[0] == 0 and times[-1] == round(log.t[log.n - 1] * 1e9)
 
 
-def test_failure_leaves_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_failure_leaves_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capfd) -> None:
     path = tmp_path / "fail.rrd"
-    seen: list[bool] = []
+    seen: list[list[Path]] = []
 
     def boom(*args: object, **kwargs: object) -> None:
-        seen.append(Path(f"{path}.partial").exists())
+        seen.append(list(tmp_path.iterdir()))  # the recording is built in memory: no file yet
         raise RuntimeError("boom")
 
     monkeypatch.setattr(rerun_log, "_log_flight", boom)
     with pytest.raises(RuntimeError, match="boom"):
         write(path, {"proposed": make_log()})
-    assert seen == [True]
+    assert seen == [[]]
     assert list(tmp_path.iterdir()) == []
+    assert capfd.readouterr().err == ""  # no warning from Rerun about the data dropped
 
 
 def test_failure_keeps_previous_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -165,7 +166,7 @@ def test_failure_keeps_previous_file(tmp_path: Path, monkeypatch: pytest.MonkeyP
     with pytest.raises(Exception):
         write(path, {"proposed": bad})
     assert path.read_bytes() == b"previous"
-    assert not (tmp_path / "keep.rrd.partial").exists()
+    assert list(tmp_path.iterdir()) == [path]
 
 
 @pytest.mark.parametrize("name", ["", "a/b", "world", "scenario", "has space"])

@@ -68,7 +68,7 @@ def test_absurd_gain_is_a_reported_crash_with_a_loadable_rrd(tmp_path: Path) -> 
     assert flown and abs(float(flown.group(1)) - t_crash) <= 0.006  # metrics are those of the flight up to the crash
     assert re.search(r"RMSE \|p\| \[m\] +\d+\.\d+", proc.stdout), proc.stdout
     assert "assertion failed: crashed == false" in proc.stderr
-    assert out.exists() and not Path(f"{out}.partial").exists()
+    assert out.exists() and not [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
     chunks = read_rrd(out)
     events = [t for t in column(chunks["proposed/events"], "TextLog:text") for t in (t if isinstance(t, list) else [t])]
     assert any(f"crashed at t={t_crash:.3f} s" in e for e in events), events
@@ -179,24 +179,34 @@ def test_interrupt_mid_run_leaves_no_file(sig: int, loop: str, tmp_path: Path) -
     assert proc.returncode == cli.EXIT_INTERRUPTED, stderr
     assert stderr.strip().endswith("qsmc: interrupted; no output file was written")
     assert "RMSE" not in stdout  # interrupted before the summary
-    assert list(out.parent.iterdir()) == []  # neither x.rrd nor x.rrd.partial
+    assert list(out.parent.iterdir()) == []  # neither x.rrd nor a temporary file
 
 
-def test_interrupt_while_writing_removes_the_partial(tmp_path: Path, monkeypatch, capsys) -> None:
-    from qsmc import rerun_log
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_interrupt_while_writing_removes_the_temporary_file(sig: int, tmp_path: Path, monkeypatch, capsys) -> None:
+    """A real signal arrives when half of the .rrd is in its temporary file: that file goes, nothing is named."""
+    from qsmc import output
 
     out = tmp_path / "x.rrd"
-    real = rerun_log._log_flight
+    real_atomic = output.atomic
+    seen: list[list[str]] = []
 
-    def interrupted(*args, **kwargs):
-        real(*args, **kwargs)
-        assert Path(f"{out}.partial").exists()  # the writer is midway, under the temporary name
-        raise KeyboardInterrupt
+    def interrupted(path, data, verify=None):
+        with real_atomic(path, verify) as f:
+            f.write(data[: len(data) // 2])
+            f.flush()
+            seen.append([p.name for p in tmp_path.iterdir()])
+            os.kill(os.getpid(), sig)  # the handler of qsmc.cli raises KeyboardInterrupt here
+            f.write(data[len(data) // 2:])
 
-    monkeypatch.setattr(rerun_log, "_log_flight", interrupted)
+    monkeypatch.setattr(output, "write_bytes", interrupted)
     code = cli.main(["run", str(FAULT), "--set", "duration=0.5", "--out", str(out), "-q"])
     assert code == cli.EXIT_INTERRUPTED
-    assert "no output file was written" in capsys.readouterr().err
+    assert len(seen) == 1 and len(seen[0]) == 1 and seen[0][0].startswith(".x.rrd.") \
+        and seen[0][0].endswith(".partial"), seen  # the writer was midway, under a temporary name
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1] == "qsmc: interrupted; no output file was written", err
+    assert "Traceback" not in err and "WARN" not in err and "ERROR" not in err, err
     assert list(tmp_path.iterdir()) == []
 
 

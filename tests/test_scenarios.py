@@ -56,7 +56,7 @@ def test_run_writes_an_rrd_that_rerun_reads_back(tmp_path, capsys):
     out = tmp_path / "flight.rrd"
     code = cli.main(["run", "scenarios/hexagon_fault.yaml", "--quiet", "--out", str(out), "--set", "duration=46"])
     assert code == 0, capsys.readouterr()
-    assert out.exists() and not (tmp_path / "flight.rrd.partial").exists()
+    assert out.exists() and not [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
     assert f"wrote {out}" in capsys.readouterr().out
     rows, chunks, _ = read_back(out)
     for entity in ("/proposed/world/drone", "/proposed/position/x", "/proposed/position_ref/x",

@@ -1,0 +1,164 @@
+"""Output files, written atomically: the final name holds one complete, verified file, or what it held before.
+
+Every file qsmc writes (the .rrd of `qsmc run` and `qsmc compare`, the tables, the figures, the report) goes
+through `atomic`:
+
+1. the bytes go to a new temporary file of a unique name in the target directory (``tempfile.mkstemp``:
+   two processes writing the same output never share one);
+2. the temporary file is flushed, fsynced and checked (its size, and whatever `verify` checks);
+3. only then is it renamed over the final name (``os.replace``, atomic on POSIX) and the directory fsynced.
+
+On any failure (a full disk, the directory removed meanwhile, an I/O error, an exception or Ctrl-C/SIGTERM
+while writing) the temporary file is removed and nothing appears under the final name. Failures of the file
+system are raised as `OutputError`, with a one-line message naming the file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import signal
+import tempfile
+import threading
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import BinaryIO
+
+TEMP_SUFFIX = ".partial"  # temporary files are .<name>.<random>.partial in the target directory
+
+
+class OutputError(OSError):
+    """An output file could not be written; nothing was left under its name. The message is one line."""
+
+
+def check_target(path: str | os.PathLike) -> None:
+    """Raise OutputError unless a file can be created at `path`, before any long work (a flight) is done.
+
+    The directory must exist and a file must really be creatable in it (tried with a temporary file:
+    os.access is wrong for root and for read-only mounts); `path` must not be a directory or a non-regular file.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise OutputError(f"{p}: is a directory, not a file name")
+    if p.exists() and not p.is_file():  # os.replace would put a regular file in place of a device
+        raise OutputError(f"{p}: exists and is not a regular file")
+    parent = p.parent
+    if not parent.is_dir():
+        raise OutputError(f"{p}: {parent} is not a directory" if parent.exists() else
+                          f"{p}: the directory {parent} does not exist")
+    why = cannot_create_in(parent)
+    if why:
+        raise OutputError(f"{p}: cannot write in the directory {parent}: {why}")
+
+
+def cannot_create_in(directory: str | os.PathLike) -> str | None:
+    """Why no file can be created in `directory`, or None if one can (tried for real with a temporary file)."""
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".qsmc-write-test-")
+    except OSError as e:
+        return e.strerror or str(e)
+    os.close(fd)
+    os.unlink(tmp)
+    return None
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM wait (are blocked) for the duration: the rename-or-remove step is not cut in half."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _fsync_dir(directory: str) -> None:
+    fd = os.open(directory, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    try:
+        os.fsync(fd)
+    except OSError as e:  # some file systems cannot fsync a directory; the rename itself has been done
+        if e.errno not in (errno.EINVAL, errno.ENOTSUP, errno.EBADF):
+            raise
+    finally:
+        os.close(fd)
+
+
+def _message(path: str, e: OSError) -> str:
+    directory = os.path.dirname(path) or "."
+    if not os.path.isdir(directory):  # e.g. removed while the flight was flown
+        return f"{path}: cannot write the file: the directory {directory} does not exist (any more)"
+    return f"{path}: cannot write the file: {e.strerror or e}"
+
+
+@contextlib.contextmanager
+def atomic(path: str | os.PathLike, verify: Callable[[str], None] | None = None) -> Iterator[BinaryIO]:
+    """A binary file to write `path` through: published under `path` only if the block completes.
+
+    `verify(temp_path)` runs after the fsync and may raise OutputError (or ValueError) if the file is
+    not complete; then nothing is published. OSError from writing become OutputError.
+    """
+    path = os.fspath(path)
+    directory = os.path.dirname(path) or "."
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{os.path.basename(path)}.", suffix=TEMP_SUFFIX)
+    except OSError as e:
+        raise OutputError(_message(path, e)) from None
+    published = False
+    try:
+        with os.fdopen(fd, "wb") as f:
+            try:
+                yield f
+                f.flush()
+                os.fsync(f.fileno())
+                size = os.fstat(f.fileno()).st_size
+                if size != f.tell():
+                    raise OutputError(f"{path}: cannot write the file: {size} bytes on disk, {f.tell()} written")
+            except OSError as e:
+                if isinstance(e, OutputError):
+                    raise
+                raise OutputError(_message(path, e)) from None
+        if verify is not None:
+            try:
+                verify(tmp)
+            except ValueError as e:
+                raise OutputError(f"{path}: the written file is incomplete: {e}") from None
+        with _signals_held():
+            try:
+                os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; a plain open() would not
+                os.replace(tmp, path)
+                published = True
+                _fsync_dir(directory)
+            except OSError as e:
+                raise OutputError(_message(path, e)) from None
+    finally:
+        if not published:
+            with _signals_held(), contextlib.suppress(FileNotFoundError):
+                os.remove(tmp)
+
+
+def _umask() -> int:
+    return _UMASK
+
+
+def _read_umask() -> int:
+    mask = os.umask(0o022)  # no other way to read it; done once, at import
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()
+
+
+def write_bytes(path: str | os.PathLike, data: bytes, verify: Callable[[str], None] | None = None) -> None:
+    """Write `data` to `path` atomically (see `atomic`)."""
+    with atomic(path, verify) as f:
+        f.write(data)
+
+
+def write_text(path: str | os.PathLike, text: str) -> None:
+    """Write `text` (UTF-8) to `path` atomically (see `atomic`)."""
+    write_bytes(path, text.encode("utf-8"))
