@@ -107,20 +107,19 @@ def atomic(path: str | os.PathLike, verify: Callable[[str], None] | None = None)
         fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{os.path.basename(path)}.", suffix=TEMP_SUFFIX)
     except OSError as e:
         raise OutputError(_message(path, e)) from None
+    f = os.fdopen(fd, "wb")
     published = False
     try:
-        with os.fdopen(fd, "wb") as f:
-            try:
-                yield f
-                f.flush()
-                os.fsync(f.fileno())
-                size = os.fstat(f.fileno()).st_size
-                if size != f.tell():
-                    raise OutputError(f"{path}: cannot write the file: {size} bytes on disk, {f.tell()} written")
-            except OSError as e:
-                if isinstance(e, OutputError):
-                    raise
-                raise OutputError(_message(path, e)) from None
+        try:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+            size, written = os.fstat(f.fileno()).st_size, f.tell()
+            f.close()
+        except OSError as e:
+            raise OutputError(_message(path, e)) from None
+        if size != written:
+            raise OutputError(f"{path}: cannot write the file: {size} bytes on disk, {written} written")
         if verify is not None:
             try:
                 verify(tmp)
@@ -135,6 +134,9 @@ def atomic(path: str | os.PathLike, verify: Callable[[str], None] | None = None)
             except OSError as e:
                 raise OutputError(_message(path, e)) from None
     finally:
+        if not f.closed:  # a write or flush failed: closing flushes again, and fails again
+            with contextlib.suppress(OSError):
+                f.close()
         if not published:
             with _signals_held(), contextlib.suppress(FileNotFoundError):
                 os.remove(tmp)
