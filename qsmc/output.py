@@ -142,6 +142,36 @@ def atomic(path: str | os.PathLike, verify: Callable[[str], None] | None = None)
                 os.remove(tmp)
 
 
+@contextlib.contextmanager
+def pipe_into(f: BinaryIO) -> Iterator[str]:
+    """A file name for a writer that only takes names (Rerun's file sink): /dev/fd/N of a pipe, whose bytes a
+    thread copies into `f`. The writer must close the name before the block ends. The first error writing `f`
+    is raised at the end of the block; what comes after it is read and dropped, so the writer never blocks."""
+    r, w = os.pipe()
+    errors: list[BaseException] = []
+
+    def pump() -> None:
+        try:
+            while chunk := os.read(r, 1 << 20):
+                if not errors:
+                    try:
+                        f.write(chunk)
+                    except BaseException as e:  # noqa: BLE001 (re-raised in the caller's thread)
+                        errors.append(e)
+        finally:
+            os.close(r)
+
+    thread = threading.Thread(target=pump, name="qsmc-output-pipe", daemon=True)
+    thread.start()
+    try:
+        yield f"/dev/fd/{w}"
+    finally:
+        os.close(w)
+        thread.join()
+    if errors:
+        raise errors[0]
+
+
 def _umask() -> int:
     return _UMASK
 

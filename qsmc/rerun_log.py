@@ -10,7 +10,6 @@ The file is written atomically by `qsmc.output`.
 from __future__ import annotations
 
 import colorsys
-import contextlib
 import functools
 import os
 import re
@@ -85,36 +84,30 @@ def write_rrd(path: str | os.PathLike, flights: dict[str, FlightLog], *, scenari
     if bad:
         raise ValueError(f"invalid flight names {bad}: use [A-Za-z0-9_.-], not {sorted(RESERVED_NAMES)}")
     recording_id = uuid.uuid5(uuid.NAMESPACE_URL, f"qsmc:{application_id}:{scenario_name}")
-    rec = rr.RecordingStream(application_id, recording_id=recording_id)
-    # The recording is encoded in memory and written by `output`, not by Rerun's file sink: that sink only
-    # logs a failed write or finish (a full disk) and carries on, so the failure could not be seen. And
-    # `output` names the file only once it is complete on disk.
-    stream = rec.binary_stream()
-    data = None
-    try:
-        with rr.error_utils.catch_and_log_exceptions("qsmc.write_rrd", strict=True):
-            rec.send_recording_name(scenario_name)
-            logs = {name: log.trimmed() for name, log in flights.items()}
-            valid = [log for log in logs.values() if len(log.t)]
-            t_range = (min((float(log.t[0]) for log in valid), default=0.0),
-                       max((float(log.t[-1]) for log in valid), default=1.0))
-            rec.send_blueprint(_blueprint(list(logs), t_range, valid[0].pos[0] if valid else np.zeros(3)))
-            _log_scenario(rec, scenario_text, params)
-            first = next(iter(logs.values()))
-            rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-            rec.log("world/path_ref", rr.LineStrips3D([_thin(first.pos_ref, MAX_PATH_POINTS)], radii=0.004,
-                                                      colors=REF_COLOUR, labels="reference", show_labels=False),
-                    static=True)
-            for i, (name, log) in enumerate(logs.items()):
-                _log_flight(rec, name, log, FLIGHT_COLOURS[i % len(FLIGHT_COLOURS)], len(logs))
-        data = stream.read(flush=True) or b""
-    finally:
-        rec.disconnect()
-        if data is None:  # failed or interrupted: drop what was encoded, without Rerun's warning about it
-            with contextlib.suppress(Exception):
-                stream.read(flush=True)
-    check_rrd_bytes(data)  # what Rerun handed over is one complete stream with its footer
-    output.write_bytes(path, data, verify=lambda tmp: check_rrd_file(tmp, len(data)))
+    # Rerun's file sink writes into a pipe, and `output` writes what comes out of it to the file: that sink
+    # only logs a failed write or finish (a full disk) and carries on, so the failure could not be seen.
+    # `output` names the file only once it is complete (footer checked) and on disk.
+    with output.atomic(path, verify=check_rrd_file) as f, output.pipe_into(f) as sink:
+        rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        try:
+            rec.save(sink)
+            with rr.error_utils.catch_and_log_exceptions("qsmc.write_rrd", strict=True):
+                rec.send_recording_name(scenario_name)
+                logs = {name: log.trimmed() for name, log in flights.items()}
+                valid = [log for log in logs.values() if len(log.t)]
+                t_range = (min((float(log.t[0]) for log in valid), default=0.0),
+                           max((float(log.t[-1]) for log in valid), default=1.0))
+                rec.send_blueprint(_blueprint(list(logs), t_range, valid[0].pos[0] if valid else np.zeros(3)))
+                _log_scenario(rec, scenario_text, params)
+                first = next(iter(logs.values()))
+                rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+                rec.log("world/path_ref", rr.LineStrips3D([_thin(first.pos_ref, MAX_PATH_POINTS)], radii=0.004,
+                                                          colors=REF_COLOUR, labels="reference", show_labels=False),
+                        static=True)
+                for i, (name, log) in enumerate(logs.items()):
+                    _log_flight(rec, name, log, FLIGHT_COLOURS[i % len(FLIGHT_COLOURS)], len(logs))
+        finally:
+            rec.disconnect()  # Rerun finishes the stream (its footer) and closes its end of the pipe
 
 
 _MAGIC, _FOOTER_MAGIC, _FOOTER_TAIL = b"RRF2", b"RRF2FOOT", 32

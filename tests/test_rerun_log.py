@@ -144,18 +144,19 @@ def test_long_series_are_decimated_keeping_extremes(tmp_path: Path, monkeypatch:
 
 def test_failure_leaves_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capfd) -> None:
     path = tmp_path / "fail.rrd"
-    seen: list[list[Path]] = []
+    seen: list[list[str]] = []
 
     def boom(*args: object, **kwargs: object) -> None:
-        seen.append(list(tmp_path.iterdir()))  # the recording is built in memory: no file yet
+        seen.append([p.name for p in tmp_path.iterdir()])  # midway: only a temporary file of its own
         raise RuntimeError("boom")
 
     monkeypatch.setattr(rerun_log, "_log_flight", boom)
     with pytest.raises(RuntimeError, match="boom"):
         write(path, {"proposed": make_log()})
-    assert seen == [[]]
+    assert len(seen) == 1 and len(seen[0]) == 1 and seen[0][0].startswith(".fail.rrd.") \
+        and seen[0][0].endswith(".partial"), seen
     assert list(tmp_path.iterdir()) == []
-    assert capfd.readouterr().err == ""  # no warning from Rerun about the data dropped
+    assert capfd.readouterr().err == ""  # no error logged by Rerun's file sink
 
 
 def test_failure_keeps_previous_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

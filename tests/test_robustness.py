@@ -183,28 +183,31 @@ def test_interrupt_mid_run_leaves_no_file(sig: int, loop: str, tmp_path: Path) -
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_interrupt_while_writing_removes_the_temporary_file(sig: int, tmp_path: Path, monkeypatch, capsys) -> None:
-    """A real signal arrives when half of the .rrd is in its temporary file: that file goes, nothing is named."""
-    from qsmc import output
+def test_interrupt_while_writing_removes_the_temporary_file(sig: int, tmp_path: Path, monkeypatch, capfd) -> None:
+    """A real signal arrives when part of the .rrd is on disk, under its temporary name: that file goes."""
+    from qsmc import rerun_log
 
     out = tmp_path / "x.rrd"
-    real_atomic = output.atomic
-    seen: list[list[str]] = []
+    real = rerun_log._log_flight
+    seen: list[list[tuple[str, int]]] = []
 
-    def interrupted(path, data, verify=None):
-        with real_atomic(path, verify) as f:
-            f.write(data[: len(data) // 2])
-            f.flush()
-            seen.append([p.name for p in tmp_path.iterdir()])
-            os.kill(os.getpid(), sig)  # the handler of qsmc.cli raises KeyboardInterrupt here
-            f.write(data[len(data) // 2:])
+    def interrupted(rec, *args, **kwargs):
+        real(rec, *args, **kwargs)
+        rec.flush()
+        deadline = time.monotonic() + 30
+        while not any(p.stat().st_size for p in tmp_path.iterdir()) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        seen.append([(p.name, p.stat().st_size) for p in tmp_path.iterdir()])
+        os.kill(os.getpid(), sig)  # the handler of qsmc.cli raises KeyboardInterrupt here
+        time.sleep(5)
+        raise AssertionError("not interrupted")
 
-    monkeypatch.setattr(output, "write_bytes", interrupted)
+    monkeypatch.setattr(rerun_log, "_log_flight", interrupted)
     code = cli.main(["run", str(FAULT), "--set", "duration=0.5", "--out", str(out), "-q"])
     assert code == cli.EXIT_INTERRUPTED
-    assert len(seen) == 1 and len(seen[0]) == 1 and seen[0][0].startswith(".x.rrd.") \
-        and seen[0][0].endswith(".partial"), seen  # the writer was midway, under a temporary name
-    err = capsys.readouterr().err
+    (name, size), = seen[0]  # the writer was midway, under a temporary name
+    assert name.startswith(".x.rrd.") and name.endswith(".partial") and size > 0, seen
+    err = capfd.readouterr().err  # fd 2: what Rerun's Rust code would log too
     assert err.strip().splitlines()[-1] == "qsmc: interrupted; no output file was written", err
     assert "Traceback" not in err and "WARN" not in err and "ERROR" not in err, err
     assert list(tmp_path.iterdir()) == []
