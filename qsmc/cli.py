@@ -139,22 +139,15 @@ def _output_path(arg: str | None, cfg_rrd: str | None, name: str) -> Path:
     """
     path = Path(arg) if arg is not None else Path(cfg_rrd) if cfg_rrd else Path("runs") / f"{name}.rrd"
     where = f"--out {arg}" if arg is not None else f"output.rrd {path}" if cfg_rrd else str(path)
-    if path.is_dir():
-        raise BadInput(f"{where}: is a directory; give a file name such as {path / (name + '.rrd')}")
-    if path.exists() and not path.is_file():  # os.replace would put a regular file in place of a device
-        raise BadInput(f"{where}: exists and is not a regular file")
-    parent = path.parent
-    if arg is None:
+    if arg is None and not path.is_dir():
         try:
-            parent.mkdir(parents=True, exist_ok=True)
+            path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as e:
-            raise BadInput(f"{where}: cannot create the output directory {parent}: {e.strerror}") from None
-    if not parent.is_dir():
-        raise BadInput(f"{where}: {parent} is not a directory" if parent.exists() else
-                       f"{where}: the directory {parent} does not exist")
-    why = output.cannot_create_in(parent)
-    if why:
-        raise BadInput(f"{where}: cannot write in the directory {parent}: {why}")
+            raise BadInput(f"{where}: cannot create the output directory {path.parent}: {e.strerror}") from None
+    try:
+        output.check_target(path, where, example=str(path / f"{name}.rrd"))
+    except output.OutputError as e:
+        raise BadInput(str(e)) from None
     return path
 
 

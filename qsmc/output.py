@@ -32,24 +32,26 @@ class OutputError(OSError):
     """An output file could not be written; nothing was left under its name. The message is one line."""
 
 
-def check_target(path: str | os.PathLike) -> None:
+def check_target(path: str | os.PathLike, label: str | None = None, example: str | None = None) -> None:
     """Raise OutputError unless a file can be created at `path`, before any long work (a flight) is done.
 
     The directory must exist and a file must really be creatable in it (tried with a temporary file:
     os.access is wrong for root and for read-only mounts); `path` must not be a directory or a non-regular file.
+    Messages start with `label` (default: the path); `example` is a file name to suggest for a directory.
     """
     p = Path(path)
+    where = label or str(p)
     if p.is_dir():
-        raise OutputError(f"{p}: is a directory, not a file name")
+        raise OutputError(f"{where}: is a directory; give a file name such as {example or p / 'name'}")
     if p.exists() and not p.is_file():  # os.replace would put a regular file in place of a device
-        raise OutputError(f"{p}: exists and is not a regular file")
+        raise OutputError(f"{where}: exists and is not a regular file")
     parent = p.parent
     if not parent.is_dir():
-        raise OutputError(f"{p}: {parent} is not a directory" if parent.exists() else
-                          f"{p}: the directory {parent} does not exist")
+        raise OutputError(f"{where}: {parent} is not a directory" if parent.exists() else
+                          f"{where}: the directory {parent} does not exist")
     why = cannot_create_in(parent)
     if why:
-        raise OutputError(f"{p}: cannot write in the directory {parent}: {why}")
+        raise OutputError(f"{where}: cannot write in the directory {parent}: {why}")
 
 
 def cannot_create_in(directory: str | os.PathLike) -> str | None:
