@@ -280,3 +280,22 @@ def test_two_processes_writing_the_same_out(tmp_path: Path) -> None:
         ends.add(times[-1])
         assert min(abs(times[-1] - float(d) * 1e9) for d in durations) <= 2e6, times[-1]  # one of the two
     # (which of the two wins a round is up to the scheduler; each round holds exactly one of them)
+
+
+def test_figures_are_written_atomically(tmp_path: Path) -> None:
+    """A figure goes through output.atomic too: complete PNG under its name, or nothing (here: a full disk)."""
+    pytest.importorskip("matplotlib")
+    from qsmc import compare
+
+    def chart(path: Path) -> compare._Chart:
+        line = (([0.0, 1.0], [0.0, 1.0]), {"label": "a"})
+        return compare._Chart(str(path), "t", ("y", "z"), [[line], [line]], [None, None])
+
+    good = tmp_path / "good.png"
+    assert compare._draw(chart(good))
+    assert good.read_bytes().startswith(b"\x89PNG") and list(tmp_path.iterdir()) == [good]
+    with tmpfs(tmp_path / "disk", 64 * 1024) as disk:
+        fill(disk)
+        with pytest.raises(output.OutputError, match=f"{disk / 'f.png'}: {ENOSPC_LINE}"):
+            compare._draw(chart(disk / "f.png"))
+        assert [p.name for p in disk.iterdir()] == ["filler"]
