@@ -67,15 +67,25 @@ def cannot_create_in(directory: str | os.PathLike) -> str | None:
 
 @contextlib.contextmanager
 def _signals_held() -> Iterator[None]:
-    """SIGINT and SIGTERM wait (are blocked) for the duration: the rename-or-remove step is not cut in half."""
-    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+    """SIGINT and SIGTERM wait for the end of the block (their handlers run then): the rename or the removal
+    of the temporary file is not cut in half. Python-level, as Python runs handlers in the main thread
+    whichever thread the signal reached (blocking it in one thread would not do)."""
+    if threading.current_thread() is not threading.main_thread():  # signal.signal works only there
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    pending: list[int] = []
+    old = {s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        if pending:
+            handler = old[pending[0]]
+            if callable(handler):
+                handler(pending[0], None)  # e.g. KeyboardInterrupt, now
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(pending[0])
 
 
 def _fsync_dir(directory: str) -> None:
@@ -136,12 +146,13 @@ def atomic(path: str | os.PathLike, verify: Callable[[str], None] | None = None)
             except OSError as e:
                 raise OutputError(_message(path, e)) from None
     finally:
-        if not f.closed:  # a write or flush failed: closing flushes again, and fails again
-            with contextlib.suppress(OSError):
-                f.close()
-        if not published:
-            with _signals_held(), contextlib.suppress(FileNotFoundError):
-                os.remove(tmp)
+        with _signals_held():
+            if not f.closed:  # a write or flush failed: closing flushes again, and fails again
+                with contextlib.suppress(OSError):
+                    f.close()
+            if not published:
+                with contextlib.suppress(FileNotFoundError):
+                    os.remove(tmp)
 
 
 @contextlib.contextmanager

@@ -299,3 +299,26 @@ def test_figures_are_written_atomically(tmp_path: Path) -> None:
         with pytest.raises(output.OutputError, match=f"{disk / 'f.png'}: {ENOSPC_LINE}"):
             compare._draw(chart(disk / "f.png"))
         assert [p.name for p in disk.iterdir()] == ["filler"]
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_waits_for_the_rename(sig: str, tmp_path: Path, monkeypatch) -> None:
+    """A signal during the rename is handled after it: the file is either renamed or removed, never half."""
+    import signal
+
+    path = tmp_path / "f.bin"
+    real_replace = os.replace
+
+    def replace_and_signal(src, dst):
+        os.kill(os.getpid(), getattr(signal, sig))  # arrives in the middle of the publishing step
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace_and_signal)
+    caught: list[int] = []
+    old = signal.signal(getattr(signal, sig), lambda s, f: caught.append(s))
+    try:
+        output.write_bytes(path, b"data")
+    finally:
+        signal.signal(getattr(signal, sig), old)
+    assert caught == [getattr(signal, sig)]  # delivered, after the rename
+    assert path.read_bytes() == b"data" and list(tmp_path.iterdir()) == [path]
