@@ -474,9 +474,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="override a value in every scenario (for tests), e.g. --set duration=45")
     args = ap.parse_args(argv)
     docs = args.docs or (ROOT / "docs")
-    text, _ = build(args.jobs, docs, args.overrides)
     out = docs / "reproduction.md"
-    output.write_text(out, text)
+    try:
+        text, _ = build(args.jobs, docs, args.overrides)  # writes the figures
+        output.write_text(out, text)
+    except output.OutputError as e:  # nothing is left under the file's name
+        print(f"qsmc.report: {e}", file=sys.stderr)
+        return 3
     print(f"wrote {out}", file=sys.stderr)
     return 0
 
