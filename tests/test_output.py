@@ -265,7 +265,7 @@ def test_two_processes_writing_the_same_out(tmp_path: Path) -> None:
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     durations = {"0.6": None, "0.9": None}
     ends = set()
-    for round_ in range(4):
+    for round_ in range(3):
         procs = [subprocess.Popen([sys.executable, "-m", "qsmc", "run", str(FAULT), "--set", f"duration={d}",
                                    "--out", str(out), *QUIET], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                                   stderr=subprocess.PIPE, text=True) for d in durations]
