@@ -141,10 +141,14 @@ def atomic(path: str | os.PathLike, verify: Callable[[str], None] | None = None)
             try:
                 os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; a plain open() would not
                 os.replace(tmp, path)
-                published = True
-                _fsync_dir(directory)
             except OSError as e:
                 raise OutputError(_message(path, e)) from None
+            published = True
+            try:
+                _fsync_dir(directory)
+            except OSError as e:  # the complete file is under its name, but its rename may not survive a crash
+                raise OutputError(f"{path}: written, but its directory could not be synced: {e.strerror or e}") \
+                    from None
     finally:
         with _signals_held():
             if not f.closed:  # a write or flush failed: closing flushes again, and fails again
