@@ -16,24 +16,21 @@ from __future__ import annotations
 
 import copy
 import ctypes
+import importlib
 import os
+import pkgutil
 from pathlib import Path
 from typing import Callable
 
 import mujoco
 import numpy as np
 
-from . import trajectories
-from .controllers.aibs import AIBS, ABFNITSMAxis, AIBSAxis
-from .controllers.btsmc import BTSMC, BTSMCAxis
+from . import controllers, trajectories
+from .controllers.cascade import Cascade
 from .controllers.command_filter import CommandFilter
-from .controllers.proposed import Proposed
 from .controllers.reference import AttitudeReference
-from .controllers.stabatsmc import STABATSMCAxis
-from .controllers.statsmc import STATSMCAxis
-from .controllers.tsmc import TSMCAxis
-from .controllers.tsmc_baseline import TSMC
-from .plant import Constant, Profile, Sine, Sum, Window
+from .model import Allocator, VehicleParams
+from .plant import AttitudeNoise, Constant, Disturbance, Profile, RotorFaults, Sine, Sum, Window
 
 try:
     from . import _kernel
@@ -43,25 +40,28 @@ except ImportError:  # not built (no C compiler at install time): the Python loo
 else:
     _IMPORT_ERROR = None
 
-# law id in _kernel.c, parameter attributes, state attributes (the C side reads them in this order)
-_LAWS: dict[type, tuple[int, tuple[str, ...], tuple[str, ...]]] = {
-    TSMCAxis: (0, ("a_over_b", "beta", "k", "eta", "phi"), ("s",)),
-    STATSMCAxis: (1, ("a_over_b", "beta", "K", "eta", "phi", "nu_max"), ("s", "nu")),
-    STABATSMCAxis: (2, ("a_over_b", "inv_beta", "K", "K1", "boundary", "a", "mu", "beta0", "delta0", "eta_max",
-                        "nu_max", "J"), ("eta", "integral", "s", "nu")),
-    BTSMCAxis: (3, ("a_over_b", "inv_beta", "K1", "k", "eta", "phi"), ("integral", "s")),
-    AIBSAxis: (4, ("c1", "c2", "lam", "gamma", "sigma", "d_max", "phi"), ("chi", "d_hat", "z2")),
-    ABFNITSMAxis: (5, ("c1", "k1", "k2", "gam", "k3", "gamma_rho", "sigma", "rho_max", "phi", "J"),
-                   ("integral", "rho", "s")),
+# What the compiled loop knows, by exact type, and every field of it that it reads or knows it may ignore. An
+# instance with a field not listed (a subclass, or a class that has grown one) flies in the Python loop, which says
+# why; tests/test_kernel.py's tripwires compare these lists with the classes' own declared fields.
+ENCODED: dict[type, tuple[str, ...]] = {
+    RotorFaults: ("onset", "delta", "omega_max"),
+    Disturbance: ("force", "torque"),
+    AttitudeNoise: ("samples", "profile", "start"),
+    Allocator: ("mc", "minv", "hi", "t_max"),  # mc: only for Controller.applied's wrench, which Cascade ignores
+    # c_f is the loop's drag; the rest is in the MuJoCo model (both loops fly the same model) or the controller
+    VehicleParams: ("mass", "inertia", "arm_length", "c_t", "c_m", "c_f", "omega_max", "gravity"),
+    Constant: ("value",), Sine: ("amplitude", "omega", "phase", "offset"), Window: ("start", "end", "value"),
+    Sum: ("terms",),
+    trajectories.Hexagon: ("speed", "altitude", "yaw"), trajectories.Spiral: ("radius", "omega", "climb_rate", "yaw"),
+    trajectories.Waypoints: ("times", "points"), trajectories.YawSteps: ("times", "values"),
+    AttitudeReference: ("m", "g", "tan_tilt", "min_lift", "f_roll", "f_pitch", "f_yaw"),
+    CommandFilter: ("wn2", "two_zeta_wn", "x", "v", "a"),
 }
-# the axis laws each controller class runs: (position x, y, z), (attitude roll, pitch, yaw)
-_CONTROLLERS: dict[type, tuple[tuple[type, ...], tuple[type, ...]]] = {
-    Proposed: ((STATSMCAxis, STATSMCAxis, TSMCAxis), (STABATSMCAxis,) * 3),
-    TSMC: ((TSMCAxis,) * 3, (TSMCAxis,) * 3),
-    BTSMC: ((BTSMCAxis,) * 3, (BTSMCAxis,) * 3),
-    AIBS: ((AIBSAxis,) * 3, (ABFNITSMAxis,) * 3),
-}
-_SLOTS = ("px", "py", "pz", "ax", "ay", "az")
+# A Cascade controller's own fields besides its axis laws (Cascade.AXES), and sim.Setup's fields
+CASCADE_FIELDS = ("jx", "jy", "jz", "gx", "gy", "gz", "shaper", "hold_pos", "hold_att", "euler_ref", "telemetry")
+SETUP_FIELDS = ("model", "nominal", "plant", "allocator", "controller", "trajectory", "faults", "disturbance", "noise",
+                "duration", "control_every")
+_SLOTS = Cascade.AXES
 _P_CONST, _P_SINE, _P_WINDOW, _P_SUM = 0.0, 1.0, 2.0, 3.0
 # the crash codes of _kernel.c as sim's crash kinds; C_FATAL (6) raises mujoco.FatalError instead
 _CRASHES = {1: "nonfinite", 2: "numeric", 3: "mujoco", 4: "floor", 5: "tilt"}
@@ -100,8 +100,64 @@ def _mujoco_addresses() -> tuple[int, int]:
             ctypes.addressof(ctypes.c_void_p.in_dll(lib, "mju_user_error")))
 
 
+def fields_of(obj: object) -> set[str]:
+    """The attributes an instance holds: its __dict__ and the __slots__ of its classes that are set."""
+    names = set(getattr(obj, "__dict__", ()))
+    for c in type(obj).__mro__:
+        slots = getattr(c, "__slots__", ())
+        names.update(n for n in ((slots,) if isinstance(slots, str) else slots) if hasattr(obj, n))
+    return names
+
+
+def _check(obj: object, what: str, known: tuple[str, ...] | None = None) -> None:
+    """Raise Unsupported unless `obj` is of a type the compiled loop knows exactly, with no field it does not know."""
+    kind = type(obj)
+    if known is None:
+        known = ENCODED.get(kind)
+        if known is None:
+            raise Unsupported(f"{what} {kind.__name__}")
+    extra = fields_of(obj) - set(known)
+    if extra:
+        raise Unsupported(f"{what} {kind.__name__} has {', '.join(sorted(extra))}, which the compiled loop does not know")
+
+
+def law_of(axis: object) -> type:
+    """The class of an axis law the compiled loop knows (one that declares LAW_ID itself), or Unsupported."""
+    kind = type(axis)
+    if "LAW_ID" not in vars(kind):
+        raise Unsupported(f"axis law {kind.__name__}")
+    _check(axis, "axis law", kind.PARAMS + kind.STATE)
+    return kind
+
+
+def compiled_controller(kind: type) -> bool:
+    """A controller class the compiled loop flies: one of qsmc's own Cascades that declares its LAWS itself."""
+    return (issubclass(kind, Cascade) and "LAWS" in vars(kind) and len(kind.LAWS) == len(Cascade.AXES)
+            and kind.__module__.startswith(controllers.__name__ + "."))
+
+
+def compiled_controllers() -> list[type]:
+    """Every controller class the compiled loop flies (importing every module of qsmc.controllers)."""
+    for mod in pkgutil.iter_modules(controllers.__path__):
+        importlib.import_module(f"{controllers.__name__}.{mod.name}")
+    found, todo = [], [Cascade]
+    while todo:
+        for sub in todo.pop().__subclasses__():
+            todo.append(sub)
+            if compiled_controller(sub) and sub not in found:
+                found.append(sub)
+    return sorted(found, key=lambda c: (c.__module__, c.__name__))
+
+
+def compiled_laws() -> list[type]:
+    """Every axis law class the compiled controllers run, by LAW_ID."""
+    laws = {law for c in compiled_controllers() for law in c.LAWS}
+    return sorted(laws, key=lambda law: law.LAW_ID)
+
+
 def _program(p: Profile) -> list[float]:
     """A profile as the C side's prefix program (see profile() in _kernel.c)."""
+    _check(p, "profile")
     kind = type(p)
     if kind is Constant:
         return [_P_CONST, p.value]
@@ -115,7 +171,7 @@ def _program(p: Profile) -> list[float]:
         for term in p.terms:
             out += _program(term)
         return out
-    raise Unsupported(f"profile {kind.__name__}")
+    raise AssertionError(kind)  # ENCODED lists only the four
 
 
 class _Table:
@@ -135,7 +191,7 @@ def _telemetry_picks(ctrl) -> list[tuple[int, int]]:
     marks: dict[float, tuple[int, int]] = {}
     for slot, attr in enumerate(_SLOTS):
         axis = getattr(probe, attr)
-        for i, name in enumerate(_LAWS[type(axis)][2]):
+        for i, name in enumerate(type(axis).STATE):
             mark = 1e300 * (1.0 + 0.001 * (8 * slot + i))
             setattr(axis, name, mark)
             marks[mark] = (slot, i)
@@ -149,15 +205,17 @@ def _telemetry_picks(ctrl) -> list[tuple[int, int]]:
 def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
             cos_crash: float) -> tuple[dict[str, float], _Table, np.ndarray | None]:
     ctrl, traj, tab = s.controller, s.trajectory, _Table()
-    laws = _CONTROLLERS.get(type(ctrl))
-    if laws is None:
+    _check(s, "setup", SETUP_FIELDS)
+    if not compiled_controller(type(ctrl)):
         raise Unsupported(f"controller {type(ctrl).__name__}")
-    if tuple(type(getattr(ctrl, a)) for a in _SLOTS) != laws[0] + laws[1]:
+    _check(ctrl, "controller", CASCADE_FIELDS + _SLOTS)
+    if tuple(law_of(getattr(ctrl, a)) for a in _SLOTS) != type(ctrl).LAWS:
         raise Unsupported("axis laws")
     sh = ctrl.shaper
     filters = (sh.f_roll, sh.f_pitch, sh.f_yaw)
-    if type(sh) is not AttitudeReference or any(type(f) is not CommandFilter for f in filters):
-        raise Unsupported("reference shaping")
+    _check(sh, "reference shaping")
+    for f in filters:
+        _check(f, "command filter")
     if len({(f.wn2, f.two_zeta_wn) for f in filters}) != 1 or any(f.v or f.a for f in filters) \
             or filters[0].x or filters[1].x:
         raise Unsupported("command filter state")
@@ -165,6 +223,9 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
         raise Unsupported("a controller that has flown already")
 
     p: dict[str, float] = {}
+    if type(traj) not in (trajectories.Hexagon, trajectories.Spiral, trajectories.Waypoints):
+        raise Unsupported(f"trajectory {type(traj).__name__}")
+    _check(traj, "trajectory")
     if type(traj) is trajectories.Hexagon:
         p.update(traj_kind=0.0, traj_a=traj.speed, traj_b=traj.altitude, traj_c=0.0)
     elif type(traj) is trajectories.Spiral:
@@ -179,19 +240,32 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
     else:
         if type(traj.yaw) is not trajectories.YawSteps:
             raise Unsupported("yaw reference")
+        _check(traj.yaw, "yaw reference")
         p.update(yaw_n=float(len(traj.yaw.times)), yaw_off=tab.add(traj.yaw.times + traj.yaw.values),
                  wp_n=0.0, wp_off=0.0)
 
-    dist, faults, noise = s.disturbance, s.faults, s.noise
+    dist, faults, noise, alloc = s.disturbance, s.faults, s.noise, s.allocator
+    _check(dist, "disturbance")
+    _check(faults, "faults")
+    _check(alloc, "allocator")
+    _check(s.plant, "vehicle")
+    if noise is not None:
+        _check(noise, "noise")
+    n_steps = int(round(s.duration / model.opt.timestep))
+    n_samples = (n_steps - 1) // s.control_every + 1  # the noise rows the flight reads
+    if len(faults.delta) != 4 or len(dist.force) != 3 or len(dist.torque) != 3 \
+            or [len(row) for row in alloc.minv] != [4] * 4 \
+            or noise is not None and (len(noise.profile) != 3 or len(noise.samples) < n_samples):
+        raise Unsupported("the sizes of faults, disturbance, allocator or noise")
     has_torque, has_force = dist.has_torque, dist.has_force
     f = filters[0]
     p.update(
-        n_steps=float(int(round(s.duration / model.opt.timestep))), every=float(s.control_every),
+        n_steps=float(n_steps), every=float(s.control_every),
         dt_ctrl=model.opt.timestep * s.control_every, takeoff=takeoff, cos_crash=cos_crash,
         c_f=s.plant.c_f, body=float(body), has_force=float(has_force), has_torque=float(has_torque),
         mass=sh.m, gravity=sh.g, tan_tilt=sh.tan_tilt, min_lift=sh.min_lift, wn2=f.wn2, two_zeta_wn=f.two_zeta_wn,
         yaw0=filters[2].x, jx=ctrl.jx, jy=ctrl.jy, jz=ctrl.jz, gx=ctrl.gx, gy=ctrl.gy, gz=ctrl.gz,
-        hi=s.allocator.hi, t_max=s.allocator.t_max, minv_off=tab.add([v for row in s.allocator.minv for v in row]),
+        hi=alloc.hi, t_max=alloc.t_max, minv_off=tab.add([v for row in alloc.minv for v in row]),
         onset=faults.onset, omega_max=faults.omega_max,
         noisy=float(noise is not None), noise_start=noise.start if noise is not None else 0.0,
     )
@@ -207,10 +281,10 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
     axes: list[float] = []
     for attr in _SLOTS:
         axis = getattr(ctrl, attr)
-        law, pnames, snames = _LAWS[type(axis)]
-        params = [getattr(axis, n) for n in pnames]
-        states = [getattr(axis, n) for n in snames]
-        axes += [float(law)] + params + [0.0] * (_kernel.AXIS_P - len(params)) \
+        law = type(axis)
+        params = [getattr(axis, n) for n in law.PARAMS]
+        states = [getattr(axis, n) for n in law.STATE]
+        axes += [float(law.LAW_ID)] + params + [0.0] * (_kernel.AXIS_P - len(params)) \
             + states + [0.0] * (_kernel.AXIS_S - len(states))
     p["axes_off"] = tab.add(axes)
     picks = _telemetry_picks(ctrl)

@@ -117,6 +117,8 @@ class Allocator:
     yaw is given up first (scaled down to what still fits). Non-finite commands give all rotors 0.
     """
 
+    __slots__ = ("mc", "minv", "hi", "t_max")
+
     def __init__(self, mc: np.ndarray, omega_max: float) -> None:
         inv = np.linalg.inv(mc)
         self.mc = tuple(tuple(float(v) for v in row) for row in mc)

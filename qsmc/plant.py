@@ -138,6 +138,8 @@ class AttitudeNoise:
     active for t >= start. Samples are drawn up front, one per control step, so runs are reproducible.
     """
 
+    __slots__ = ("samples", "profile", "start")
+
     def __init__(self, mean: tuple[float, float, float], variance: tuple[float, float, float],
                  profile: tuple[Profile, Profile, Profile], start: float, n_steps: int, seed: int) -> None:
         rng = np.random.default_rng(seed)

@@ -24,6 +24,8 @@ class Trajectory(Protocol):
 class YawSteps:
     """Piecewise-constant yaw reference: ``steps`` is ((t_start, yaw_rad), ...) sorted by time."""
 
+    __slots__ = ("times", "values")
+
     def __init__(self, steps: tuple[tuple[float, float], ...] = PAPER_YAW_STEPS) -> None:
         self.times = [s[0] for s in steps]
         self.values = [s[1] for s in steps]
@@ -93,6 +95,8 @@ class Spiral:
 
 class Waypoints:
     """Piecewise-linear path through timed waypoints ((t, x, y, z, yaw), ...); held after the last."""
+
+    __slots__ = ("times", "points")
 
     def __init__(self, points: list[tuple[float, float, float, float, float]]) -> None:
         if len(points) < 1:

@@ -9,8 +9,10 @@ import pytest
 
 from qsmc import kernel, scenario, sim, trajectories
 from qsmc.compare import flight_scenario
+from qsmc.controllers.cascade import Cascade
 from qsmc.controllers.proposed import Proposed
 from qsmc.flightlog import FlightLog
+from qsmc.plant import Disturbance, RotorFaults
 
 from conftest import ROOT
 
@@ -135,7 +137,7 @@ def test_a_kernel_built_for_another_mujoco_is_not_used(monkeypatch) -> None:
 def test_telemetry_picks_follow_record() -> None:
     s = sim.setup(scenario.load(FAULT))
     picks = kernel._telemetry_picks(s.controller)
-    names = [f"{kernel._SLOTS[slot]}.{kernel._LAWS[type(getattr(s.controller, kernel._SLOTS[slot]))][2][i]}"
+    names = [f"{kernel._SLOTS[slot]}.{type(getattr(s.controller, kernel._SLOTS[slot])).STATE[i]}"
              for slot, i in picks]
     assert names == ["px.s", "py.s", "pz.s", "px.nu", "py.nu", "ax.s", "ay.s", "az.s", "ax.nu", "ay.nu", "az.nu",
                      "ax.eta", "ay.eta", "az.eta"]
@@ -164,3 +166,140 @@ def test_a_mujoco_fatal_error_is_the_same_exception_in_both_loops(tmp_path, monk
     with pytest.raises(mujoco.FatalError):  # the bindings' own error hook is back in place
         mujoco.mj_step(small, mujoco.MjData(small))
     assert sim.simulate(sim.setup(sc)).loop == "compiled"
+
+
+# --------------------------------------------------------------------------- what the compiled loop knows (issue 9.6)
+class StuckRotor(RotorFaults):
+    """Rotor 2 stuck at 400 rad/s after the onset: a fault the compiled loop does not know."""
+
+    def apply(self, t, omega_cmd):
+        out = super().apply(t, omega_cmd)
+        if t > self.onset:
+            out[1] = 400.0
+        return out
+
+
+class Gust(Disturbance):
+    """The scenario's disturbance plus a 5 N gust along x from t = 1 s."""
+
+    def __call__(self, t):
+        fx, *rest = super().__call__(t)
+        return (fx + (5.0 if t >= 1.0 else 0.0), *rest)
+
+
+@needs_kernel
+def test_a_stuck_rotor_subclass_flies_its_own_physics_in_both_loops() -> None:
+    def fly(loop):
+        s = sim.setup(scenario.load(FAULT, ["duration=6", "faults.onset=1"]))
+        s.faults = StuckRotor(s.faults.onset, s.faults.delta, s.faults.omega_max)
+        return sim.simulate(s, loop=loop)
+
+    auto, python = fly("auto"), fly("python")
+    assert python.crash_reason == "tilt over 80 degrees"  # what this fault does to the vehicle
+    assert (auto.loop, auto.loop_note) == ("python", "faults StuckRotor")
+    for name in FlightLog.SERIES:
+        assert getattr(auto, name)[: auto.n].tobytes() == getattr(python, name)[: python.n].tobytes(), name
+    assert (auto.n, auto.crash_time, auto.crash_reason) == (python.n, python.crash_time, python.crash_reason)
+    with pytest.raises(kernel.Unsupported, match="faults StuckRotor"):
+        fly("compiled")
+
+
+@needs_kernel
+def test_a_gust_disturbance_subclass_is_not_ignored() -> None:
+    sc = scenario.load(FAULT, ["duration=3"])
+    plain = sim.simulate(sim.setup(sc))
+    s = sim.setup(sc)
+    s.disturbance = Gust(s.disturbance.force, s.disturbance.torque)
+    gust = sim.simulate(s)
+    assert plain.loop == "compiled" and (gust.loop, gust.loop_note) == ("python", "disturbance Gust")
+    n = plain.t.searchsorted(2.0)
+    assert gust.pos[n, 0] - plain.pos[n, 0] > 0.5 * 5.0 / 0.4 * 0.5 ** 2 * 0.5  # 5 N on 0.44 kg for ~1 s moves it
+
+
+@needs_kernel
+def test_a_field_the_kernel_does_not_encode_sends_the_flight_to_python() -> None:
+    """The run-time tripwire: an instance of a known class with an attribute the kernel does not read."""
+    sc = scenario.load(FAULT, ["duration=0.2"])
+    for part, attr in [("faults", None), ("disturbance", None), ("allocator", None), ("noise", None),
+                       ("controller", None), ("controller", "px"), ("trajectory", None)]:
+        s = sim.setup(scenario.load(ROOT / "scenarios" / "hexagon_noise.yaml", ["duration=0.2"])) \
+            if part == "noise" else sim.setup(sc)
+        obj = getattr(s, part) if attr is None else getattr(getattr(s, part), attr)
+        if attr is None and part in ("allocator", "noise"):  # __slots__: the class itself has to grow the field
+            continue
+        if part == "controller" and attr == "px":  # a law's __slots__ are PARAMS + STATE: no stray field is possible
+            assert not hasattr(obj, "__dict__")
+            continue
+        obj.stuck_rotor = 2
+        log = sim.simulate(s)
+        assert log.loop == "python" and log.loop_note.endswith("has stuck_rotor, which the compiled loop does not know")
+
+
+def _instances(s) -> list[object]:
+    """Every object of a flight's setup that the compiled loop encodes (the plant parts, profiles, controller, ...)."""
+    out, todo = [], [s.faults, s.disturbance, s.allocator, s.plant, s.trajectory, s.controller]
+    if s.noise is not None:
+        todo.append(s.noise)
+    while todo:
+        obj = todo.pop()
+        out.append(obj)
+        for name in kernel.fields_of(obj):
+            v = getattr(obj, name)
+            for x in (v if isinstance(v, tuple) else (v,)):
+                if type(x) in kernel.ENCODED or hasattr(type(x), "LAW_ID"):
+                    todo.append(x)
+    return out
+
+
+def _declared_fields(cls: type) -> set[str]:
+    """What a class declares it holds: its dataclass fields or the __slots__ of its own and its bases."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(cls):
+        return {f.name for f in dataclasses.fields(cls)}
+    return {n for c in cls.__mro__ for n in getattr(c, "__slots__", ())}
+
+
+def test_tripwire_every_plant_class_field_is_one_the_kernel_encodes() -> None:
+    """Fails when RotorFaults, Disturbance, AttitudeNoise, Allocator, a profile, a trajectory, the reference shaping
+    or the vehicle gains a field that kernel.ENCODED does not list (then _kernel.c has to learn it too)."""
+    for cls, known in kernel.ENCODED.items():
+        declared = _declared_fields(cls)
+        assert declared == set(known), f"{cls.__name__}: declares {sorted(declared)}, the kernel knows {sorted(known)}"
+    import dataclasses
+
+    assert {f.name for f in dataclasses.fields(sim.Setup)} == set(kernel.SETUP_FIELDS)
+    seen = set()
+    for path in SCEN.values():
+        for kind in ("proposed", "tsmc", "btsmc", "aibs"):
+            s = sim.setup(flight_scenario(scenario.load(path), kind))
+            for obj in _instances(s):
+                cls = type(obj)
+                seen.add(cls)
+                if hasattr(cls, "LAW_ID"):
+                    known = cls.PARAMS + cls.STATE
+                elif isinstance(obj, Cascade):
+                    known = kernel.CASCADE_FIELDS + Cascade.AXES
+                else:
+                    known = kernel.ENCODED[cls]
+                assert kernel.fields_of(obj) == set(known), cls.__name__
+    from qsmc.model import Allocator, VehicleParams
+    from qsmc.plant import AttitudeNoise, Constant, Sine, Sum
+
+    assert {RotorFaults, Disturbance, AttitudeNoise, Allocator, VehicleParams, Constant, Sine, Sum} <= seen
+
+
+def test_tripwire_every_axis_law_and_controller_declares_its_layout() -> None:
+    """Each compiled law declares LAW_ID, PARAMS and STATE, and holds exactly those; each compiled controller
+    declares its LAWS, and the laws it builds are those."""
+    laws = kernel.compiled_laws()
+    assert sorted(law.LAW_ID for law in laws) == list(range(len(laws)))  # unique ids, none missing
+    for law in laws:
+        assert set(law.__slots__) == set(law.PARAMS + law.STATE) and not set(law.PARAMS) & set(law.STATE)
+    ctrls = kernel.compiled_controllers()
+    assert {c.name for c in ctrls} == {"proposed", "tsmc", "btsmc", "aibs"}
+    for c in ctrls:
+        s = sim.setup(flight_scenario(scenario.load(FAULT), c.name))
+        assert type(s.controller) is c
+        assert tuple(type(getattr(s.controller, a)) for a in Cascade.AXES) == c.LAWS
+        assert kernel.fields_of(s.controller) == set(kernel.CASCADE_FIELDS + Cascade.AXES)

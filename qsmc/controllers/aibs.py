@@ -42,7 +42,10 @@ from .cascade import Cascade
 class AIBSAxis:
     """Adaptive integral backstepping for one position axis; returns the commanded acceleration."""
 
-    __slots__ = ("c1", "c2", "lam", "gamma", "sigma", "d_max", "phi", "chi", "d_hat", "z2")
+    LAW_ID = 4  # its number in qsmc/_kernel.c (the compiled loop)
+    PARAMS = ("c1", "c2", "lam", "gamma", "sigma", "d_max", "phi")  # gains, fixed in flight
+    STATE = ("chi", "d_hat", "z2")  # what step() changes
+    __slots__ = PARAMS + STATE
 
     def __init__(self, c1: float, c2: float, lam: float, gamma: float, sigma: float, D0: float, D_max: float,
                  boundary: float) -> None:
@@ -69,8 +72,10 @@ class AIBSAxis:
 class ABFNITSMAxis:
     """Adaptive backstepping fast non-singular integral TSM for one attitude axis; returns J·u."""
 
-    __slots__ = ("c1", "k1", "k2", "gam", "k3", "gamma_rho", "sigma", "rho_max", "phi", "J", "integral",
-                 "rho", "s")
+    LAW_ID = 5  # its number in qsmc/_kernel.c (the compiled loop)
+    PARAMS = ("c1", "k1", "k2", "gam", "k3", "gamma_rho", "sigma", "rho_max", "phi", "J")  # gains, fixed in flight
+    STATE = ("integral", "rho", "s")  # what step() changes
+    __slots__ = PARAMS + STATE
 
     def __init__(self, c1: float, k1: float, k2: float, gamma_exp: float, k3: float, rho0: float, gamma_rho: float,
                  sigma: float, rho_max: float, boundary: float, J: float) -> None:
@@ -100,6 +105,7 @@ class AIBS(Cascade):
     """AIBS position loop and ABFNITSM attitude loop (reconstruction of [J24])."""
 
     name = "aibs"
+    LAWS = (AIBSAxis,) * 3 + (ABFNITSMAxis,) * 3  # Cascade.AXES
     telemetry_names = ("z2_x", "z2_y", "z2_z", "D_hat_x", "D_hat_y", "D_hat_z", "s_roll", "s_pitch", "s_yaw",
                        "rho_roll", "rho_pitch", "rho_yaw")
 

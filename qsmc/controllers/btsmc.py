@@ -26,7 +26,10 @@ from .cascade import Cascade
 
 
 class BTSMCAxis:
-    __slots__ = ("a_over_b", "inv_beta", "K1", "k", "eta", "phi", "integral", "s")
+    LAW_ID = 3  # its number in qsmc/_kernel.c (the compiled loop)
+    PARAMS = ("a_over_b", "inv_beta", "K1", "k", "eta", "phi")  # gains, fixed in flight
+    STATE = ("integral", "s")  # what step() changes
+    __slots__ = PARAMS + STATE
 
     def __init__(self, A: int, B: int, beta: float, K1: float, k: float, eta: float, boundary: float) -> None:
         self.a_over_b = A / B
@@ -52,6 +55,7 @@ class BTSMC(Cascade):
     """Backstepping terminal sliding mode on x, y, z and on roll, pitch, yaw."""
 
     name = "btsmc"
+    LAWS = (BTSMCAxis,) * 6  # Cascade.AXES
     telemetry_names = ("s_x", "s_y", "s_z", "s_roll", "s_pitch", "s_yaw")
 
     def __init__(self, vehicle: VehicleParams, xy: dict, z: dict, attitude: dict, shaping: dict,

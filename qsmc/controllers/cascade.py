@@ -22,6 +22,10 @@ from .reference import AttitudeReference, gyro_ratios
 class Cascade:
     name: str
     telemetry_names: tuple[str, ...]
+    AXES = ("px", "py", "pz", "ax", "ay", "az")  # the attributes holding the axis laws, x y z roll pitch yaw
+    # The axis law classes in the order of AXES, declared by a controller that the compiled loop flies (qsmc/kernel.py;
+    # see docs/loop.md): its own position/attitude hooks must then be the ones _kernel.c mirrors for those laws.
+    LAWS: tuple[type, ...] = ()
 
     def __init__(self, vehicle: VehicleParams, shaping: dict, yaw0: float = 0.0) -> None:
         self.jx, self.jy, self.jz = vehicle.inertia

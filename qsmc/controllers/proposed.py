@@ -23,6 +23,7 @@ class Proposed(Cascade):
     """STATSMC (x, y) + TSMC (z) position loop and STABATSMC attitude loop."""
 
     name = "proposed"
+    LAWS = (STATSMCAxis, STATSMCAxis, TSMCAxis, STABATSMCAxis, STABATSMCAxis, STABATSMCAxis)  # Cascade.AXES
     telemetry_names = ("s_x", "s_y", "s_z", "nu_x", "nu_y", "s_roll", "s_pitch", "s_yaw",
                        "nu_roll", "nu_pitch", "nu_yaw", "eta_roll", "eta_pitch", "eta_yaw")
 

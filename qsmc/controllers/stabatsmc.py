@@ -22,8 +22,11 @@ from .base import sat, sig
 
 
 class STABATSMCAxis:
-    __slots__ = ("a_over_b", "inv_beta", "K", "K1", "boundary", "a", "mu", "beta0", "delta0", "eta_max",
-                 "nu_max", "J", "eta", "integral", "s", "nu")
+    LAW_ID = 2  # its number in qsmc/_kernel.c (the compiled loop)
+    PARAMS = ("a_over_b", "inv_beta", "K", "K1", "boundary", "a", "mu", "beta0", "delta0", "eta_max", "nu_max",
+              "J")  # gains, fixed in flight
+    STATE = ("eta", "integral", "s", "nu")  # what step() changes
+    __slots__ = PARAMS + STATE
 
     def __init__(self, A: int, B: int, beta: float, K: float, K1: float, eta0: float, a: float, mu: float,
                  beta0: float, delta0: float, eta_max: float, boundary: float, nu_max: float, J: float) -> None:

@@ -18,7 +18,10 @@ from .base import sat, sig
 
 
 class STATSMCAxis:
-    __slots__ = ("a_over_b", "beta", "K", "eta", "phi", "nu_max", "s", "nu")
+    LAW_ID = 1  # its number in qsmc/_kernel.c (the compiled loop)
+    PARAMS = ("a_over_b", "beta", "K", "eta", "phi", "nu_max")  # gains, fixed in flight
+    STATE = ("s", "nu")  # what step() changes
+    __slots__ = PARAMS + STATE
 
     def __init__(self, A: int, B: int, beta: float, K: float, eta: float, boundary: float, nu_max: float) -> None:
         self.a_over_b = A / B

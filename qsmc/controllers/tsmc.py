@@ -15,7 +15,10 @@ from .base import sat, sig
 
 
 class TSMCAxis:
-    __slots__ = ("a_over_b", "beta", "k", "eta", "phi", "s")
+    LAW_ID = 0  # its number in qsmc/_kernel.c (the compiled loop)
+    PARAMS = ("a_over_b", "beta", "k", "eta", "phi")  # gains, fixed in flight
+    STATE = ("s",)  # what step() changes
+    __slots__ = PARAMS + STATE
 
     def __init__(self, A: int, B: int, beta: float, k: float, eta: float, boundary: float) -> None:
         self.a_over_b = A / B

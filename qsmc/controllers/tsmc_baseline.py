@@ -33,6 +33,7 @@ class TSMC(Cascade):
     """NTSM (eqs. 20-21) on x, y, z and on roll, pitch, yaw."""
 
     name = "tsmc"
+    LAWS = (TSMCAxis,) * 6  # Cascade.AXES
     telemetry_names = ("s_x", "s_y", "s_z", "s_roll", "s_pitch", "s_yaw")
 
     def __init__(self, vehicle: VehicleParams, xy: dict, z: dict, attitude: dict, shaping: dict,
