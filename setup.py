@@ -26,6 +26,7 @@ flags = [] if sys.platform == "win32" else [
     *(f"-fno-builtin-{f}" for f in ("pow", "sin", "cos", "atan", "atan2", "asin", "nearbyint")),
 ]
 ext = [Extension("qsmc._kernel", ["qsmc/_kernel.c"], include_dirs=include, extra_compile_args=flags,
+                 depends=["qsmc/_kernel_layout.h"],  # generated from qsmc's declarations: python -m qsmc.kernel
                  optional=True)] if include else []
 if not include:
     print("qsmc: MuJoCo's headers not found: the compiled loop is not built", file=sys.stderr)

@@ -4,8 +4,12 @@
  * noise) into flat double arrays and drives this kernel in chunks of steps; every expression
  * here mirrors its Python original operation for operation (named in each comment), so that the
  * IEEE results are identical. Build with -ffp-contract=off and -fno-builtin (no FMA, no folding of
- * libm calls) and never with -ffast-math. Python exceptions the original would raise (pow
- * overflow, math domain errors, round of inf/nan) are reported as error codes, first one wins.
+ * libm calls) and never with -ffast-math. Where the Python original raises (pow overflow, math
+ * domain errors, round of inf/nan), the failure is reported by kind (ERR_*), first one wins.
+ *
+ * Every index into the parameter block, the axis laws' parameters and states and the log row, and
+ * every exit and error code, is a name from _kernel_layout.h, generated from qsmc's declarations in
+ * Python (python -m qsmc.kernel --write-header; see docs/loop.md).
  *
  * mj_step is called through the function pointer of the MuJoCo library the Python bindings loaded;
  * mjData fields are read with the headers of the same MuJoCo version (checked at import).
@@ -17,19 +21,16 @@
 #include <string.h>
 #include <mujoco/mujoco.h>
 
-/* ------------------------------------------------------------------ errors (Python exceptions) */
-enum { E_NONE = 0, E_POW_OVERFLOW, E_DOMAIN, E_ROUND_INF, E_ROUND_NAN, E_ZERO_DIV };
+#include "_kernel_layout.h"
 
-/* crash codes returned by advance(); C_FATAL: mju_error inside mj_step (Python: mujoco.FatalError) */
-enum { C_NONE = 0, C_NONFINITE, C_NUMERIC, C_MUJOCO, C_FLOOR, C_TILT, C_FATAL };
-
-static inline void fail(int *err, int code) { if (*err == E_NONE) *err = code; }
+/* ------------------------------------------------------------------ numerical failures (ERR_*) */
+static inline void fail(int *err, int code) { if (*err == ERR_NONE) *err = code; }
 
 /* base.sig: math.copysign(abs(x) ** a, x); float_pow raises OverflowError on an inf result. */
 static inline double sig(double x, double a, int *err) {
   double ax = fabs(x);
   double r = pow(ax, a);
-  if (isinf(r) && isfinite(ax) && isfinite(a)) fail(err, E_POW_OVERFLOW);
+  if (isinf(r) && isfinite(ax) && isfinite(a)) fail(err, ERR_OVERFLOW);
   return copysign(r, x);
 }
 
@@ -41,14 +42,13 @@ static inline double sat(double x, double width) {
 }
 
 /* math.sin / math.cos: ValueError for an infinite argument */
-static inline double msin(double x, int *err) { if (isinf(x)) fail(err, E_DOMAIN); return sin(x); }
-static inline double mcos(double x, int *err) { if (isinf(x)) fail(err, E_DOMAIN); return cos(x); }
+static inline double msin(double x, int *err) { if (isinf(x)) fail(err, ERR_DOMAIN); return sin(x); }
+static inline double mcos(double x, int *err) { if (isinf(x)) fail(err, ERR_DOMAIN); return cos(x); }
 
 /* command_filter.wrap_near: angle + 2.0 * math.pi * round((near - angle) / (2.0 * math.pi)) */
 static inline double wrap_near(double angle, double near, int *err) {
   double q = (near - angle) / (2.0 * M_PI);
-  if (isinf(q)) { fail(err, E_ROUND_INF); return angle; }
-  if (isnan(q)) { fail(err, E_ROUND_NAN); return angle; }
+  if (!isfinite(q)) { fail(err, ERR_NONFINITE_INT); return angle; }
   double k = nearbyint(q) + 0.0; /* round half to even; Python's int has no -0 */
   return angle + 2.0 * M_PI * k;
 }
@@ -60,19 +60,18 @@ static inline double clamp_abs(double nu, double nu_max) {
 }
 
 /* ------------------------------------------------------------------ profiles (plant.Profile) */
-/* Prefix program: CONST v | SINE amplitude omega phase offset | WINDOW start end len child | SUM n children */
-enum { P_CONST = 0, P_SINE = 1, P_WINDOW = 2, P_SUM = 3 };
+/* Prefix program: CONSTANT v | SINE amplitude omega phase offset | WINDOW start end len child | SUM n children */
 
 static double profile(const double **pc, double t, int *err) {
   int op = (int)*(*pc)++;
   switch (op) {
-    case P_CONST: return *(*pc)++;
-    case P_SINE: {
+    case PROFILE_CONSTANT: return *(*pc)++;
+    case PROFILE_SINE: {
       double amp = (*pc)[0], w = (*pc)[1], ph = (*pc)[2], off = (*pc)[3];
       *pc += 4;
       return amp * msin(w * t + ph, err) + off;
     }
-    case P_WINDOW: {
+    case PROFILE_WINDOW: {
       double start = (*pc)[0], end = (*pc)[1];
       long len = (long)(*pc)[2];
       *pc += 3;
@@ -80,7 +79,7 @@ static double profile(const double **pc, double t, int *err) {
       *pc += len;
       return 0.0;
     }
-    case P_SUM: {
+    case PROFILE_SUM: {
       long n = (long)*(*pc)++;
       double total = 0.0;
       for (long i = 0; i < n; i++) total += profile(pc, t, err);
@@ -96,129 +95,124 @@ static inline double eval_profile(const double *tab, long off, double t, int *er
 }
 
 /* ------------------------------------------------------------------ flight parameters */
-/* Scalars, by name: kernel.py fills them from PARAM_NAMES. Offsets point into `tab`. */
-#define PARAMS(X)                                                                                  \
-  X(n_steps) X(every) X(dt_ctrl) X(takeoff) X(cos_crash) X(c_f) X(body) X(has_force) X(has_torque)  \
-  X(traj_kind) X(traj_a) X(traj_b) X(traj_c) X(yaw_n) X(yaw_off) X(wp_n) X(wp_off)                  \
-  X(mass) X(gravity) X(tan_tilt) X(min_lift) X(wn2) X(two_zeta_wn) X(yaw0)                          \
-  X(jx) X(jy) X(jz) X(gx) X(gy) X(gz)                                                               \
-  X(hi) X(t_max) X(minv_off)                                                                        \
-  X(onset) X(omega_max) X(fault0) X(fault1) X(fault2) X(fault3)                                     \
-  X(force0) X(force1) X(force2) X(torque0) X(torque1) X(torque2)                                    \
-  X(noisy) X(noise_start) X(noise0) X(noise1) X(noise2)                                             \
-  X(axes_off) X(tel_n) X(tel_off)
-
+/* Scalars, by name (QSMC_PARAMS, from kernel.PARAMS): kernel.py fills them in that order. Offsets point into `tab`. */
 #define DECLARE(name) double name;
-typedef struct { PARAMS(DECLARE) } Params;
+typedef struct { QSMC_PARAMS(DECLARE) } Params;
 #define NAME(name) #name,
-static const char *param_names[] = {PARAMS(NAME)};
+static const char *param_names[] = {QSMC_PARAMS(NAME)};
 #define N_PARAMS (sizeof(param_names) / sizeof(param_names[0]))
 
 /* ------------------------------------------------------------------ control laws (one axis each) */
-enum { L_TSMC = 0, L_STATSMC = 1, L_STABATSMC = 2, L_BTSMC = 3, L_AIBS = 4, L_ABFNITSM = 5 };
-#define AXIS_P 16
-#define AXIS_S 8
-
+/* Each law's parameters p[] and states s[] are in the order its class declares (PARAMS, STATE); X_P_name and
+ * X_S_name are their indices, and LAW_X its LAW_ID (_kernel_layout.h). */
 typedef struct { int law; double p[AXIS_P]; double s[AXIS_S]; } Axis;
 
-/* tsmc.TSMCAxis.step. p: a_over_b beta k eta phi; s: s */
+/* tsmc.TSMCAxis.step */
 static double tsmc_step(Axis *A, double e, double de, double dd_ref, int *err) {
   const double *p = A->p;
-  double g = p[0];
-  double s = e + sig(de, g, err) / p[1];
-  A->s[0] = s;
-  return dd_ref - p[1] / g * sig(de, 2.0 - g, err) - p[2] * s - p[3] * sat(s, p[4]);
+  double g = p[TSMC_P_a_over_b], beta = p[TSMC_P_beta];
+  double s = e + sig(de, g, err) / beta;
+  A->s[TSMC_S_s] = s;
+  return dd_ref - beta / g * sig(de, 2.0 - g, err) - p[TSMC_P_k] * s - p[TSMC_P_eta] * sat(s, p[TSMC_P_phi]);
 }
 
-/* statsmc.STATSMCAxis.step. p: a_over_b beta K eta phi nu_max; s: s nu */
+/* statsmc.STATSMCAxis.step */
 static double statsmc_step(Axis *A, double e, double de, double dd_ref, double dt, int hold, int *err) {
   const double *p = A->p;
-  double g = p[0];
-  double s = e + sig(de, g, err) / p[1];
-  A->s[0] = s;
-  double u = dd_ref - p[1] / g * sig(de, 2.0 - g, err) - p[2] * sig(s, 0.5, err) - A->s[1];
-  double dnu = p[3] * sat(s, p[4]) * dt;
-  if (!(hold && dnu * A->s[1] > 0.0)) A->s[1] = clamp_abs(A->s[1] + dnu, p[5]);
+  double *st = A->s;
+  double g = p[STATSMC_P_a_over_b], beta = p[STATSMC_P_beta];
+  double s = e + sig(de, g, err) / beta;
+  st[STATSMC_S_s] = s;
+  double u = dd_ref - beta / g * sig(de, 2.0 - g, err) - p[STATSMC_P_K] * sig(s, 0.5, err) - st[STATSMC_S_nu];
+  double dnu = p[STATSMC_P_eta] * sat(s, p[STATSMC_P_phi]) * dt;
+  if (!(hold && dnu * st[STATSMC_S_nu] > 0.0))
+    st[STATSMC_S_nu] = clamp_abs(st[STATSMC_S_nu] + dnu, p[STATSMC_P_nu_max]);
   return u;
 }
 
-/* stabatsmc.STABATSMCAxis.step.
- * p: a_over_b inv_beta K K1 boundary a mu beta0 delta0 eta_max nu_max J; s: eta integral s nu */
+/* stabatsmc.STABATSMCAxis.step */
 static double stabatsmc_step(Axis *A, double e1, double de1, double dd_ref, double f_gyro, double dt, int hold,
                              int *err) {
   const double *p = A->p;
   double *st = A->s;
-  double z2 = de1 + p[3] * e1;
-  double term = p[1] * sig(z2, p[0], err);
-  double s = z2 + st[1];
-  st[2] = s;
-  double m = p[11] * (-f_gyro + dd_ref - p[3] * de1 - term - e1 - p[2] * sig(s, 0.5, err) - st[3]);
-  st[1] += term * dt;
-  double dnu = st[0] * sat(s, p[4]) * dt;
-  if (!(hold && dnu * st[3] > 0.0)) st[3] = clamp_abs(st[3] + dnu, p[10]);
-  double abs_s = fabs(s), deta;
-  if (st[0] > p[8]) deta = abs_s > p[6] ? p[5] * abs_s : -p[5] * abs_s;
-  else deta = p[7];
-  double eta = st[0] + deta * dt;
-  st[0] = eta > p[9] ? p[9] : eta;
+  double K1 = p[STABATSMC_P_K1];
+  double z2 = de1 + K1 * e1;
+  double term = p[STABATSMC_P_inv_beta] * sig(z2, p[STABATSMC_P_a_over_b], err);
+  double s = z2 + st[STABATSMC_S_integral];
+  st[STABATSMC_S_s] = s;
+  double m = p[STABATSMC_P_J] * (-f_gyro + dd_ref - K1 * de1 - term - e1 - p[STABATSMC_P_K] * sig(s, 0.5, err)
+                                 - st[STABATSMC_S_nu]);
+  st[STABATSMC_S_integral] += term * dt;
+  double eta = st[STABATSMC_S_eta];
+  double dnu = eta * sat(s, p[STABATSMC_P_boundary]) * dt;
+  if (!(hold && dnu * st[STABATSMC_S_nu] > 0.0))
+    st[STABATSMC_S_nu] = clamp_abs(st[STABATSMC_S_nu] + dnu, p[STABATSMC_P_nu_max]);
+  double abs_s = fabs(s), a = p[STABATSMC_P_a], deta;
+  if (eta > p[STABATSMC_P_delta0]) deta = abs_s > p[STABATSMC_P_mu] ? a * abs_s : -a * abs_s;
+  else deta = p[STABATSMC_P_beta0];
+  eta = eta + deta * dt;
+  st[STABATSMC_S_eta] = eta > p[STABATSMC_P_eta_max] ? p[STABATSMC_P_eta_max] : eta;
   return m;
 }
 
-/* btsmc.BTSMCAxis.step. p: a_over_b inv_beta K1 k eta phi; s: integral s */
+/* btsmc.BTSMCAxis.step */
 static double btsmc_step(Axis *A, double e, double de, double dd_ref, double dt, int hold, int *err) {
   const double *p = A->p;
   double *st = A->s;
-  double z2 = de + p[2] * e;
-  double term = p[1] * sig(z2, p[0], err);
-  double s = z2 + st[0];
-  st[1] = s;
-  double u = dd_ref - p[2] * de - term - e - p[3] * s - p[4] * sat(s, p[5]);
+  double K1 = p[BTSMC_P_K1];
+  double z2 = de + K1 * e;
+  double term = p[BTSMC_P_inv_beta] * sig(z2, p[BTSMC_P_a_over_b], err);
+  double s = z2 + st[BTSMC_S_integral];
+  st[BTSMC_S_s] = s;
+  double u = dd_ref - K1 * de - term - e - p[BTSMC_P_k] * s - p[BTSMC_P_eta] * sat(s, p[BTSMC_P_phi]);
   double di = term * dt;
-  if (!(hold && di * st[0] > 0.0)) st[0] += di;
+  if (!(hold && di * st[BTSMC_S_integral] > 0.0)) st[BTSMC_S_integral] += di;
   return u;
 }
 
-/* aibs.AIBSAxis.step. p: c1 c2 lam gamma sigma d_max phi; s: chi d_hat z2 */
+/* aibs.AIBSAxis.step */
 static double aibs_step(Axis *A, double e, double de, double dd_ref, double dt, int hold) {
   const double *p = A->p;
   double *st = A->s;
-  double c1 = p[0], lam = p[2];
-  double z2 = de + c1 * e + lam * st[0];
-  st[2] = z2;
-  double d_hat = st[1];
-  double u = dd_ref - c1 * de - lam * e - e - p[1] * z2 - d_hat * sat(z2, p[6]);
+  double c1 = p[AIBS_P_c1], lam = p[AIBS_P_lam];
+  double z2 = de + c1 * e + lam * st[AIBS_S_chi];
+  st[AIBS_S_z2] = z2;
+  double d_hat = st[AIBS_S_d_hat];
+  double u = dd_ref - c1 * de - lam * e - e - p[AIBS_P_c2] * z2 - d_hat * sat(z2, p[AIBS_P_phi]);
   double di = e * dt;
-  if (!(hold && di * st[0] > 0.0)) st[0] += di;
-  d_hat += p[3] * (fabs(z2) - p[4] * d_hat) * dt;
-  st[1] = d_hat < 0.0 ? 0.0 : d_hat > p[5] ? p[5] : d_hat;
+  if (!(hold && di * st[AIBS_S_chi] > 0.0)) st[AIBS_S_chi] += di;
+  d_hat += p[AIBS_P_gamma] * (fabs(z2) - p[AIBS_P_sigma] * d_hat) * dt;
+  st[AIBS_S_d_hat] = d_hat < 0.0 ? 0.0 : d_hat > p[AIBS_P_d_max] ? p[AIBS_P_d_max] : d_hat;
   return u;
 }
 
-/* aibs.ABFNITSMAxis.step. p: c1 k1 k2 gam k3 gamma_rho sigma rho_max phi J; s: integral rho s */
+/* aibs.ABFNITSMAxis.step */
 static double abfnitsm_step(Axis *A, double e1, double de1, double dd_ref, double f_gyro, double dt, int hold,
                             int *err) {
   const double *p = A->p;
   double *st = A->s;
-  double z2 = de1 + p[0] * e1;
-  double fast = p[1] * z2 + p[2] * sig(z2, p[3], err);
-  double s = z2 + st[0];
-  st[2] = s;
-  double rho = st[1];
-  double m = p[9] * (-f_gyro + dd_ref - p[0] * de1 - e1 - fast - p[4] * s - rho * sat(s, p[8]));
+  double c1 = p[ABFNITSM_P_c1];
+  double z2 = de1 + c1 * e1;
+  double fast = p[ABFNITSM_P_k1] * z2 + p[ABFNITSM_P_k2] * sig(z2, p[ABFNITSM_P_gam], err);
+  double s = z2 + st[ABFNITSM_S_integral];
+  st[ABFNITSM_S_s] = s;
+  double rho = st[ABFNITSM_S_rho];
+  double m = p[ABFNITSM_P_J] * (-f_gyro + dd_ref - c1 * de1 - e1 - fast - p[ABFNITSM_P_k3] * s
+                                - rho * sat(s, p[ABFNITSM_P_phi]));
   double di = fast * dt;
-  if (!(hold && di * st[0] > 0.0)) st[0] += di;
-  rho += p[5] * (fabs(s) - p[6] * rho) * dt;
-  st[1] = rho < 0.0 ? 0.0 : rho > p[7] ? p[7] : rho;
+  if (!(hold && di * st[ABFNITSM_S_integral] > 0.0)) st[ABFNITSM_S_integral] += di;
+  rho += p[ABFNITSM_P_gamma_rho] * (fabs(s) - p[ABFNITSM_P_sigma] * rho) * dt;
+  st[ABFNITSM_S_rho] = rho < 0.0 ? 0.0 : rho > p[ABFNITSM_P_rho_max] ? p[ABFNITSM_P_rho_max] : rho;
   return m;
 }
 
 /* A position-loop law: the commanded acceleration (Cascade.position and its overrides). */
 static double position_law(Axis *A, double e, double de, double dd, double dt, int hold, int *err) {
   switch (A->law) {
-    case L_TSMC: return tsmc_step(A, e, de, dd, err);
-    case L_STATSMC: return statsmc_step(A, e, de, dd, dt, hold, err);
-    case L_BTSMC: return btsmc_step(A, e, de, dd, dt, hold, err);
-    case L_AIBS: return aibs_step(A, e, de, dd, dt, hold);
+    case LAW_TSMC: return tsmc_step(A, e, de, dd, err);
+    case LAW_STATSMC: return statsmc_step(A, e, de, dd, dt, hold, err);
+    case LAW_BTSMC: return btsmc_step(A, e, de, dd, dt, hold, err);
+    case LAW_AIBS: return aibs_step(A, e, de, dd, dt, hold);
   }
   return NAN;
 }
@@ -227,10 +221,10 @@ static double position_law(Axis *A, double e, double de, double dd, double dt, i
 static double attitude_law(Axis *A, double J, double e, double de, double dd, double f, double dt, int hold,
                            int *err) {
   switch (A->law) {
-    case L_STABATSMC: return stabatsmc_step(A, e, de, dd, f, dt, hold, err);
-    case L_ABFNITSM: return abfnitsm_step(A, e, de, dd, f, dt, hold, err);
-    case L_TSMC: return J * (tsmc_step(A, e, de, dd, err) - f);
-    case L_BTSMC: return J * (btsmc_step(A, e, de, dd, dt, hold, err) - f);
+    case LAW_STABATSMC: return stabatsmc_step(A, e, de, dd, f, dt, hold, err);
+    case LAW_ABFNITSM: return abfnitsm_step(A, e, de, dd, f, dt, hold, err);
+    case LAW_TSMC: return J * (tsmc_step(A, e, de, dd, err) - f);
+    case LAW_BTSMC: return J * (btsmc_step(A, e, de, dd, dt, hold, err) - f);
   }
   return NAN;
 }
@@ -274,7 +268,7 @@ static double yaw_steps(const Flight *F, double t) {
 static void trajectory(Flight *F, double t, double *r, int *err) {
   const Params *P = &F->P;
   for (int i = 0; i < 11; i++) r[i] = 0.0;
-  if (P->traj_kind == 0.0) {
+  if (P->traj_kind == TRAJ_HEXAGON) {
     double v = P->traj_a;
     if (t < 30.0) { r[0] = 0.5 + v * t; r[3] = v; }
     else if (t < 70.0) { r[0] = 2.0 - v * (t - 30.0); r[3] = -v; }
@@ -285,14 +279,14 @@ static void trajectory(Flight *F, double t, double *r, int *err) {
     else { r[1] = 1.5 - v * (t - 60.0); r[4] = -v; }
     r[2] = P->traj_b;
     r[9] = yaw_steps(F, t);
-  } else if (P->traj_kind == 1.0) {
+  } else if (P->traj_kind == TRAJ_SPIRAL) {
     double rad = P->traj_a, w = P->traj_b;
     double s = msin(w * t, err), c = mcos(w * t, err);
     r[0] = rad * s; r[1] = rad * c - rad; r[2] = P->traj_c * t;
     r[3] = rad * w * c; r[4] = -rad * w * s; r[5] = P->traj_c;
     r[6] = -rad * w * w * s; r[7] = -rad * w * w * c;
     r[9] = yaw_steps(F, t);
-  } else {
+  } else { /* TRAJ_WAYPOINTS */
     const double *pts = F->tab + (long)P->wp_off; /* rows of (t, x, y, z, yaw) */
     long n = (long)P->wp_n, i = 0;
     while (i < n && pts[5 * i] <= t) i++;
@@ -332,7 +326,7 @@ static void control(Flight *F, const double *ms, double dt, int *err) {
   Filter *fr = &F->filt[0], *fp = &F->filt[1], *fy = &F->filt[2];
   double psi_ref = wrap_near(ref[9], fy->x, err);
   double cp = mcos(psi_ref, err), sp = msin(psi_ref, err);
-  if (lift == 0.0) fail(err, E_ZERO_DIV);
+  if (lift == 0.0) fail(err, ERR_ZERO_DIVISION);
   double theta_ref = atan((cp * a_x + sp * a_y) / lift);
   double phi_ref = atan(cos(theta_ref) * (sp * a_x - cp * a_y) / lift);
   double thrust = P->mass * sqrt(a_x * a_x + a_y * a_y + lift * lift);
@@ -387,6 +381,9 @@ static int allocate(const Flight *F, const double *cmd, double *u) {
   return sat;
 }
 
+static inline void put3(double *o, double a, double b, double c) { o[0] = a; o[1] = b; o[2] = c; }
+static inline void put4(double *o, double a, double b, double c, double d) { o[0] = a; o[1] = b; o[2] = c; o[3] = d; }
+
 /* sim._rotate: v rotated by the unit quaternion (w, x, y, z) */
 static void rotate(double w, double x, double y, double z, double *v) {
   double vx = v[0], vy = v[1], vz = v[2];
@@ -396,7 +393,7 @@ static void rotate(double w, double x, double y, double z, double *v) {
   v[2] = vz + w * tz + x * ty - y * tx;
 }
 
-/* One step of sim.simulate's loop. Returns a crash code; *err says which exception for C_NUMERIC. */
+/* One step of sim.simulate's loop. Returns an exit code (EXIT_*); *err says which failure for EXIT_NUMERIC. */
 static int one_step(Flight *F, int *err) {
   const Params *P = &F->P;
   mjData *d = F->d;
@@ -406,7 +403,7 @@ static int one_step(Flight *F, int *err) {
   const mjtNum *qp = d->qpos, *qv = d->qvel;
   double x = qp[0], y = qp[1], z = qp[2], qw = qp[3], qx = qp[4], qy = qp[5], qz = qp[6];
   double vx = qv[0], vy = qv[1], vz = qv[2], p = qv[3], q = qv[4], r = qv[5];
-  if (!isfinite(x + y + z + qw + qx + qy + qz + vx + vy + vz + p + q + r)) return C_NONFINITE;
+  if (!isfinite(x + y + z + qw + qx + qy + qz + vx + vy + vz + p + q + r)) return EXIT_NONFINITE;
   if (!F->airborne && z > F->z0 + P->takeoff) F->airborne = 1;
 
   /* sim.quat_to_euler */
@@ -429,10 +426,10 @@ static int one_step(Flight *F, int *err) {
     } else {
       F->meas_eul[0] = roll; F->meas_eul[1] = pitch; F->meas_eul[2] = yaw;
     }
-    if (*err) return C_NUMERIC;
+    if (*err) return EXIT_NUMERIC;
     double ms[12] = {x, y, z, vx, vy, vz, F->meas_eul[0], F->meas_eul[1], F->meas_eul[2], p, q, r};
     control(F, ms, P->dt_ctrl, err);
-    if (*err) return C_NUMERIC;
+    if (*err) return EXIT_NUMERIC;
     double u[4];
     F->sat = allocate(F, F->cmd, u);
     F->hold_att = F->sat; /* Cascade.applied */
@@ -450,7 +447,7 @@ static int one_step(Flight *F, int *err) {
       omega[i] = w < 0.0 ? 0.0 : w > hi ? hi : w;
     }
   }
-  if (*err) return C_NUMERIC;
+  if (*err) return EXIT_NUMERIC;
   for (int i = 0; i < 4; i++) d->ctrl[i] = omega[i] * omega[i];
   if (P->has_force != 0.0) { /* plant.Disturbance.__call__ */
     F->fx = eval_profile(tab, (long)P->force0, t, err);
@@ -458,7 +455,7 @@ static int one_step(Flight *F, int *err) {
     F->fz = eval_profile(tab, (long)P->force2, t, err);
     double m[3] = {eval_profile(tab, (long)P->torque0, t, err), eval_profile(tab, (long)P->torque1, t, err),
                    eval_profile(tab, (long)P->torque2, t, err)};
-    if (*err) return C_NUMERIC;
+    if (*err) return EXIT_NUMERIC;
     if (P->has_torque != 0.0) rotate(qw, qx, qy, qz, m);
     F->tx = m[0]; F->ty = m[1]; F->tz = m[2];
   }
@@ -466,26 +463,32 @@ static int one_step(Flight *F, int *err) {
   xf[0] = F->fx - P->c_f * vx; xf[1] = F->fy - P->c_f * vy; xf[2] = F->fz - P->c_f * vz;
   xf[3] = F->tx; xf[4] = F->ty; xf[5] = F->tz;
 
-  /* the log row: see sim.ROW_WIDTH and the log_row call of sim.simulate */
+  /* the log row (flightlog.ROW_LAYOUT, COL_* in _kernel_layout.h), then the telemetry */
   double *o = F->out + k * F->width;
-  const double row[36] = {t, x, y, z, vx, vy, vz, qw, qx, qy, qz, roll, pitch, yaw,
-                          F->meas_eul[0], F->meas_eul[1], F->meas_eul[2], F->ref[0], F->ref[1], F->ref[2],
-                          F->euler_ref[0], F->euler_ref[1], F->euler_ref[2],
-                          F->omega_cmd[0], F->omega_cmd[1], F->omega_cmd[2], F->omega_cmd[3],
-                          omega[0], omega[1], omega[2], omega[3],
-                          F->cmd[0], F->cmd[1], F->cmd[2], F->cmd[3], (double)F->sat};
-  memcpy(o, row, sizeof row);
+  o[COL_T] = t;
+  put3(o + COL_POS, x, y, z);
+  put3(o + COL_VEL, vx, vy, vz);
+  put4(o + COL_QUAT, qw, qx, qy, qz);
+  put3(o + COL_EULER, roll, pitch, yaw);
+  put3(o + COL_EULER_MEAS, F->meas_eul[0], F->meas_eul[1], F->meas_eul[2]);
+  put3(o + COL_POS_REF, F->ref[0], F->ref[1], F->ref[2]);
+  put3(o + COL_EULER_REF, F->euler_ref[0], F->euler_ref[1], F->euler_ref[2]);
+  put4(o + COL_OMEGA_CMD, F->omega_cmd[0], F->omega_cmd[1], F->omega_cmd[2], F->omega_cmd[3]);
+  put4(o + COL_OMEGA_ACT, omega[0], omega[1], omega[2], omega[3]);
+  put4(o + COL_WRENCH_CMD, F->cmd[0], F->cmd[1], F->cmd[2], F->cmd[3]);
+  o[COL_SATURATED] = (double)F->sat;
   const double *tel = tab + (long)P->tel_off; /* (slot, state index) pairs */
-  for (long i = 0; i < (long)P->tel_n; i++) o[36 + i] = F->axis[(int)tel[2 * i]].s[(int)tel[2 * i + 1]];
+  for (long i = 0; i < (long)P->tel_n; i++)
+    o[COL_TELEMETRY + i] = F->axis[(int)tel[2 * i]].s[(int)tel[2 * i + 1]];
 
   F->mj_step(F->m, d);
 
   if (d->warning[mjWARN_BADQACC].number || d->warning[mjWARN_BADQVEL].number ||
       d->warning[mjWARN_BADQPOS].number)
-    return C_MUJOCO;
-  if (F->airborne && d->ncon > 0) return C_FLOOR;
-  if (1.0 - 2.0 * (qx * qx + qy * qy) < P->cos_crash) return C_TILT;
-  return C_NONE;
+    return EXIT_MUJOCO;
+  if (F->airborne && d->ncon > 0) return EXIT_FLOOR;
+  if (1.0 - 2.0 * (qx * qx + qy * qy) < P->cos_crash) return EXIT_TILT;
+  return EXIT_COMPLETE;
 }
 
 /* ------------------------------------------------------------------ Python interface */
@@ -520,7 +523,7 @@ static PyObject *py_init(PyObject *self, PyObject *args) {
   Py_RETURN_NONE;
 }
 
-/* mju_error must not return: it jumps back into advance(), which reports C_FATAL with the message. */
+/* mju_error must not return: it jumps back into advance(), which reports KERNEL_FATAL with the message. */
 static jmp_buf *fatal_jump;
 static char fatal_message[1024];
 
@@ -535,8 +538,8 @@ static PyObject *py_advance(PyObject *self, PyObject *args) {
   long k_end;
   if (!PyArg_ParseTuple(args, "Kl", &flight, &k_end)) return NULL;
   Flight *F = (Flight *)(uintptr_t)flight;
-  int err = E_NONE;
-  volatile int code = C_NONE;
+  int err = ERR_NONE;
+  volatile int code = EXIT_COMPLETE;
   volatile double t = 0.0;
   void (*previous)(const char *) = *F->mju_user_error;
   jmp_buf jump;
@@ -547,11 +550,11 @@ static PyObject *py_advance(PyObject *self, PyObject *args) {
     while (F->k < k_end) {
       t = F->d->time;
       code = one_step(F, &err);
-      if (code != C_NONE) break;
+      if (code != EXIT_COMPLETE) break;
       F->k++;
     }
   } else {
-    code = C_FATAL;
+    code = KERNEL_FATAL;
   }
   *F->mju_user_error = previous;
   fatal_jump = NULL;
@@ -577,5 +580,6 @@ PyMODINIT_FUNC PyInit__kernel(void) {
   PyModule_AddIntConstant(mod, "AXIS_P", AXIS_P);
   PyModule_AddIntConstant(mod, "AXIS_S", AXIS_S);
   PyModule_AddIntConstant(mod, "MJ_VERSION_HEADER", mjVERSION_HEADER);
+  PyModule_AddStringConstant(mod, "LAYOUT", QSMC_LAYOUT);
   return mod;
 }

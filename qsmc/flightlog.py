@@ -2,9 +2,69 @@
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass, field
 
 import numpy as np
+
+# The logged row of one step, in order: (FlightLog field, width). Both closed loops write it (sim._python_loop in
+# this order, qsmc/_kernel.c by the column offsets generated from it into qsmc/_kernel_layout.h) and sim._to_log
+# decodes it; the controller's telemetry follows. A width of 1 is a (N,) series, else (N, width).
+ROW_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("t", 1), ("pos", 3), ("vel", 3), ("quat", 4), ("euler", 3), ("euler_meas", 3), ("pos_ref", 3), ("euler_ref", 3),
+    ("omega_cmd", 4), ("omega_act", 4), ("wrench_cmd", 4), ("saturated", 1),
+)
+ROW_WIDTH = sum(w for _, w in ROW_LAYOUT)  # floats per logged step before the controller's telemetry
+BOOL_FIELDS = ("saturated",)  # logged as 0.0 / 1.0
+
+
+class ExitStatus(enum.Enum):
+    """How a flight ended (as RotorPy's ExitStatus): the same codes in both loops (qsmc/_kernel_layout.h).
+
+    Each member has its code (`value`), its `reason` for FlightLog.crash_reason, and `after_step`: found after
+    mj_step, so that step's row is in the log.
+    """
+
+    def __new__(cls, code: int, reason: str, after_step: bool) -> "ExitStatus":
+        member = object.__new__(cls)
+        member._value_ = code
+        member.reason, member.after_step = reason, after_step
+        return member
+
+    COMPLETE = (0, "", False)
+    NONFINITE = (1, "non-finite state (simulation diverged)", False)
+    NUMERIC = (2, "numerical failure in the control loop", False)  # + ": " + a NumericError's text
+    MUJOCO = (3, "MuJoCo found the simulation unstable", True)  # + ": " + MuJoCo's warning
+    FLOOR = (4, "hit the floor", True)
+    TILT = (5, "tilt over 80 degrees", True)
+
+
+class NumericError(enum.Enum):
+    """A numerical failure in the control loop, by kind: the same text from both loops, on every platform."""
+
+    def __new__(cls, code: int, text: str) -> "NumericError":
+        member = object.__new__(cls)
+        member._value_ = code
+        member.text = text
+        return member
+
+    OVERFLOW = (1, "overflow")  # a float result out of range (float ** in sig); Python: OverflowError
+    DOMAIN = (2, "domain error")  # math.sin / math.cos of an infinity; Python: ValueError
+    NONFINITE_INT = (3, "non-finite to integer")  # round() of an infinity or NaN; Python: OverflowError, ValueError
+    ZERO_DIVISION = (4, "division by zero")  # Python: ZeroDivisionError
+
+    @classmethod
+    def of(cls, e: BaseException) -> "NumericError | None":
+        """The kind of an exception the Python loop caught; None for one of a user's own (kept as its text)."""
+        if isinstance(e, ZeroDivisionError):
+            return cls.ZERO_DIVISION
+        if isinstance(e, (OverflowError, ValueError)) and str(e).startswith("cannot convert float"):
+            return cls.NONFINITE_INT  # CPython's own words for int(inf), int(nan), round() alike
+        if isinstance(e, OverflowError):
+            return cls.OVERFLOW
+        if isinstance(e, ValueError) and str(e) == "math domain error":
+            return cls.DOMAIN
+        return None
 
 
 @dataclass

@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from . import controllers, trajectories
-from .flightlog import FlightLog
+from .flightlog import BOOL_FIELDS, ROW_LAYOUT, ROW_WIDTH, ExitStatus, FlightLog, NumericError
 from .model import BODY, ROTOR_SPIN, Allocator, VehicleParams, allocation_matrix, build_model, rotor_positions
 from .plant import AttitudeNoise, Disturbance, RotorFaults, profile_from_config
 from .scenario import Scenario, ScenarioError
@@ -97,18 +97,16 @@ def _mujoco_warnings() -> Iterator[list[str]]:
         mujoco.set_mju_user_warning(previous)
 
 
-CRASH_REASONS = {"nonfinite": "non-finite state (simulation diverged)", "floor": "hit the floor",
-                 "tilt": "tilt over 80 degrees"}
-Crash = tuple[float, str, str]  # (t of the last good state, kind, detail): what either loop reports
+Crash = tuple[float, ExitStatus, str]  # (t of the last good state, how, detail): what either loop reports
 
 
-def _crash_reason(kind: str, detail: str, mj_messages: list[str]) -> str:
-    if kind == "numeric":
-        return f"numerical failure in the control loop: {detail}"
-    if kind == "mujoco":
+def _crash_reason(status: ExitStatus, detail: str, mj_messages: list[str]) -> str:
+    if status is ExitStatus.NUMERIC:  # detail: a NumericError's text (or a user's own exception, Python loop only)
+        return f"{status.reason}: {detail}"
+    if status is ExitStatus.MUJOCO:
         what = _short(mj_messages[-1]) if mj_messages else "bad qpos, qvel or qacc"
-        return f"MuJoCo found the simulation unstable: {what}"
-    return CRASH_REASONS[kind]
+        return f"{status.reason}: {what}"
+    return status.reason
 
 
 def _short(mj_message: str) -> str:
@@ -200,7 +198,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
         x, y, z, qw, qx, qy, qz = data.qpos.tolist()
         vx, vy, vz, p, q, r = data.qvel.tolist()
         if not math.isfinite(x + y + z + qw + qx + qy + qz + vx + vy + vz + p + q + r):
-            crash = (t, "nonfinite", "")
+            crash = (t, ExitStatus.NONFINITE, "")
             break
         if not airborne and z > z0 + TAKEOFF_HEIGHT:
             airborne = True
@@ -228,23 +226,24 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
                     tx, ty, tz = _rotate(qw, qx, qy, qz, tx, ty, tz)
             xfrc[:] = (fx - c_f * vx, fy - c_f * vy, fz - c_f * vz, tx, ty, tz)
         except (ArithmeticError, ValueError) as e:  # overflow, math domain error: the loop diverged
-            crash = (t, "numeric", f"{type(e).__name__}: {e}")
+            kind = NumericError.of(e)
+            crash = (t, ExitStatus.NUMERIC, kind.text if kind is not None else f"{type(e).__name__}: {e}")
             break
 
         log_row((t, x, y, z, vx, vy, vz, qw, qx, qy, qz, roll, pitch, yaw, *meas_eul, ref[0], ref[1], ref[2],
-                 *ctrl.euler_ref, *omega_cmd, *omega, *cmd, sat, *ctrl.telemetry))
+                 *ctrl.euler_ref, *omega_cmd, *omega, *cmd, sat, *ctrl.telemetry))  # flightlog.ROW_LAYOUT
 
         step(model, data)
 
         # Each crash is dated t, the time of the last logged row: the state that failed.
         if w_qacc.number or w_qvel.number or w_qpos.number:  # MuJoCo has already reset data: log nothing more
-            crash = (t, "mujoco", "")
+            crash = (t, ExitStatus.MUJOCO, "")
             break
         if airborne and data.ncon > 0:  # mj_step found the contacts at the state of time t
-            crash = (t, "floor", "")
+            crash = (t, ExitStatus.FLOOR, "")
             break
         if 1.0 - 2.0 * (qx * qx + qy * qy) < cos_crash:
-            crash = (t, "tilt", "")
+            crash = (t, ExitStatus.TILT, "")
             break
         if progress is not None and k % progress_every == 0:
             progress(t)
@@ -260,23 +259,18 @@ def _rotate(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: fl
     return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz, vz + w * tz + x * ty - y * tx)
 
 
-ROW_WIDTH = 36  # floats per logged step before the controller's telemetry; see the log_row call
-
-
 def _to_log(a: np.ndarray, ctrl: controllers.Controller, s: Setup, crash_time: float | None,
             crash_reason: str | None, model: mujoco.MjModel) -> FlightLog:
-    k = len(ctrl.telemetry_names)
-    cols = iter(range(a.shape[1]))
-    take = lambda n: a[:, [next(cols) for _ in range(n)]]  # noqa: E731 (copies: metrics are faster on them)
-    t = take(1)[:, 0]
-    fields = dict(pos=take(3), vel=take(3), quat=take(4), euler=take(3), euler_meas=take(3), pos_ref=take(3),
-                  euler_ref=take(3), omega_cmd=take(4), omega_act=take(4), wrench_cmd=take(4))
-    saturated = take(1)[:, 0].astype(bool)
-    telemetry = take(k)
+    fields, col = {}, 0
+    for name, width in ROW_LAYOUT:  # copies, not views: metrics are faster on them
+        v = (a[:, col] if width == 1 else a[:, col:col + width]).copy()
+        fields[name] = v.astype(bool) if name in BOOL_FIELDS else v
+        col += width
+    telemetry = a[:, col:col + len(ctrl.telemetry_names)].copy()
     wrench_act = (fields["omega_act"] ** 2) @ allocation_matrix(model).T  # what the actual rotor speeds produce
     return FlightLog(
-        t=t, **fields, wrench_act=wrench_act, saturated=saturated, telemetry=telemetry,
-        telemetry_names=tuple(ctrl.telemetry_names), n=len(t),
+        **fields, wrench_act=wrench_act, telemetry=telemetry,
+        telemetry_names=tuple(ctrl.telemetry_names), n=len(a),
         fault_onset=s.faults.onset if any(getattr(d, "terms", ()) for d in s.faults.delta) else None,
         crash_time=crash_time, crash_reason=crash_reason, controller=ctrl.name,
         rotor_positions=rotor_positions(model), rotor_spin=ROTOR_SPIN,

@@ -83,15 +83,37 @@ def test_compiled_and_python_loops_fly_the_same_bits(case: str) -> None:
 
 
 @needs_kernel
-def test_crash_reasons_are_the_python_ones() -> None:
-    """The C side reports Python's exception for each numerical failure, not a NaN further down."""
-    reasons = {case: flights(SCEN[CASES[case][0]], CASES[case][1], CASES[case][2])[0].crash_reason
-               for case in ("crash_pow_overflow", "crash_sine_domain", "crash_round_inf")}
+def test_crash_reasons_name_the_failure_by_kind_in_both_loops() -> None:
+    """Each numerical failure is reported by kind where Python raises, not as a NaN further down, and in the same
+    words from both loops (no CPython or libc message text, which differs between platforms)."""
+    reasons = {}
+    for case in ("crash_pow_overflow", "crash_sine_domain", "crash_round_inf"):
+        a, b = flights(SCEN[CASES[case][0]], CASES[case][1], CASES[case][2])
+        assert a.crash_reason == b.crash_reason
+        reasons[case] = a.crash_reason
     assert reasons == {
-        "crash_pow_overflow": "numerical failure in the control loop: OverflowError: (34, 'Numerical result out of range')",
-        "crash_sine_domain": "numerical failure in the control loop: ValueError: math domain error",
-        "crash_round_inf": "numerical failure in the control loop: OverflowError: cannot convert float infinity to integer",
+        "crash_pow_overflow": "numerical failure in the control loop: overflow",
+        "crash_sine_domain": "numerical failure in the control loop: domain error",
+        "crash_round_inf": "numerical failure in the control loop: non-finite to integer",
     }
+
+
+def test_numeric_errors_are_classified_by_kind() -> None:
+    import math
+
+    from qsmc.flightlog import NumericError
+
+    def kind(fn):
+        try:
+            fn()
+        except (ArithmeticError, ValueError) as e:
+            return NumericError.of(e)
+
+    assert kind(lambda: 10.0 ** 400) is NumericError.OVERFLOW
+    assert kind(lambda: math.sin(math.inf)) is NumericError.DOMAIN
+    assert kind(lambda: round(math.inf)) is kind(lambda: round(math.nan)) is NumericError.NONFINITE_INT
+    assert kind(lambda: 1.0 / 0.0) is NumericError.ZERO_DIVISION
+    assert kind(lambda: int("x")) is None  # not a numerical failure: a user's controller keeps its own message
 
 
 class Mine(Proposed):
@@ -303,3 +325,42 @@ def test_tripwire_every_axis_law_and_controller_declares_its_layout() -> None:
         assert type(s.controller) is c
         assert tuple(type(getattr(s.controller, a)) for a in Cascade.AXES) == c.LAWS
         assert kernel.fields_of(s.controller) == set(kernel.CASCADE_FIELDS + Cascade.AXES)
+
+
+# --------------------------------------------------------------------------- the layout comes from declarations (14.3)
+def test_the_generated_layout_header_is_fresh() -> None:
+    assert kernel.HEADER.read_text() == kernel.layout_header(), "run: python -m qsmc.kernel --write-header"
+
+
+def test_every_declared_index_is_used_by_the_c_side() -> None:
+    """A law parameter or state, a log column, an exit or error code that _kernel.c never names is a part the
+    compiled loop ignores: add it to _kernel.c, or drop the declaration."""
+    import re
+
+    source = (ROOT / "qsmc" / "_kernel.c").read_text()
+    header = kernel.layout_header()
+    names = re.findall(r"^#define (\w+) ", header, re.M)
+    unused = [n for n in names if n not in ("QSMC_KERNEL_LAYOUT_H", "QSMC_LAYOUT", "QSMC_PARAMS", "ERR_NONE")
+              and not re.search(rf"\b{n}\b", source)]
+    assert not unused, unused
+    assert not re.search(r"\b[ps]t?\[\d+\]", source.split("control laws", 1)[1].split("the flight */", 1)[0])
+    params = set(re.findall(r"P->(\w+)|F->P\.(\w+)", source))
+    used = {a or b for a, b in params}
+    assert set(kernel.PARAMS) - used <= {"axes_off", "tel_n", "tel_off", "yaw0"} | {"n_steps"}, set(kernel.PARAMS) - used
+
+
+@needs_kernel
+def test_a_kernel_built_from_another_layout_is_not_used(monkeypatch) -> None:
+    monkeypatch.setattr(kernel._kernel, "LAYOUT", "0" * 16)
+    assert "another layout" in kernel.unavailable()
+    log = sim.simulate(sim.setup(scenario.load(FAULT, ["duration=0.5"])))
+    assert log.loop == "python" and "--write-header" in log.loop_note
+
+
+def test_crash_kinds_are_one_enum_for_both_loops() -> None:
+    from qsmc.flightlog import ExitStatus
+
+    header = kernel.layout_header()
+    for e in ExitStatus:
+        assert f"#define EXIT_{e.name} {e.value}\n" in header
+    assert kernel.FATAL not in {e.value for e in ExitStatus}

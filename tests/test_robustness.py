@@ -118,12 +118,12 @@ def test_numerical_failure_in_the_loop_is_a_crash(capsys) -> None:
     out, err = capsys.readouterr()
     assert code == 1
     m = CRASH_LINE.search(out)
-    assert m and m.group(2).startswith("numerical failure in the control loop: OverflowError"), out
+    assert m and m.group(2) == "numerical failure in the control loop: overflow", out
 
 
 def test_sine_overflow_in_a_profile_is_a_crash() -> None:
     log = fly(["disturbance.force.x={sine: {amplitude: 1, omega: 1e308}}", "duration=3"])
-    assert log.crash_reason == "numerical failure in the control loop: ValueError: math domain error"
+    assert log.crash_reason == "numerical failure in the control loop: domain error"
     assert 1.0 < log.crash_time < 3.0
 
 
