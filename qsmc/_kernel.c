@@ -245,7 +245,7 @@ typedef struct {
   Filter filt[3]; /* roll pitch yaw */
   int hold_pos, hold_att, airborne, sat;
   double euler_ref[3], cmd[4], omega_cmd[4], ref[11], meas_eul[3], z0;
-  double fx, fy, fz, tx, ty, tz;
+  double fx, fy, fz, tx, ty, tz, mx, my, mz; /* disturbance: force (world), torque (world; body: m*) */
   long k;
 } Flight;
 
@@ -456,11 +456,13 @@ static int one_step(Flight *F, int *err) {
     double m[3] = {eval_profile(tab, (long)P->torque0, t, err), eval_profile(tab, (long)P->torque1, t, err),
                    eval_profile(tab, (long)P->torque2, t, err)};
     if (*err) return EXIT_NUMERIC;
-    if (P->has_torque != 0.0) rotate(qw, qx, qy, qz, m);
+    F->mx = m[0]; F->my = m[1]; F->mz = m[2];
+    if (P->has_torque != 0.0) rotate(qw, qx, qy, qz, m); /* body to world */
     F->tx = m[0]; F->ty = m[1]; F->tz = m[2];
   }
+  double drag[3] = {-P->c_f * vx, -P->c_f * vy, -P->c_f * vz}; /* eq. 7 */
   mjtNum *xf = d->xfrc_applied + 6 * (long)P->body;
-  xf[0] = F->fx - P->c_f * vx; xf[1] = F->fy - P->c_f * vy; xf[2] = F->fz - P->c_f * vz;
+  xf[0] = F->fx + drag[0]; xf[1] = F->fy + drag[1]; xf[2] = F->fz + drag[2];
   xf[3] = F->tx; xf[4] = F->ty; xf[5] = F->tz;
 
   /* the log row (flightlog.ROW_LAYOUT, COL_* in _kernel_layout.h), then the telemetry */
@@ -477,6 +479,9 @@ static int one_step(Flight *F, int *err) {
   put4(o + COL_OMEGA_ACT, omega[0], omega[1], omega[2], omega[3]);
   put4(o + COL_WRENCH_CMD, F->cmd[0], F->cmd[1], F->cmd[2], F->cmd[3]);
   o[COL_SATURATED] = (double)F->sat;
+  put3(o + COL_DIST_FORCE, F->fx, F->fy, F->fz);
+  put3(o + COL_DIST_TORQUE, F->mx, F->my, F->mz);
+  put3(o + COL_DRAG_FORCE, drag[0], drag[1], drag[2]);
   const double *tel = tab + (long)P->tel_off; /* (slot, state index) pairs */
   for (long i = 0; i < (long)P->tel_n; i++)
     o[COL_TELEMETRY + i] = F->axis[(int)tel[2 * i]].s[(int)tel[2 * i + 1]];

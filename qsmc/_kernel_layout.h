@@ -26,7 +26,10 @@
 #define COL_OMEGA_ACT 27 /* 4 values */
 #define COL_WRENCH_CMD 31 /* 4 values */
 #define COL_SATURATED 35
-#define COL_TELEMETRY 36
+#define COL_DIST_FORCE 36 /* 3 values */
+#define COL_DIST_TORQUE 39 /* 3 values */
+#define COL_DRAG_FORCE 42 /* 3 values */
+#define COL_TELEMETRY 45
 
 /* how a flight ends (flightlog.ExitStatus); KERNEL_FATAL: mju_error inside mj_step */
 #define EXIT_COMPLETE 0
@@ -131,6 +134,6 @@
 #define ABFNITSM_S_s 2
 
 /* checked at import against the declarations (kernel.unavailable) */
-#define QSMC_LAYOUT "b20d46d6a5fde03b"
+#define QSMC_LAYOUT "3747704656951975"
 
 #endif

@@ -13,6 +13,7 @@ import numpy as np
 ROW_LAYOUT: tuple[tuple[str, int], ...] = (
     ("t", 1), ("pos", 3), ("vel", 3), ("quat", 4), ("euler", 3), ("euler_meas", 3), ("pos_ref", 3), ("euler_ref", 3),
     ("omega_cmd", 4), ("omega_act", 4), ("wrench_cmd", 4), ("saturated", 1),
+    ("dist_force", 3), ("dist_torque", 3), ("drag_force", 3),
 )
 ROW_WIDTH = sum(w for _, w in ROW_LAYOUT)  # floats per logged step before the controller's telemetry
 BOOL_FIELDS = ("saturated",)  # logged as 0.0 / 1.0
@@ -87,6 +88,9 @@ class FlightLog:
     wrench_cmd: np.ndarray  # (N,4) [T N, Mx, My, Mz N*m] asked by the controller
     wrench_act: np.ndarray  # (N,4) produced by the actual rotor speeds (M_c @ omega_act^2)
     saturated: np.ndarray  # (N,) bool, allocator had to give something up
+    dist_force: np.ndarray  # (N,3) N, world frame: the scenario's disturbance force applied in the step
+    dist_torque: np.ndarray  # (N,3) N m, body frame: the scenario's disturbance torque applied in the step
+    drag_force: np.ndarray  # (N,3) N, world frame: the translational drag -c_f v applied in the step (eq. 7)
     telemetry: np.ndarray  # (N,K) controller internals (sliding variables, adaptive gains, ...)
     telemetry_names: tuple[str, ...]
     n: int = 0
@@ -106,12 +110,14 @@ class FlightLog:
         return cls(
             t=np.zeros(n_rows), pos=z(3), vel=z(3), quat=z(4), euler=z(3), euler_meas=z(3),
             pos_ref=z(3), euler_ref=z(3), omega_cmd=z(4), omega_act=z(4), wrench_cmd=z(4),
-            wrench_act=z(4), saturated=np.zeros(n_rows, dtype=bool),
+            wrench_act=z(4), saturated=np.zeros(n_rows, dtype=bool), dist_force=z(3), dist_torque=z(3),
+            drag_force=z(3),
             telemetry=z(len(telemetry_names)), telemetry_names=tuple(telemetry_names), **kw,
         )
 
     SERIES = ("t", "pos", "vel", "quat", "euler", "euler_meas", "pos_ref", "euler_ref", "omega_cmd",
-              "omega_act", "wrench_cmd", "wrench_act", "saturated", "telemetry")
+              "omega_act", "wrench_cmd", "wrench_act", "saturated", "dist_force", "dist_torque", "drag_force",
+              "telemetry")
 
     def trimmed(self) -> "FlightLog":
         """A view with only the valid rows."""

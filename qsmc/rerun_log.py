@@ -164,6 +164,13 @@ def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colo
         send(f"{name}/wrench/act/{w}", wrench_act[k], f"{name} {w} [{unit}]", c, 1.5)
         send(f"{name}/wrench/cmd/{w}", wrench_cmd[k], f"{name} {w} cmd [{unit}]", _mix(c, (255, 255, 255), 0.5), 1.0)
 
+    dist_force, dist_torque, drag = _rows(log.dist_force), _rows(log.dist_torque), _rows(log.drag_force)
+    for k, ax in enumerate(AXES):  # what the loop applied besides the rotors: world force, body torque, drag
+        c = hue(k, 3)
+        send(f"{name}/disturbance/force/{ax}", dist_force[k], f"{name} F_{ax} [N]", c, 1.5)
+        send(f"{name}/disturbance/drag/{ax}", drag[k], f"{name} drag {ax} [N]", _mix(c, (255, 255, 255), 0.5), 1.0)
+        send(f"{name}/disturbance/torque/{ax}", dist_torque[k], f"{name} M_{ax} body [N m]", c, 1.5)
+
     telemetry = _rows(log.telemetry)
     for k, tel in enumerate(log.telemetry_names):
         send(f"{name}/controller/{rr.escape_entity_path_part(tel)}", telemetry[k], f"{name} {tel}",
@@ -462,6 +469,9 @@ def _blueprint(names: Sequence[str], t_range: tuple[float, float], start: np.nda
                                             flights=[n])),
             plot(f"{n} position error [m]", each("position_error/**", flights=[n])),
             plot(f"{n} controller internals", each("controller/**", flights=[n])),
+            plot(f"{n} disturbance and drag force, world [N]", each("disturbance/force/**", "disturbance/drag/**",
+                                                                    flights=[n])),
+            plot(f"{n} disturbance torque, body [N m]", each("disturbance/torque/**", flights=[n])),
             grid_columns=2, name=f"{n} actuation" if len(names) > 1 else "actuation",
         )
         for n in names

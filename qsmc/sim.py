@@ -179,7 +179,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
     cos_crash = math.cos(MAX_TILT_CRASH)
     w_qpos, w_qvel, w_qacc = (data.warning[w] for w in _UNSTABLE)  # MuJoCo resets the state after these
     has_torque, has_force = dist.has_torque, dist.has_force
-    fx = fy = fz = tx = ty = tz = 0.0
+    fx = fy = fz = tx = ty = tz = mx = my = mz = 0.0  # disturbance force (world), torque (world; body: m*)
     z0 = data.qpos[2]
     airborne = False
     crash: Crash | None = None
@@ -221,17 +221,18 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
             u_act = [w * w for w in omega]
             data.ctrl[:] = u_act
             if has_force:
-                fx, fy, fz, tx, ty, tz = dist(t)
-                if has_torque:  # body-frame torque to world frame
-                    tx, ty, tz = _rotate(qw, qx, qy, qz, tx, ty, tz)
-            xfrc[:] = (fx - c_f * vx, fy - c_f * vy, fz - c_f * vz, tx, ty, tz)
+                fx, fy, fz, mx, my, mz = dist(t)
+                tx, ty, tz = _rotate(qw, qx, qy, qz, mx, my, mz) if has_torque else (mx, my, mz)  # body to world
+            drag = (-c_f * vx, -c_f * vy, -c_f * vz)  # eq. 7
+            xfrc[:] = (fx + drag[0], fy + drag[1], fz + drag[2], tx, ty, tz)
         except (ArithmeticError, ValueError) as e:  # overflow, math domain error: the loop diverged
             kind = NumericError.of(e)
             crash = (t, ExitStatus.NUMERIC, kind.text if kind is not None else f"{type(e).__name__}: {e}")
             break
 
         log_row((t, x, y, z, vx, vy, vz, qw, qx, qy, qz, roll, pitch, yaw, *meas_eul, ref[0], ref[1], ref[2],
-                 *ctrl.euler_ref, *omega_cmd, *omega, *cmd, sat, *ctrl.telemetry))  # flightlog.ROW_LAYOUT
+                 *ctrl.euler_ref, *omega_cmd, *omega, *cmd, sat, fx, fy, fz, mx, my, mz, *drag,
+                 *ctrl.telemetry))  # flightlog.ROW_LAYOUT
 
         step(model, data)
 

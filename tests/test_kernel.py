@@ -364,3 +364,21 @@ def test_crash_kinds_are_one_enum_for_both_loops() -> None:
     for e in ExitStatus:
         assert f"#define EXIT_{e.name} {e.value}\n" in header
     assert kernel.FATAL not in {e.value for e in ExitStatus}
+
+
+# --------------------------------------------------------------------------- the applied disturbance is logged (9.8)
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+def test_the_applied_disturbance_and_drag_are_logged(loop) -> None:
+    if loop == "compiled" and kernel.unavailable() is not None:
+        pytest.skip(kernel.unavailable())
+    sc = scenario.load(FAULT, ["duration=2", "disturbance.torque.z={window: {start: 0.5, value: 0.002}}"])
+    s = sim.setup(sc)
+    log = sim.simulate(s, loop=loop)
+    assert log.loop == loop
+    n = log.n
+    force = [[p(t) for p in s.disturbance.force] for t in log.t[:n]]
+    torque = [[p(t) for p in s.disturbance.torque] for t in log.t[:n]]
+    assert log.dist_force[:n].tolist() == force  # world frame, N: Table 3's sine in x and y
+    assert log.dist_torque[:n].tolist() == torque  # body frame, N m, as prescribed
+    assert log.dist_force[:n, 0].any() and log.dist_torque[:n, 2].any()
+    assert (log.drag_force[:n] == -s.plant.c_f * log.vel[:n]).all() and log.drag_force[:n].any()
