@@ -14,7 +14,6 @@ waypoints, the inverse allocation matrix, the axis laws (parameters and states, 
 
 from __future__ import annotations
 
-import copy
 import ctypes
 import functools
 import hashlib
@@ -192,9 +191,12 @@ def law_of(axis: object) -> type:
 
 
 def compiled_controller(kind: type) -> bool:
-    """A controller class the compiled loop flies: one of qsmc's own Cascades that declares its LAWS itself."""
+    """A controller class the compiled loop flies: one of qsmc's own Cascades that declares its LAWS and TELEMETRY
+    itself, with Cascade's update, applied and record (its position/attitude hooks only adapt the laws' signatures:
+    _kernel.c's position_law and attitude_law mirror them per law)."""
     return (issubclass(kind, Cascade) and "LAWS" in vars(kind) and len(kind.LAWS) == len(Cascade.AXES)
-            and kind.__module__.startswith(controllers.__name__ + "."))
+            and "TELEMETRY" in vars(kind) and kind.record is Cascade.record and kind.update is Cascade.update
+            and kind.applied is Cascade.applied and kind.__module__.startswith(controllers.__name__ + "."))
 
 
 def compiled_controllers() -> list[type]:
@@ -248,20 +250,14 @@ class _Table:
 
 
 def _telemetry_picks(ctrl) -> list[tuple[int, int]]:
-    """(slot, state index) of each telemetry value, found by running ctrl.record() on marked states."""
-    probe = copy.deepcopy(ctrl)
-    marks: dict[float, tuple[int, int]] = {}
-    for slot, attr in enumerate(_SLOTS):
-        axis = getattr(probe, attr)
-        for i, name in enumerate(type(axis).STATE):
-            mark = 1e300 * (1.0 + 0.001 * (8 * slot + i))
-            setattr(axis, name, mark)
-            marks[mark] = (slot, i)
-    probe.record()
-    picks = [marks.get(v) for v in probe.telemetry]
-    if None in picks or len(picks) != len(ctrl.telemetry_names):
-        raise Unsupported(f"telemetry of {type(ctrl).__name__}")
-    return picks  # type: ignore[return-value]
+    """(slot, state index) of each telemetry value, from the controller class's TELEMETRY ({name: "axis.state"})."""
+    kind, picks = type(ctrl), []
+    for path in kind.TELEMETRY.values():
+        slot, _, state = path.partition(".")
+        if slot not in _SLOTS or state not in kind.LAWS[_SLOTS.index(slot)].STATE:
+            raise Unsupported(f"telemetry {path!r} of {kind.__name__}")
+        picks.append((_SLOTS.index(slot), kind.LAWS[_SLOTS.index(slot)].STATE.index(state)))
+    return picks
 
 
 def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,

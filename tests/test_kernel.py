@@ -382,3 +382,19 @@ def test_the_applied_disturbance_and_drag_are_logged(loop) -> None:
     assert log.dist_torque[:n].tolist() == torque  # body frame, N m, as prescribed
     assert log.dist_force[:n, 0].any() and log.dist_torque[:n, 2].any()
     assert (log.drag_force[:n] == -s.plant.c_f * log.vel[:n]).all() and log.drag_force[:n].any()
+
+
+def test_telemetry_is_declared_once_and_record_logs_it() -> None:
+    """TELEMETRY gives the names, the values record() writes (Python loop) and the compiled loop's picks."""
+    for c in kernel.compiled_controllers():
+        ctrl = sim.setup(flight_scenario(scenario.load(FAULT), c.name)).controller
+        assert ctrl.telemetry_names == tuple(c.TELEMETRY) and len(ctrl.telemetry) == len(c.TELEMETRY)
+        for k, slot in enumerate(Cascade.AXES):
+            axis = getattr(ctrl, slot)
+            for i, name in enumerate(type(axis).STATE):
+                setattr(axis, name, float(100 * k + i))
+        ctrl.record()
+        assert ctrl.telemetry == [float(100 * slot + i) for slot, i in kernel._telemetry_picks(ctrl)]
+        assert ctrl.telemetry == [float(100 * Cascade.AXES.index(p.split(".")[0])
+                                        + type(getattr(ctrl, p.split(".")[0])).STATE.index(p.split(".")[1]))
+                                  for p in c.TELEMETRY.values()]

@@ -106,8 +106,9 @@ class AIBS(Cascade):
 
     name = "aibs"
     LAWS = (AIBSAxis,) * 3 + (ABFNITSMAxis,) * 3  # Cascade.AXES
-    telemetry_names = ("z2_x", "z2_y", "z2_z", "D_hat_x", "D_hat_y", "D_hat_z", "s_roll", "s_pitch", "s_yaw",
-                       "rho_roll", "rho_pitch", "rho_yaw")
+    TELEMETRY = {"z2_x": "px.z2", "z2_y": "py.z2", "z2_z": "pz.z2", "D_hat_x": "px.d_hat", "D_hat_y": "py.d_hat",
+                 "D_hat_z": "pz.d_hat", "s_roll": "ax.s", "s_pitch": "ay.s", "s_yaw": "az.s", "rho_roll": "ax.rho",
+                 "rho_pitch": "ay.rho", "rho_yaw": "az.rho"}
 
     def __init__(self, vehicle: VehicleParams, xy: dict, z: dict, attitude: dict, shaping: dict,
                  yaw0: float = 0.0) -> None:
@@ -116,10 +117,3 @@ class AIBS(Cascade):
         self.ax = ABFNITSMAxis(J=self.jx, **attitude)
         self.ay = ABFNITSMAxis(J=self.jy, **attitude)
         self.az = ABFNITSMAxis(J=self.jz, **attitude)
-
-    def record(self) -> None:
-        tl = self.telemetry
-        tl[0], tl[1], tl[2] = self.px.z2, self.py.z2, self.pz.z2
-        tl[3], tl[4], tl[5] = self.px.d_hat, self.py.d_hat, self.pz.d_hat
-        tl[6], tl[7], tl[8] = self.ax.s, self.ay.s, self.az.s
-        tl[9], tl[10], tl[11] = self.ax.rho, self.ay.rho, self.az.rho

@@ -13,6 +13,8 @@ their anti-windup.
 
 from __future__ import annotations
 
+import operator
+
 from ..model import VehicleParams
 from .base import Meas, Wrench
 from .command_filter import wrap_near
@@ -26,6 +28,15 @@ class Cascade:
     # The axis law classes in the order of AXES, declared by a controller that the compiled loop flies (qsmc/kernel.py;
     # see docs/loop.md): its own position/attitude hooks must then be the ones _kernel.c mirrors for those laws.
     LAWS: tuple[type, ...] = ()
+    # The logged internals, declared once: {telemetry name: "axis.state"}, e.g. {"s_x": "px.s"}. telemetry_names
+    # and record() follow from it, in both loops.
+    TELEMETRY: dict[str, str] = {}
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        if "TELEMETRY" in vars(cls):
+            cls.telemetry_names = tuple(cls.TELEMETRY)
+            cls._read_telemetry = operator.attrgetter(*cls.TELEMETRY.values(), "telemetry")  # one call per step
 
     def __init__(self, vehicle: VehicleParams, shaping: dict, yaw0: float = 0.0) -> None:
         self.jx, self.jy, self.jz = vehicle.inertia
@@ -59,7 +70,10 @@ class Cascade:
                 self.az.step(e_yaw, de_yaw, dd_yaw, f_yaw, dt, hold))
 
     def record(self) -> None:
-        """Write the current internals into self.telemetry."""
+        """Write the current internals into self.telemetry: the states TELEMETRY names."""
+        if self.TELEMETRY:
+            *values, tl = self._read_telemetry(self)
+            tl[:] = values
 
     def update(self, t: float, meas: Meas, ref: tuple[float, ...], dt: float) -> Wrench:
         x, y, z, vx, vy, vz, phi, theta, psi, p, q, r = meas

@@ -24,8 +24,9 @@ class Proposed(Cascade):
 
     name = "proposed"
     LAWS = (STATSMCAxis, STATSMCAxis, TSMCAxis, STABATSMCAxis, STABATSMCAxis, STABATSMCAxis)  # Cascade.AXES
-    telemetry_names = ("s_x", "s_y", "s_z", "nu_x", "nu_y", "s_roll", "s_pitch", "s_yaw",
-                       "nu_roll", "nu_pitch", "nu_yaw", "eta_roll", "eta_pitch", "eta_yaw")
+    TELEMETRY = {"s_x": "px.s", "s_y": "py.s", "s_z": "pz.s", "nu_x": "px.nu", "nu_y": "py.nu",
+                 "s_roll": "ax.s", "s_pitch": "ay.s", "s_yaw": "az.s", "nu_roll": "ax.nu", "nu_pitch": "ay.nu",
+                 "nu_yaw": "az.nu", "eta_roll": "ax.eta", "eta_pitch": "ay.eta", "eta_yaw": "az.eta"}
 
     def __init__(self, vehicle: VehicleParams, xy: dict, z: dict, attitude: dict, shaping: dict,
                  yaw0: float = 0.0) -> None:
@@ -42,10 +43,3 @@ class Proposed(Cascade):
         hold = self.hold_pos
         return (self.px.step(ex, dex, ddx, dt, hold), self.py.step(ey, dey, ddy, dt, hold),
                 self.pz.step(ez, dez, ddz))
-
-    def record(self) -> None:
-        tl = self.telemetry
-        tl[0], tl[1], tl[2], tl[3], tl[4] = self.px.s, self.py.s, self.pz.s, self.px.nu, self.py.nu
-        tl[5], tl[6], tl[7] = self.ax.s, self.ay.s, self.az.s
-        tl[8], tl[9], tl[10] = self.ax.nu, self.ay.nu, self.az.nu
-        tl[11], tl[12], tl[13] = self.ax.eta, self.ay.eta, self.az.eta

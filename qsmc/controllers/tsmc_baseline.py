@@ -34,7 +34,7 @@ class TSMC(Cascade):
 
     name = "tsmc"
     LAWS = (TSMCAxis,) * 6  # Cascade.AXES
-    telemetry_names = ("s_x", "s_y", "s_z", "s_roll", "s_pitch", "s_yaw")
+    TELEMETRY = {"s_x": "px.s", "s_y": "py.s", "s_z": "pz.s", "s_roll": "ax.s", "s_pitch": "ay.s", "s_yaw": "az.s"}
 
     def __init__(self, vehicle: VehicleParams, xy: dict, z: dict, attitude: dict, shaping: dict,
                  yaw0: float = 0.0) -> None:
@@ -50,8 +50,3 @@ class TSMC(Cascade):
         return (self.jx * (self.ax.step(e_roll, de_roll, dd_roll) - f_roll),
                 self.jy * (self.ay.step(e_pitch, de_pitch, dd_pitch) - f_pitch),
                 self.jz * (self.az.step(e_yaw, de_yaw, dd_yaw) - f_yaw))
-
-    def record(self) -> None:
-        tl = self.telemetry
-        tl[0], tl[1], tl[2] = self.px.s, self.py.s, self.pz.s
-        tl[3], tl[4], tl[5] = self.ax.s, self.ay.s, self.az.s
