@@ -62,7 +62,8 @@ ENCODED: dict[type, tuple[str, ...]] = {
 # A Cascade controller's own fields besides its axis laws (Cascade.AXES), and sim.Setup's fields
 CASCADE_FIELDS = ("jx", "jy", "jz", "gx", "gy", "gz", "shaper", "hold_pos", "hold_att", "euler_ref", "telemetry")
 SETUP_FIELDS = ("model", "nominal", "plant", "allocator", "controller", "trajectory", "faults", "disturbance", "noise",
-                "duration", "control_every")
+                "duration", "control_every",
+                "initial")  # applied to MjData by sim before either loop flies; its take-off rule comes as `takeoff`
 _SLOTS = Cascade.AXES
 
 # The C side's layout, generated from these declarations into qsmc/_kernel_layout.h (layout_header()):

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import operator
 
-from ..model import VehicleParams
+from ..vehicle import VehicleParams
 from .base import Meas, Wrench
 from .command_filter import wrap_near
 from .reference import AttitudeReference, gyro_ratios
