@@ -1,15 +1,17 @@
 """The compiled closed loop: `sim.simulate`'s loop in C (qsmc/_kernel.c), bit for bit the same flight.
 
-`sim.simulate` uses it when the extension is built, matches the MuJoCo it runs with, and knows every
-part of the flight: qsmc's own controllers, trajectories and profiles (exact types, so a subclass of
-a shipped controller takes the Python loop). Everything else flies in the Python loop, which stays
-the reference; tests/test_kernel.py flies both and compares every logged value. QSMC_LOOP=python in
-the environment forces the Python loop.
+`sim.simulate` uses it when the extension is built, matches the MuJoCo it runs with and the layout
+declared here, and knows every part of the flight exactly: by exact type and with no field it does
+not encode (`ENCODED`), for the faults, disturbance, allocator, noise, vehicle, profiles,
+trajectory, shaping, controller and axis laws. Everything else flies in the Python loop, which
+stays the reference and says why (FlightLog.loop_note); tests/test_kernel.py flies both and
+compares every logged value. QSMC_LOOP=python in the environment forces the Python loop.
 
-The encoding below is the only contract with the C side: scalar parameters by name
-(`_kernel.PARAM_NAMES`), and one table of doubles holding the profile programs, the yaw steps, the
-waypoints, the inverse allocation matrix, the axis laws (parameters and states, in the orders of
-`_LAWS`) and the telemetry picks.
+The encoding below is the only contract with the C side: the scalar parameter block (`PARAMS`),
+and one table of doubles holding the profile programs, the yaw steps, the waypoints, the inverse
+allocation matrix, the axis laws (parameters and states in the orders each law class declares)
+and the telemetry picks. `layout_header()` writes every index and code the C side uses into
+qsmc/_kernel_layout.h (`python -m qsmc.kernel --write-header`; docs/loop.md).
 """
 
 from __future__ import annotations
