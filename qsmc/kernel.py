@@ -181,7 +181,8 @@ def _check(obj: object, what: str, known: tuple[str, ...] | None = None) -> None
             raise Unsupported(f"{what} {kind.__name__}")
     extra = fields_of(obj) - set(known)
     if extra:
-        raise Unsupported(f"{what} {kind.__name__} has {', '.join(sorted(extra))}, which the compiled loop does not know")
+        raise Unsupported(f"{what} {kind.__name__} has {', '.join(sorted(extra))}, "
+                          "which the compiled loop does not know")
 
 
 def law_of(axis: object) -> type:

@@ -165,11 +165,13 @@ def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colo
         send(f"{name}/wrench/cmd/{w}", wrench_cmd[k], f"{name} {w} cmd [{unit}]", _mix(c, (255, 255, 255), 0.5), 1.0)
 
     dist_force, dist_torque, drag = _rows(log.dist_force), _rows(log.dist_torque), _rows(log.drag_force)
-    for k, ax in enumerate(AXES):  # what the loop applied besides the rotors: world force, body torque, drag
-        c = hue(k, 3)
-        send(f"{name}/disturbance/force/{ax}", dist_force[k], f"{name} F_{ax} [N]", c, 1.5)
-        send(f"{name}/disturbance/drag/{ax}", drag[k], f"{name} drag {ax} [N]", _mix(c, (255, 255, 255), 0.5), 1.0)
-        send(f"{name}/disturbance/torque/{ax}", dist_torque[k], f"{name} M_{ax} body [N m]", c, 1.5)
+    for k, ax in enumerate(AXES):  # what the loop applied besides the rotors; a series 0 throughout is left out
+        c, pale_k = hue(k, 3), _mix(hue(k, 3), (255, 255, 255), 0.5)
+        for path, y, label, c_k, width in ((f"force/{ax}", dist_force[k], f"F_{ax} [N]", c, 1.5),
+                                           (f"drag/{ax}", drag[k], f"drag {ax} [N]", pale_k, 1.0),
+                                           (f"torque/{ax}", dist_torque[k], f"M_{ax} body [N m]", c, 1.5)):
+            if np.any(y != 0.0):
+                send(f"{name}/disturbance/{path}", y, f"{name} {label}", c_k, width)
 
     telemetry = _rows(log.telemetry)
     for k, tel in enumerate(log.telemetry_names):

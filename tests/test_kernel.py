@@ -346,7 +346,8 @@ def test_every_declared_index_is_used_by_the_c_side() -> None:
     assert not re.search(r"\b[ps]t?\[\d+\]", source.split("control laws", 1)[1].split("the flight */", 1)[0])
     params = set(re.findall(r"P->(\w+)|F->P\.(\w+)", source))
     used = {a or b for a, b in params}
-    assert set(kernel.PARAMS) - used <= {"axes_off", "tel_n", "tel_off", "yaw0"} | {"n_steps"}, set(kernel.PARAMS) - used
+    unread = set(kernel.PARAMS) - used
+    assert unread <= {"axes_off", "tel_n", "tel_off", "yaw0", "n_steps"}, unread
 
 
 @needs_kernel
