@@ -3,9 +3,9 @@
 Time series use the "sim_time" duration timeline (s). A series longer than `MAX_SERIES_ROWS` keeps, per
 bucket of consecutive samples, the samples holding the bucket's minimum and maximum, at their true
 times: the plot keeps every peak and the envelope of any chattering while the file stays small.
-Scalars are stored as Float64, Rerun's declared type of `Scalars:scalars`. A flight can be written while it
-flies (`RrdWriter`, chunk by chunk): the decimation is planned from the flight's length, so the file stays
-bounded however long the flight.
+Scalars are stored as Float64, Rerun's declared type of `Scalars:scalars` (`rerun rrd verify` checks it).
+The file is written atomically by `qsmc.output`. A flight can be written while it flies (`RrdWriter`, chunk by
+chunk): the decimation is planned from the flight's length, so the file stays bounded however long the flight.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import functools
 import math
 import os
 import re
+import struct
 import uuid
 from collections.abc import Sequence
 
@@ -24,6 +25,7 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
+from qsmc import output
 from qsmc.flightlog import FlightLog
 
 TIMELINE = "sim_time"
@@ -108,14 +110,19 @@ class RrdWriter:
         if bad:
             raise ValueError(f"invalid flight names {bad}: use [A-Za-z0-9_.-], not {sorted(RESERVED_NAMES)}")
         self.path = os.fspath(path)
-        self.tmp = f"{self.path}.partial"
         recording_id = uuid.uuid5(uuid.NAMESPACE_URL, f"qsmc:{application_id}:{scenario_name}")
         self.rec = rec = rr.RecordingStream(application_id, recording_id=recording_id)
         self._flights = {name: _FlightStream(rec, name, FLIGHT_COLOURS[i % len(FLIGHT_COLOURS)], len(rows), n)
                          for i, (name, n) in enumerate(rows.items())}
         self._done = False
+        # Rerun's file sink writes into a pipe, and `output` writes what comes out of it to the file: that sink
+        # only logs a failed write or finish (a full disk) and carries on, so the failure could not be seen.
+        # `output` names the file only once it is complete (footer checked) and on disk.
+        self._files = contextlib.ExitStack()
+        f = self._files.enter_context(output.atomic(self.path, verify=check_rrd_file))
+        sink = self._files.enter_context(output.pipe_into(f))
         with self._guard():
-            rec.save(self.tmp)
+            rec.save(sink)
             rec.send_recording_name(scenario_name)
             _log_scenario(rec, scenario_text, params)
             rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -152,14 +159,14 @@ class RrdWriter:
                                                            labels="reference", show_labels=False), static=True)
             for name, s in streams.items():
                 s.close(flights[name])
-            self.rec.flush()
-        self.rec.disconnect()
+        self._done = True
         try:
-            os.replace(self.tmp, self.path)
+            self.rec.disconnect()  # Rerun finishes the stream (its footer) and closes its end of the pipe
         except BaseException:
+            self._done = False
             self.abort()
             raise
-        self._done = True
+        self._files.close()  # the pipe drained, the file fsynced, verified and renamed; or OutputError
 
     def abort(self) -> None:
         """Stop writing and remove the temporary file (nothing is left under the final name)."""
@@ -168,8 +175,8 @@ class RrdWriter:
         self._done = True
         with contextlib.suppress(Exception):
             self.rec.disconnect()
-        with contextlib.suppress(FileNotFoundError):
-            os.remove(self.tmp)
+        with contextlib.suppress(Exception):  # the temporary file is removed; the writing error is not raised
+            self._files.__exit__(_Aborted, _Aborted(), None)
 
     def __enter__(self) -> RrdWriter:
         return self
@@ -177,6 +184,39 @@ class RrdWriter:
     def __exit__(self, kind, value, tb) -> None:
         if kind is not None:
             self.abort()
+
+
+_MAGIC, _FOOTER_MAGIC, _FOOTER_TAIL = b"RRF2", b"RRF2FOOT", 32
+
+
+def check_rrd_bytes(head: bytes, tail: bytes | None = None, size: int | None = None) -> None:
+    """Raise ValueError unless this is one complete .rrd stream of Rerun 0.41's format: the stream header, and
+    the footer at the very end (u64 offset, u64 length of the footer payload, u32 checksum, "RRF2FOOT", u32
+    version) whose payload ends where the footer tail begins. Without `tail` and `size`, `head` is the whole."""
+    tail = head[-_FOOTER_TAIL:] if tail is None else tail
+    size = len(head) if size is None else size
+    if size < len(_MAGIC) + _FOOTER_TAIL or not head.startswith(_MAGIC):
+        raise ValueError(f"not a Rerun .rrd stream ({size} bytes)")
+    if len(tail) != _FOOTER_TAIL or tail[16 + 4:16 + 4 + 8] != _FOOTER_MAGIC:
+        raise ValueError("no .rrd footer at the end")
+    offset, length = struct.unpack_from("<QQ", tail)
+    if offset + length + _FOOTER_TAIL != size:
+        raise ValueError(f"the .rrd footer does not match the size ({offset} + {length} + {_FOOTER_TAIL} != {size})")
+
+
+def check_rrd_file(path: str | os.PathLike, size: int | None = None) -> None:
+    """`check_rrd_bytes` on a file, read back from disk; and its size is `size` if given."""
+    with open(path, "rb") as f:
+        actual = os.fstat(f.fileno()).st_size
+        if size is not None and actual != size:
+            raise ValueError(f"{actual} bytes on disk, {size} expected")
+        head = f.read(len(_MAGIC))
+        f.seek(max(0, actual - _FOOTER_TAIL))
+        check_rrd_bytes(head, f.read(_FOOTER_TAIL), actual)
+
+
+class _Aborted(Exception):
+    """Given to the output contexts when a stream is aborted: they remove the temporary file."""
 
 
 class _Series:
@@ -187,7 +227,9 @@ class _Series:
         self.sent = 0  # rows of the series already decimated
         self.tail: tuple[np.ndarray, np.ndarray] | None = None  # the rows of an unfinished bucket (ns, y)
         self.last: tuple[np.ndarray, np.ndarray] | None = None  # the last decimated row, if it was not kept
-        self.pushed = False  # the style was sent
+        self.pushed = False  # rows were pushed (the style was sent, unless held)
+        self.style: list | None = None  # the static line style
+        self.held: list | None = None  # samples not sent yet: the series has been 0 throughout so far
 
     def push(self, ns: np.ndarray, y: np.ndarray, final: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """The samples to send of the next rows (ns, y); `final`: these end the series."""
@@ -255,13 +297,30 @@ class _FlightStream:
         self.att_lo, self.att_hi = math.inf, -math.inf
 
     def send(self, path: str, ns: np.ndarray, y: np.ndarray, label: str, colour: Colour, width: float, *,
-             visible: bool = True) -> None:
-        """The next rows of one scalar series (its line style goes with the first)."""
+             visible: bool = True, omit_zero: bool = False) -> None:
+        """The next rows of one scalar series (its line style goes with the first). With `omit_zero`, a series that
+        is 0 throughout the flight is left out: its samples wait until one is not 0 (at most two per bucket)."""
+        y = np.asarray(y, dtype=np.float64)
         s = self.series.get(path)
         if s is None:
             s = self.series[path] = _Series(self.bucket)
-            self.rec.send_columns(path, indexes=[], columns=_line_style(label, colour, width, visible, "MinMax"))
-        _send_scalars(self.rec, path, *s.push(ns, np.asarray(y, dtype=np.float64)))
+            s.style = _line_style(label, colour, width, visible, "MinMax")
+            s.held = [] if omit_zero else None
+        if s.held is not None and np.any(y != 0.0):  # not 0 throughout after all: send what waited
+            s.held, held = None, s.held
+            self.rec.send_columns(path, indexes=[], columns=s.style)
+            for part in held:
+                _send_scalars(self.rec, path, *part)
+        elif s.held is None and not s.pushed:
+            self.rec.send_columns(path, indexes=[], columns=s.style)
+        s.pushed = True
+        self._emit(s, path, s.push(ns, y))
+
+    def _emit(self, s: _Series, path: str, part: tuple[np.ndarray, np.ndarray]) -> None:
+        if s.held is not None:
+            s.held.append(part)
+        else:
+            _send_scalars(self.rec, path, *part)
 
     def close(self, log: FlightLog) -> None:
         rec, name = self.rec, self.name
@@ -269,7 +328,7 @@ class _FlightStream:
             rec.log(f"{name}/events", rr.TextLog(f"{name}: empty flight log", level=rr.TextLogLevel.WARN), static=True)
             return
         for path, s in self.series.items():
-            _send_scalars(rec, path, *s.push(np.zeros(0, np.int64), np.zeros(0), final=True))
+            self._emit(s, path, s.push(np.zeros(0, np.int64), np.zeros(0), final=True))
         _log_drone_end(self, log)
         _log_status(self, log)
         if _onset_in_flight(log, self.t_first, self.t_last):
@@ -296,8 +355,9 @@ def _log_flight(fs: _FlightStream, log: FlightLog) -> None:
     pale = _mix(colour, (255, 255, 255), 0.5)
     _log_drone(fs, log, ns)
 
-    def send(path: str, y: np.ndarray, label: str, c: Colour, width: float, *, visible: bool = True) -> None:
-        fs.send(path, ns, y, label, c, width, visible=visible)
+    def send(path: str, y: np.ndarray, label: str, c: Colour, width: float, *, visible: bool = True,
+             omit_zero: bool = False) -> None:
+        fs.send(path, ns, y, label, c, width, visible=visible, omit_zero=omit_zero)
 
     pos, pos_ref = _rows(log.pos), _rows(log.pos_ref)
     pos_err = pos - pos_ref
@@ -330,6 +390,14 @@ def _log_flight(fs: _FlightStream, log: FlightLog) -> None:
         c = colour if k == 0 else hue(k - 1, 3)
         send(f"{name}/wrench/act/{w}", wrench_act[k], f"{name} {w} [{unit}]", c, 1.5)
         send(f"{name}/wrench/cmd/{w}", wrench_cmd[k], f"{name} {w} cmd [{unit}]", _mix(c, (255, 255, 255), 0.5), 1.0)
+
+    dist_force, dist_torque, drag = _rows(log.dist_force), _rows(log.dist_torque), _rows(log.drag_force)
+    for k, ax in enumerate(AXES):  # what the loop applied besides the rotors; a series 0 throughout is left out
+        c, pale_k = hue(k, 3), _mix(hue(k, 3), (255, 255, 255), 0.5)
+        for path, y, label, c_k, width in ((f"force/{ax}", dist_force[k], f"F_{ax} [N]", c, 1.5),
+                                           (f"drag/{ax}", drag[k], f"drag {ax} [N]", pale_k, 1.0),
+                                           (f"torque/{ax}", dist_torque[k], f"M_{ax} body [N m]", c, 1.5)):
+            send(f"{name}/disturbance/{path}", y, f"{name} {label}", c_k, width, omit_zero=True)
 
     telemetry = _rows(log.telemetry)
     for k, tel in enumerate(log.telemetry_names):
@@ -667,6 +735,9 @@ def _blueprint(names: Sequence[str], t_range: tuple[float, float], start: np.nda
                                             flights=[n])),
             plot(f"{n} position error [m]", each("position_error/**", flights=[n])),
             plot(f"{n} controller internals", each("controller/**", flights=[n])),
+            plot(f"{n} disturbance and drag force, world [N]", each("disturbance/force/**", "disturbance/drag/**",
+                                                                    flights=[n])),
+            plot(f"{n} disturbance torque, body [N m]", each("disturbance/torque/**", flights=[n])),
             grid_columns=2, name=f"{n} actuation" if len(names) > 1 else "actuation",
         )
         for n in names

@@ -68,7 +68,7 @@ def test_absurd_gain_is_a_reported_crash_with_a_loadable_rrd(tmp_path: Path) -> 
     assert flown and abs(float(flown.group(1)) - t_crash) <= 0.006  # metrics are those of the flight up to the crash
     assert re.search(r"RMSE \|p\| \[m\] +\d+\.\d+", proc.stdout), proc.stdout
     assert "assertion failed: crashed == false" in proc.stderr
-    assert out.exists() and not Path(f"{out}.partial").exists()
+    assert out.exists() and not [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
     chunks = read_rrd(out)
     events = [t for t in column(chunks["proposed/events"], "TextLog:text") for t in (t if isinstance(t, list) else [t])]
     assert any(f"crashed at t={t_crash:.3f} s" in e for e in events), events
@@ -118,12 +118,12 @@ def test_numerical_failure_in_the_loop_is_a_crash(capsys) -> None:
     out, err = capsys.readouterr()
     assert code == 1
     m = CRASH_LINE.search(out)
-    assert m and m.group(2).startswith("numerical failure in the control loop: OverflowError"), out
+    assert m and m.group(2) == "numerical failure in the control loop: overflow", out
 
 
 def test_sine_overflow_in_a_profile_is_a_crash() -> None:
     log = fly(["disturbance.force.x={sine: {amplitude: 1, omega: 1e308}}", "duration=3"])
-    assert log.crash_reason == "numerical failure in the control loop: ValueError: math domain error"
+    assert log.crash_reason == "numerical failure in the control loop: domain error"
     assert 1.0 < log.crash_time < 3.0
 
 
@@ -179,24 +179,37 @@ def test_interrupt_mid_run_leaves_no_file(sig: int, loop: str, tmp_path: Path) -
     assert proc.returncode == cli.EXIT_INTERRUPTED, stderr
     assert stderr.strip().endswith("qsmc: interrupted; no output file was written")
     assert "RMSE" not in stdout  # interrupted before the summary
-    assert list(out.parent.iterdir()) == []  # neither x.rrd nor x.rrd.partial
+    assert list(out.parent.iterdir()) == []  # neither x.rrd nor a temporary file
 
 
-def test_interrupt_while_writing_removes_the_partial(tmp_path: Path, monkeypatch, capsys) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_interrupt_while_writing_removes_the_temporary_file(sig: int, tmp_path: Path, monkeypatch, capfd) -> None:
+    """A real signal arrives when part of the .rrd is on disk, under its temporary name: that file goes."""
     from qsmc import rerun_log
 
     out = tmp_path / "x.rrd"
     real = rerun_log._log_flight
+    seen: list[list[tuple[str, int]]] = []
 
-    def interrupted(*args, **kwargs):
-        real(*args, **kwargs)
-        assert Path(f"{out}.partial").exists()  # the writer is midway, under the temporary name
-        raise KeyboardInterrupt
+    def interrupted(rec, *args, **kwargs):
+        real(rec, *args, **kwargs)
+        rec.flush()
+        deadline = time.monotonic() + 30
+        while not any(p.stat().st_size for p in tmp_path.iterdir()) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        seen.append([(p.name, p.stat().st_size) for p in tmp_path.iterdir()])
+        os.kill(os.getpid(), sig)  # the handler of qsmc.cli raises KeyboardInterrupt here
+        time.sleep(5)
+        raise AssertionError("not interrupted")
 
     monkeypatch.setattr(rerun_log, "_log_flight", interrupted)
     code = cli.main(["run", str(FAULT), "--set", "duration=0.5", "--out", str(out), "-q"])
     assert code == cli.EXIT_INTERRUPTED
-    assert "no output file was written" in capsys.readouterr().err
+    (name, size), = seen[0]  # the writer was midway, under a temporary name
+    assert name.startswith(".x.rrd.") and name.endswith(".partial") and size > 0, seen
+    err = capfd.readouterr().err  # fd 2: what Rerun's Rust code would log too
+    assert err.strip().splitlines()[-1] == "qsmc: interrupted; no output file was written", err
+    assert "Traceback" not in err and "WARN" not in err and "ERROR" not in err, err
     assert list(tmp_path.iterdir()) == []
 
 
