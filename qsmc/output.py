@@ -137,6 +137,10 @@ def atomic(path: str | os.PathLike, verify: Callable[[str], None] | None = None)
                 verify(tmp)
             except ValueError as e:
                 raise OutputError(f"{path}: the written file is incomplete: {e}") from None
+            except OutputError:
+                raise
+            except OSError as e:  # e.g. the temporary file removed meanwhile (its directory deleted mid-flight)
+                raise OutputError(_message(path, e)) from None
         with _signals_held():
             try:
                 os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; a plain open() would not

@@ -226,19 +226,19 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     with _mujoco_warnings() as mj_messages:
         why = "loop=python" if loop == "python" else kernel.unavailable()
         flown = None
-        if why is None:
-            try:
-                flown = kernel.simulate(s, data, body, width, takeoff, math.cos(MAX_TILT_CRASH), progress, out)
-            except kernel.Unsupported as e:  # raised before the first step
-                why = str(e)
-        if flown is None:
-            if loop == "compiled":
-                raise kernel.Unsupported(why)
-            try:
+        try:
+            if why is None:
+                try:
+                    flown = kernel.simulate(s, data, body, width, takeoff, math.cos(MAX_TILT_CRASH), progress, out)
+                except kernel.Unsupported as e:  # raised before the first step
+                    why = str(e)
+            if flown is None:
+                if loop == "compiled":
+                    raise kernel.Unsupported(why)
                 flown = _python_loop(s, data, body, progress, takeoff, out)
-            except BaseException:
-                out.abort()
-                raise
+        except BaseException:  # an interrupt, a fatal error, an exception in on_chunk: the consumer stops
+            out.abort()
+            raise
     rows, crash = flown
     crash_time = crash_reason = None
     if crash is not None:

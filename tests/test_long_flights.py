@@ -136,3 +136,41 @@ def test_cli_long_flight_prints_its_metrics(tmp_path):
     p = subprocess.run([sys.executable, "-m", "qsmc", "run", str(FAULT), "--set", "duration=3", "-q", "--out",
                         str(tmp_path / "x.rrd")], env=env, capture_output=True, text=True, timeout=120)
     assert "3.00 s flown" in p.stdout and "RMSE |p| [m]" in p.stdout and (tmp_path / "x.rrd").exists(), p.stderr
+
+
+def _long_env() -> dict:
+    return dict(os.environ, PYTHONPATH=str(ROOT), QSMC_LOG_MEMORY_MB="1")  # every flight is a long one
+
+
+def test_a_disk_that_fills_mid_stream_leaves_nothing_and_one_line(tmp_path):
+    """A real 1 MB tmpfs fills while the .rrd of a long flight (keeps no rows, ~5 MB of .rrd) is streamed: the
+    flight goes on, its metrics are printed, then one line and exit 3; nothing is left on the disk."""
+    from tests.test_output import ENOSPC_LINE, QUIET, assert_output_failure, tmpfs
+
+    with tmpfs(tmp_path / "disk", 1 << 20) as disk:
+        out = disk / "x.rrd"
+        p = subprocess.run([sys.executable, "-m", "qsmc", "run", str(FAULT), "--set", "duration=30", *QUIET, "--out",
+                            str(out)], env=_long_env(), capture_output=True, text=True, timeout=300)
+        assert_output_failure(p, out, ENOSPC_LINE)
+        assert "30.00 s flown" in p.stdout and "RMSE |p| [m]" in p.stdout
+        assert list(disk.iterdir()) == []
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_a_signal_mid_stream_leaves_nothing_and_one_line(sig, tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "x.rrd"
+    p = subprocess.Popen([sys.executable, "-m", "qsmc", "run", str(FAULT), "--set", "duration=600", "-q", "--out",
+                          str(out)], env=_long_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not any(f.stat().st_size > 100_000 for f in tmp_path.iterdir()):
+        time.sleep(0.05)  # until the temporary .rrd holds part of the flight
+    partial = [f.name for f in tmp_path.iterdir()]
+    p.send_signal(getattr(signal, sig))
+    stdout, stderr = p.communicate(timeout=120)
+    assert len(partial) == 1 and partial[0].endswith(".partial"), partial
+    assert p.returncode == 130, stderr
+    assert stderr.strip().splitlines() == ["qsmc: interrupted; no output file was written"], stderr
+    assert list(tmp_path.iterdir()) == []

@@ -231,7 +231,7 @@ def test_directory_removed_mid_flight_is_one_line(tmp_path: Path, monkeypatch, c
 
     def flight_then_rmdir(*args, **kwargs):
         log = real(*args, **kwargs)
-        out.parent.rmdir()  # as a user cleaning up while the flight runs
+        shutil.rmtree(out.parent)  # as a user cleaning up while the flight runs (the .rrd's temporary file in it)
         return log
 
     monkeypatch.setattr(sim, "simulate", flight_then_rmdir)

@@ -191,9 +191,9 @@ def test_interrupt_while_writing_removes_the_temporary_file(sig: int, tmp_path: 
     real = rerun_log._log_flight
     seen: list[list[tuple[str, int]]] = []
 
-    def interrupted(rec, *args, **kwargs):
-        real(rec, *args, **kwargs)
-        rec.flush()
+    def interrupted(stream, *args, **kwargs):  # _log_flight(the flight's stream, its next rows)
+        real(stream, *args, **kwargs)
+        stream.rec.flush()
         deadline = time.monotonic() + 30
         while not any(p.stat().st_size for p in tmp_path.iterdir()) and time.monotonic() < deadline:
             time.sleep(0.01)
