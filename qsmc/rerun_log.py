@@ -25,13 +25,11 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
-from qsmc import output
+from qsmc import decimate, output
 from qsmc.flightlog import FlightLog
 
 TIMELINE = "sim_time"
-MAX_SERIES_ROWS = 10_000
-MAX_TRANSFORM_ROWS = 20_000
-MAX_PATH_POINTS = 5_000
+from qsmc.decimate import MAX_PATH_POINTS, MAX_SERIES_ROWS, MAX_TRANSFORM_ROWS  # noqa: E402,F401 (re-exported)
 
 Colour = tuple[int, int, int]
 FLIGHT_COLOURS: tuple[Colour, ...] = (
@@ -283,10 +281,8 @@ class _FlightStream:
 
     def __init__(self, rec: rr.RecordingStream, name: str, colour: Colour, n_flights: int, rows: int) -> None:
         self.rec, self.name, self.colour, self.n_flights = rec, name, colour, n_flights
-        self.bucket = 1 if rows <= MAX_SERIES_ROWS else -(-2 * rows // MAX_SERIES_ROWS)
-        self.stride = max(1, -(-rows // MAX_TRANSFORM_ROWS))  # of the drone's pose, as _stride_indices
-        self.path, self.path_ref = _Thinned(max(1, -(-rows // MAX_PATH_POINTS))), \
-            _Thinned(max(1, -(-rows // MAX_PATH_POINTS)))
+        self.bucket, self.stride, path = decimate.plan(rows)  # stride: of the drone's pose, as _stride_indices
+        self.path, self.path_ref = _Thinned(path), _Thinned(path)
         self.series: dict[str, _Series] = {}
         self.n = 0
         self.t_first = self.t_last = 0.0
@@ -650,7 +646,7 @@ def _minmax_indices(y: np.ndarray, max_rows: int) -> np.ndarray:
     n = len(y)
     if n <= max_rows:
         return np.arange(n)
-    idx = _bucket_minmax(y, -(-2 * n // max_rows))
+    idx = _bucket_minmax(y, decimate.bucket(n, max_rows))
     first, last = idx[0] != 0, idx[-1] != n - 1
     if first or last:
         idx = np.concatenate((np.zeros(int(first), np.int64), idx, np.full(int(last), n - 1, np.int64)))
@@ -681,18 +677,6 @@ def _bucket_minmax(y: np.ndarray, size: int) -> np.ndarray:
     keep[0::2] = True
     np.not_equal(pairs[1::2], pairs[0::2], out=keep[1::2])  # one sample only where both are the same
     return pairs[keep]
-
-
-def _stride_indices(n: int, max_rows: int) -> np.ndarray:
-    """Every k-th index so that at most max_rows (+1) remain, always keeping the last one."""
-    idx = np.arange(0, n, max(1, -(-n // max_rows)))
-    return idx if n == 0 or idx[-1] == n - 1 else np.append(idx, n - 1)
-
-
-def _thin(points: np.ndarray, max_points: int) -> np.ndarray:
-    """A decimated float32 copy of a polyline, without non-finite points."""
-    pts = np.asarray(points)[_stride_indices(len(points), max_points)]
-    return pts[np.all(np.isfinite(pts), axis=1)].astype(np.float32)
 
 
 def _mix(a: Colour, b: Colour, w: float) -> Colour:

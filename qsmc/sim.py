@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import importlib
 import math
+import threading
 from array import array
 import sys
 from dataclasses import dataclass
@@ -446,6 +448,9 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
 
     if rrd_path is not None:
         output.check_target(rrd_path)
+        # Rerun takes a second or more to import: load it beside the set-up and the flight (the compiled loop
+        # runs without the GIL), not before or after them
+        threading.Thread(target=importlib.import_module, args=("qsmc.rerun_log",), daemon=True).start()
     s = setup(scenario, controller)
     asserted = [a for a in scenario.cfg["assertions"] if a["controller"] in (s.controller.name, "any")]
     width = ROW_WIDTH + len(s.controller.telemetry_names)
@@ -514,21 +519,31 @@ class _RrdStream:
     last, as `write_rrd` sends `log.decimated(every)`. A failure stops the stream (its temporary file removed) and
     is raised by `close`; the flight goes on."""
 
-    TARGET_CHUNK = {"memory": 8192, "file": 32_768, "none": 32_768}  # steps per chunk
+    # steps per chunk: in memory, small ones, so that little is left to write after the flight ends
+    TARGET_CHUNK = {"memory": 4096, "file": 32_768, "none": 32_768}
 
     def __init__(self, sc: Scenario, s: Setup, path: str, n_steps: int, keep: str) -> None:
-        from . import rerun_log
+        from . import decimate
 
         self.name = s.controller.name
         self.every = every = _log_every(sc)
-        planned = -(-n_steps // every) + (1 if n_steps and (n_steps - 1) % every else 0)
-        self.writer = rerun_log.RrdWriter(path, {self.name: planned}, scenario_name=sc.name, scenario_text=sc.text,
-                                          params=_rrd_params(sc, s.plant, self.name))
-        unit = every * self.writer.bucket(self.name)  # chunks of whole buckets are sent without a copy
+        self.planned = -(-n_steps // every) + (1 if n_steps and (n_steps - 1) % every else 0)
+        self._open = (path, sc, _rrd_params(sc, s.plant, self.name))
+        self.writer = None  # made by the first chunk, in the consumer thread (Rerun loads while the loop flies)
+        unit = every * decimate.bucket(self.planned)  # chunks of whole buckets are sent without a copy
         self.chunk = unit * max(1, round(self.TARGET_CHUNK[keep] / unit))
         self.k = 0  # rows seen
         self.last: FlightLog | None = None  # the last row seen, if it was not sent
         self.error: BaseException | None = None
+
+    def _writer(self):
+        if self.writer is None:
+            from . import rerun_log
+
+            path, sc, params = self._open
+            self.writer = rerun_log.RrdWriter(path, {self.name: self.planned}, scenario_name=sc.name,
+                                              scenario_text=sc.text, params=params)
+        return self.writer
 
     def add(self, c: FlightLog) -> None:
         if self.error is not None or c.n == 0:
@@ -536,22 +551,24 @@ class _RrdStream:
         try:
             first = -self.k % self.every
             sel = c if self.every == 1 else _pick(c, np.arange(first, c.n, self.every))
-            self.writer.add(self.name, sel)
+            self._writer().add(self.name, sel)
             self.last = None if (self.k + c.n - 1) % self.every == 0 else c.rows(c.n - 1, c.n)
             self.k += c.n
         except Exception as e:  # noqa: BLE001 (raised by close, after the flight)
             self.error = e
-            self.writer.abort()
+            self.abort()
 
     def close(self, log: FlightLog) -> None:
         if self.error is not None:
             raise self.error
+        w = self._writer()
         if self.last is not None:
-            self.writer.add(self.name, self.last)
-        self.writer.close({self.name: log})
+            w.add(self.name, self.last)
+        w.close({self.name: log})
 
     def abort(self) -> None:
-        self.writer.abort()
+        if self.writer is not None:
+            self.writer.abort()
 
 
 def write_rrd(result: RunResult, rrd_path: str) -> None:

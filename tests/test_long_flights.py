@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 import subprocess
 import sys
 from pathlib import Path
@@ -92,12 +93,14 @@ def test_the_rrd_streamed_while_flying_is_the_one_written_after(log_rate, tmp_pa
 
 def test_an_interrupt_mid_flight_leaves_no_rrd_and_no_spill_file(tmp_path, monkeypatch):
     monkeypatch.setattr(logstore.tempfile, "gettempdir", lambda: str(tmp_path))
+    monkeypatch.setitem(sim._RrdStream.TARGET_CHUNK, "none", 2_000)
     sc = scenario.load(FAULT, ["duration=20"])
     seen = []
 
     def progress(t: float) -> None:
         seen.append(t)
         if t > 8.0:
+            time.sleep(0.5)  # for the consumer thread to have opened the .rrd
             assert any(p.name.endswith(".partial") for p in tmp_path.iterdir())  # the .rrd is being streamed
             raise KeyboardInterrupt
 
@@ -159,7 +162,6 @@ def test_a_disk_that_fills_mid_stream_leaves_nothing_and_one_line(tmp_path):
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
 def test_a_signal_mid_stream_leaves_nothing_and_one_line(sig, tmp_path):
     import signal
-    import time
 
     out = tmp_path / "x.rrd"
     p = subprocess.Popen([sys.executable, "-m", "qsmc", "run", str(FAULT), "--set", "duration=600", "-q", "--out",

@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
-from qsmc import rerun_log  # noqa: E402
+from qsmc import decimate, rerun_log  # noqa: E402
 from qsmc.flightlog import FlightLog  # noqa: E402
 
 TELEMETRY = ("s_z", "s_roll", "k_hat")
@@ -128,7 +128,7 @@ def test_two_flights_have_both_prefixes(tmp_path: Path) -> None:
 
 
 def test_long_series_are_decimated_keeping_extremes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(rerun_log, "MAX_SERIES_ROWS", 100)
+    monkeypatch.setattr(decimate, "MAX_SERIES_ROWS", 100)
     log = make_log(n=5000, capacity=5000)
     log.omega_cmd[1234, 0] = 5000.0
     log.omega_cmd[4321, 0] = -5.0
@@ -292,9 +292,9 @@ def _content(path: Path) -> dict[str, list]:
 
 @pytest.mark.parametrize("chunk", [333, 64, 1])
 def test_a_flight_streamed_in_chunks_gives_the_file_written_whole(tmp_path: Path, monkeypatch, chunk: int) -> None:
-    monkeypatch.setattr(rerun_log, "MAX_SERIES_ROWS", 200)  # buckets of 50 rows for the 5000 below
-    monkeypatch.setattr(rerun_log, "MAX_TRANSFORM_ROWS", 300)
-    monkeypatch.setattr(rerun_log, "MAX_PATH_POINTS", 70)
+    monkeypatch.setattr(decimate, "MAX_SERIES_ROWS", 200)  # buckets of 50 rows for the 5000 below
+    monkeypatch.setattr(decimate, "MAX_TRANSFORM_ROWS", 300)
+    monkeypatch.setattr(decimate, "MAX_PATH_POINTS", 70)
     log = make_log(n=4999 if chunk != 1 else 997, capacity=5000, crash=0.9)
     whole, streamed = tmp_path / "whole.rrd", tmp_path / "streamed.rrd"
     write(whole, {"proposed": log})
