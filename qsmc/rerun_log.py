@@ -143,6 +143,9 @@ class RrdWriter:
         """The next consecutive rows of flight `name` (a FlightLog of `chunk.n` valid rows)."""
         with self._guard():
             _log_flight(self._flights[name], chunk.trimmed())
+            # back-pressure: Rerun queues what its file sink has not written yet, without bound; waiting here
+            # until it is written keeps a long flight's memory flat (the loop keeps flying meanwhile)
+            self.rec.flush()
 
     def close(self, flights: dict[str, FlightLog]) -> None:
         """Finish and publish the file. `flights` gives each flight's end (crash, fault onset, rotor geometry);

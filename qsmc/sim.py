@@ -186,7 +186,7 @@ def log_fits_in_memory(n_steps: int, width: int) -> bool:
 
 def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: str = "auto", *, keep: str = "auto",
              on_chunk: Callable[[FlightLog], None] | None = None, chunk: int | None = None,
-             spill_dir: str | None = None) -> FlightLog:
+             spill_dir: str | None = None, chunk_views: bool = False) -> FlightLog:
     """Fly the scenario; stops early at a crash (floor hit after take-off, tilt > 80°, divergence).
 
     ``loop``: "auto" flies the compiled loop (`kernel`) when it can and the Python loop otherwise;
@@ -199,8 +199,9 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     `t_end` say how far it flew), for a caller that takes the chunks; "auto": memory if the log fits
     (`log_fits_in_memory`), else file.
     ``on_chunk(log)``: each block of `chunk` consecutive rows as they are flown, as a FlightLog of its own
-    rows (its arrays are its own; crash_time is not known yet). While the compiled loop flies it is called from
-    a worker thread (the loop runs without the GIL meanwhile); an exception in it ends the flight.
+    rows (its arrays are its own, or with `chunk_views` views of the loop's buffer valid only during the call;
+    crash_time is not known yet). While the compiled loop flies it is called from a worker thread (the loop runs
+    without the GIL meanwhile); an exception in it ends the flight.
     """
     from . import kernel, logstore
 
@@ -221,7 +222,7 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
             raise ScenarioError(f"duration: {why}")
     consume = None
     if on_chunk is not None:
-        decode = _decoder(s, model)
+        decode = _decoder(s, model, copy=not chunk_views)
         consume = lambda rows, k0: on_chunk(decode(rows))  # noqa: E731
     out = logstore.Rows(n_steps, width, keep=keep, chunk=chunk or logstore.CHUNK_ROWS, consume=consume,
                         threaded=True, spill_dir=spill_dir)
@@ -256,9 +257,9 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     return log
 
 
-def _decoder(s: Setup, model: mujoco.MjModel) -> Callable[[np.ndarray], FlightLog]:
-    """Rows (k, width) to a FlightLog of its own arrays (a chunk of the flight)."""
-    return lambda rows: _to_log(rows, s.controller, s, None, None, model)
+def _decoder(s: Setup, model: mujoco.MjModel, copy: bool = True) -> Callable[[np.ndarray], FlightLog]:
+    """Rows (k, width) to a FlightLog of its own arrays, or of views of `rows` (a chunk of the flight)."""
+    return lambda rows: _to_log(rows, s.controller, s, None, None, model, copy=copy)
 
 
 def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[float], None] | None,
@@ -469,7 +470,7 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
     t0 = time.perf_counter()
     try:
         log = simulate(s, progress, loop, keep=keep, on_chunk=on_chunk if sinks else None,
-                       chunk=stream.chunk if stream else None)
+                       chunk=stream.chunk if stream else None, chunk_views=True)
     except BaseException:
         if stream is not None:
             stream.abort()
@@ -552,7 +553,7 @@ class _RrdStream:
             first = -self.k % self.every
             sel = c if self.every == 1 else _pick(c, np.arange(first, c.n, self.every))
             self._writer().add(self.name, sel)
-            self.last = None if (self.k + c.n - 1) % self.every == 0 else c.rows(c.n - 1, c.n)
+            self.last = None if (self.k + c.n - 1) % self.every == 0 else _pick(c, np.array([c.n - 1]))  # a copy
             self.k += c.n
         except Exception as e:  # noqa: BLE001 (raised by close, after the flight)
             self.error = e
