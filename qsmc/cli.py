@@ -1,10 +1,10 @@
-"""Command line: ``qsmc run SCENARIO``. Exit status 0 = assertions hold, 1 = one failed, 2 = bad input."""
+"""Command line: ``qsmc run SCENARIO``. Exit status 0 = assertions hold, 1 = one failed, 2 = bad input,
+5 = flown but no assertion applied (nothing was checked; as pytest's 5 for "no tests collected")."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import os
 import signal
 import sys
@@ -13,6 +13,7 @@ import threading
 from pathlib import Path
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_NO_ASSERTIONS = 5  # flown, but no assertion applied: CI must not go green on zero checks
 
 
 class BadInput(Exception):
@@ -24,7 +25,8 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     r = sub.add_parser("run", help="fly one scenario and check its assertions",
                        description="Fly one scenario headless, print metrics, check its assertions and write "
-                                   "a Rerun .rrd. Exit 0 if every assertion holds, 1 if one fails, 2 on bad input.")
+                                   "a Rerun .rrd. Exit 0 if every assertion holds, 1 if one fails, 2 on bad input, "
+                                   "5 if no assertion applied to the flight.")
     r.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override a scenario value, e.g. --set controller.attitude.K=6 (repeatable)")
@@ -43,7 +45,7 @@ def _parser() -> argparse.ArgumentParser:
                     "one metrics table, write it as table.md and table.csv, one compare.rrd with every flight "
                     "under its own entity path, and PNG figures (with matplotlib, the 'plots' extra). Exit 0 if "
                     "every assertion holds (the per-flight assertions of each flown controller and the "
-                    "scenario's compare.assertions), 1 if one fails, 2 on bad input.",
+                    "scenario's compare.assertions), 1 if one fails, 2 on bad input, 5 if none applied.",
         epilog="controllers:\n"
                "  proposed  STATSMC-STABATSMC of Zhang et al., Drones 2025, 9, 82\n"
                "  tsmc      non-singular terminal sliding mode (Feng-Yu-Man; eqs. 20-21) in both loops\n"
@@ -115,15 +117,21 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if result.results or result.skipped:
         print("assertions:")
         for who, a in result.results:
-            val = "" if who == "compare" or a.text.startswith("crashed") else f"  (measured {a.value:.4g})"
+            val = "" if who == "compare" or a.text.startswith("crashed") else f"  (measured {a.measured})"
             print(f"  {'PASS' if a.passed else 'FAIL'}  {who + ': ' if who != 'compare' else ''}{a.text}{val}")
         for s in result.skipped:
             print(f"  SKIP  {s}")
+    if not result.results:
+        print("no assertion applied: nothing was checked")
     for p in written:
         print(f"wrote {p}")
     failed = [(w, a) for w, a in result.results if not a.passed]
     for who, a in failed:
         print(f"assertion failed: {who + ': ' if who != 'compare' else ''}{a.text}", file=sys.stderr)
+    if not result.results:
+        print(f"qsmc: no assertion applied to the flights: nothing was checked (exit {EXIT_NO_ASSERTIONS})",
+              file=sys.stderr)
+        return EXIT_NO_ASSERTIONS
     return EXIT_FAILED if failed else EXIT_OK
 
 
@@ -174,25 +182,31 @@ def _print_summary(result, out=None) -> None:
     out = out or sys.stdout
 
     log = result.log
-    s = metrics.summarize(log)
-    onset = log.fault_onset
+    s = metrics.summarize(log, metrics.Settings.of(result.scenario.cfg))
     w = max(len(r[0]) for r in s.rows)
-    pre = f"t < {onset:g} s" if onset is not None else "before fault"
-    post = f"t >= {onset:g} s" if onset is not None else "after fault"
     print(f"\n{result.scenario.name}: {log.controller}, {log.t[log.n - 1] if log.n else 0.0:.2f} s flown "
           f"in {result.wall_time:.2f} s wall, "
           f"{'compiled loop' if log.loop == 'compiled' else f'Python loop ({log.loop_note})'}", file=out)
-    print(f"  {'':<{w}}  {'whole flight':>12}  {pre:>12}  {post:>12}", file=out)
-    for label, a, b, c in s.rows:
-        print(f"  {label:<{w}}  {a:>12}  {b:>12}  {c:>12}", file=out)
+    print(f"  {'':<{w}}" + "".join(f"  {c.name:>12}" for c in s.windows), file=out)
+    print(f"  {'':<{w}}" + "".join(f"  {c.range:>12}" for c in s.windows), file=out)
+    for label, *cells in s.rows:
+        print(f"  {label:<{w}}" + "".join(f"  {c:>12}" for c in cells), file=out)
+    if s.incomplete:
+        print(f"  † {metrics.crash_note(log)}: over the part flown", file=out)
     crash = f"yes, at t = {s.crash_time:.3f} s ({s.crash_reason})" if s.crashed else "no"
     print(f"  {'crashed':<{w}}  {crash}", file=out)
     print(f"  {'peak rotor cmd [rad/s]':<{w}}  {s.peak_omega_cmd:12.1f}", file=out)
+    if s.recovery.status != "no fault":
+        print(f"  {'recovery':<{w}}  {s.recovery}", file=out)
     if result.assertions:
         print("assertions:", file=out)
         for a in result.assertions:
-            val = "" if a.text.startswith("crashed") else f"  (measured {a.value:.4g})"
+            val = "" if a.text.startswith("crashed") else f"  (measured {a.measured})"
             print(f"  {'PASS' if a.passed else 'FAIL'}  {a.text}{val}", file=out)
+    else:
+        others = sorted({a["controller"] for a in result.skipped})
+        why = f" (the scenario's {len(result.skipped)} are for {', '.join(others)})" if others else ""
+        print(f"no assertion applied to this flight of {log.controller}{why}: nothing was checked", file=out)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -222,7 +236,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"crashed at t = {result.log.crash_time:.3f} s: {result.log.crash_reason}")
     failed = [a for a in result.assertions if not a.passed]
     for a in failed:
-        v = "" if a.text.startswith("crashed") or math.isnan(a.value) else f": measured {a.value:.4g}"
+        v = "" if a.text.startswith("crashed") else f": measured {a.measured}"
         print(f"assertion failed: {a.text}{v}", file=sys.stderr)
     if out is not None:
         try:
@@ -231,6 +245,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise BadInput(f"{out}: cannot write the .rrd: {e.strerror or e}") from None
         args.written = out  # for the message if Ctrl-C comes now: the .rrd is complete
         print(f"wrote {out}")
+    if result.status == "unchecked":
+        print(f"qsmc: no assertion applied: nothing was checked (exit {EXIT_NO_ASSERTIONS})", file=sys.stderr)
+        return EXIT_NO_ASSERTIONS
     return EXIT_FAILED if failed else EXIT_OK
 
 

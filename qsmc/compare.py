@@ -5,11 +5,14 @@ The scenario's ``controller:`` block gives the gains of its own kind; the other 
 ``compare.gains.<kind>`` (their documented defaults unless the scenario sets them). The result is one
 metrics table (Markdown and CSV), one .rrd with every flight under ``/<kind>/``, PNG figures in the
 manner of [Z25] Figs. 9-12, and the verdicts of the scenario's assertions: the per-flight
-``assertions:`` of each flown controller (``controller: <kind>`` or ``any``) and the comparisons of
-``compare.assertions`` (``controller``'s value below / above each listed controller's).
+``assertions:`` on every flown controller they apply to (all, or the one ``controller:`` names), and
+``compare.assertions``: claims on one controller's flight (below / above, or ``equals`` for
+``crashed``) and comparisons (``controller``'s value below / above each listed controller's).
 
-A flight that crashed before the end of an assertion's window counts as +inf for that metric (it did
-not fly the window), except for ``crash_time`` (its crash time) and ``recovery_time`` (already inf).
+The windows, the recovery and the lost-control time are those of `metrics` (the scenario's
+``metrics:`` section), as in ``qsmc run``. In a comparison, a flight that crashed before the end of
+the window counts as +inf for that metric (it did not fly the window), except for ``crash_time``
+(its crash time) and ``recovery_time`` (inf: not recovered); a claim on such a window fails.
 Table cells whose window runs past the crash hold the value over the part flown, marked with †.
 """
 
@@ -64,6 +67,7 @@ class Flight:
     assertions: list[metrics.AssertionResult]  # the scenario's per-flight assertions for this kind
     gains: dict  # the controller block it flew with
     wall: float  # s, simulation only
+    claims: dict[int, metrics.AssertionResult] = field(default_factory=dict)  # compare claims on this flight, by index
 
     @property
     def crashed(self) -> bool:
@@ -102,7 +106,12 @@ class Comparison:
 
     @property
     def passed(self) -> bool:
-        return all(r.passed for _, r in self.results)
+        """True only if at least one assertion applied and every one held: zero checks is not a pass."""
+        return bool(self.results) and all(r.passed for _, r in self.results)
+
+    @property
+    def settings(self) -> metrics.Settings:
+        return metrics.Settings.of(self.cfg)
 
 
 # --------------------------------------------------------------------------- flying
@@ -116,44 +125,40 @@ def flight_scenario(sc: Scenario, kind: str) -> Scenario:
     return dataclasses.replace(sc, cfg=cfg)
 
 
-def _windowed(log: FlightLog, name: str, after: float | None, before: float | None, band: float,
-              windows: metrics.Windows | None = None) -> float:
+def _windowed(log: FlightLog, name: str, after: float | None, before: float | None,
+              settings: metrics.Settings | None = None, windows: metrics.Windows | None = None) -> float:
     """A metric for comparisons: +inf if the flight crashed before the end of the window."""
     if name == "crash_time":
         return math.inf if log.crash_time is None else float(log.crash_time)
     if name == "recovery_time":
-        return metrics.recovery_time(log, band)
-    if log.crash_time is not None and (before is None or log.crash_time < before):
+        return metrics.recovery_time(log, settings)
+    if metrics.incomplete(log, before, settings):
         return math.inf
-    return (windows or metrics.Windows(log)).metric(name, after, before)
-
-
-def lost_time(log: FlightLog, settle: float, band: float, norm: np.ndarray | None = None) -> float:
-    """First t >= settle at which |e_p| > band or the flight crashed; inf if never (`norm`: |e_p| if known)."""
-    n = log.n
-    t = log.t[:n]
-    if norm is None:
-        norm = np.linalg.norm(log.pos[:n] - log.pos_ref[:n], axis=1)
-    bad = np.nonzero((t >= settle) & ~(norm <= band))[0]
-    first = float(t[bad[0]]) if bad.size else math.inf
-    return min(first, math.inf if log.crash_time is None else float(log.crash_time))
+    return (windows or metrics.Windows(log, settings)).metric(name, after, before)
 
 
 def table_row(log: FlightLog, cfg: dict, windows: metrics.Windows | None = None) -> tuple[dict[str, float], frozenset[str]]:
     """The metrics of one flight for the comparison table (full-rate log)."""
-    cmp = cfg["compare"]
-    settle, onset, end = cmp["settle"], cfg["faults"]["onset"], cfg["duration"]
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's values are inf or nan: no warning
+        return _table_row(log, cfg, windows)
+
+
+def _table_row(log: FlightLog, cfg: dict, windows: metrics.Windows | None) -> tuple[dict[str, float], frozenset[str]]:
+    st = metrics.Settings.of(cfg)
+    sp = metrics.spans(st)  # the named windows, as qsmc run's summary has them
+    pre, post, track = sp["pre"], sp["post"], sp["tracking"]
+    settle, onset, end = st.settle, st.onset, cfg["duration"]
     crash = log.crash_time
-    win = windows or metrics.Windows(log)
+    win = windows or metrics.Windows(log, st)
     m = win.metric
     row = {
-        "rmse_pre": m("rmse_pos", settle, onset), "max_pre": m("max_pos_error", settle, onset),
-        "rmse_post": m("rmse_pos", onset), "max_post": m("max_pos_error", onset),
-        "rmse_att": m("rmse_att", settle),
+        "rmse_pre": m("rmse_pos", pre.after, pre.before), "max_pre": m("max_pos_error", pre.after, pre.before),
+        "rmse_post": m("rmse_pos", post.after), "max_post": m("max_pos_error", post.after),
+        "rmse_att": m("rmse_att", track.after),
         "crash_time": math.inf if crash is None else float(crash),
-        "lost_time": lost_time(log, settle, cmp["lost_band"], win.whole.norm),
-        "recovery_time": metrics.recovery_time(log, cmp["recovery_band"]) if cfg["faults"]["rotor_speed"] else math.nan,
-        "control_effort": m("control_effort"), "chattering_index": m("chattering_index", settle),
+        "lost_time": metrics.lost_time(log, st, win.whole.norm),
+        "recovery_time": metrics.recovery_time(log, st) if st.has_fault else math.nan,
+        "control_effort": m("control_effort"), "chattering_index": m("chattering_index", track.after),
         "saturation_fraction": m("saturation_fraction"),
     }
     late = max(onset, end - 10.0)  # the last 10 s of the flight (after the fault)
@@ -206,16 +211,31 @@ def fly(sc: Scenario, kind: str, keep_every: int | None = None) -> Flight:
     t0 = time.perf_counter()
     log = sim.simulate(s)
     wall = time.perf_counter() - t0
-    windows = metrics.Windows(log)
+    st = metrics.Settings.of(cfg)
+    windows = metrics.Windows(log, st)
     row, truncated = table_row(log, cfg, windows)
-    band = cfg["compare"]["recovery_band"]
-    values = tuple(_windowed(log, a["metric"], a["after"], a["before"], band, windows)
-                   if kind == a["controller"] or kind in a["less_than"] or kind in a["greater_than"] else math.nan
-                   for a in cfg["compare"]["assertions"])
-    own = metrics.check_assertions(log, [a for a in cfg["assertions"] if a["controller"] in (kind, "any")])
+    comparisons = cfg["compare"]["assertions"]
+    values = tuple(_windowed(log, a["metric"], a["after"], a["before"], st, windows)
+                   if _is_comparison(a) and kind in (a["controller"], *a["less_than"], *a["greater_than"])
+                   else math.nan for a in comparisons)
+    claims = {i: metrics.evaluate(log, a, st, windows, text=f"{a['metric']}{_window_text(a)}: {kind} {_bound(a)}")
+              for i, a in enumerate(comparisons) if not _is_comparison(a) and a["controller"] == kind}
+    own = metrics.check_assertions(log, [a for a in cfg["assertions"] if metrics.applies(a, kind)], st)
     every = keep_every or max(1, round(1.0 / (cfg["output"]["log_rate_hz"] * s.model.opt.timestep)))
     return Flight(kind, log.decimated(every), row, truncated, values, own,
-                  {k: v for k, v in cfg["controller"].items()}, wall)
+                  {k: v for k, v in cfg["controller"].items()}, wall, claims)
+
+
+def _is_comparison(a: dict) -> bool:
+    """A compare assertion between controllers (less_than / greater_than), not a claim on one flight."""
+    return bool(a["less_than"] or a["greater_than"])
+
+
+def _bound(a: dict) -> str:
+    if a["metric"] == "crashed":
+        return f"== {str(a['equals']).lower()}"
+    return " and ".join(([f"< {a['below']:g}"] if a["below"] is not None else []) +
+                        ([f"> {a['above']:g}"] if a["above"] is not None else []))
 
 
 def default_jobs() -> int:
@@ -381,19 +401,15 @@ def run(sc: Scenario, kinds: list[str] | None = None, jobs: int | None = None) -
 
 
 # --------------------------------------------------------------------------- assertions
-def _window_text(a: dict) -> str:
-    w = []
-    if a["after"] is not None:
-        w.append(f"t >= {a['after']:g} s")
-    if a["before"] is not None:
-        w.append(f"t < {a['before']:g} s")
-    return f"[{', '.join(w)}]" if w else ""
+_window_text = metrics.window_text
 
 
-def _num(v: float) -> str:
+def _num(v: float, f: Flight) -> str:
     if math.isnan(v):
         return "nan"
-    return "inf (crashed)" if math.isinf(v) else f"{v:.4g}"
+    if math.isinf(v) and f.crashed:
+        return f"crashed at t = {f.log.crash_time:.2f} s, window incomplete"
+    return "inf" if math.isinf(v) else f"{v:.4g}"
 
 
 def check(c: Comparison) -> None:
@@ -402,36 +418,42 @@ def check(c: Comparison) -> None:
     for kind, f in c.flights.items():
         c.results.extend((kind, r) for r in f.assertions)
     for a in c.cfg["assertions"]:
-        if a["controller"] not in c.flights and a["controller"] != "any":
+        if a["controller"] not in c.flights and a["controller"] not in (None, "any"):
             c.skipped.append(f"{a['controller']}: {a['metric']}{_window_text(a)} (not flown)")
     for i, a in enumerate(c.cfg["compare"]["assertions"]):
         who = a["controller"]
         name = f"{a['metric']}{_window_text(a)}"
+        if not _is_comparison(a):  # a claim on one flight, evaluated where it flew
+            if who in c.flights:
+                c.results.append(("compare", c.flights[who].claims[i]))
+            else:
+                c.skipped.append(f"{name}: {who} {_bound(a)} ({who} not flown)")
+            continue
         for op, others in (("<", a["less_than"]), (">", a["greater_than"])):
             for other in others:
                 if who not in c.flights or other not in c.flights:
                     missing = who if who not in c.flights else other
                     c.skipped.append(f"{name}: {who} {op} {other} ({missing} not flown)")
                     continue
-                v, w = c.flights[who].values[i], c.flights[other].values[i]
+                fw, fo = c.flights[who], c.flights[other]
+                v, w = fw.values[i], fo.values[i]
                 ok = not (math.isnan(v) or math.isnan(w)) and (v < w if op == "<" else v > w)
-                text = f"{name}: {who} {op} {other}  ({who} {_num(v)}, {other} {_num(w)})"
-                c.results.append(("compare", metrics.AssertionResult(text, v, ok)))
+                text = f"{name}: {who} {op} {other}  ({who} {_num(v, fw)}, {other} {_num(w, fo)})"
+                c.results.append(("compare", metrics.AssertionResult(text, v, ok, f"{_num(v, fw)} vs {_num(w, fo)}")))
 
 
 # --------------------------------------------------------------------------- table
 def _headers(c: Comparison) -> dict[str, str]:
-    cmp = c.cfg["compare"]
-    s, on = cmp["settle"], c.onset
-    pre = f"before fault, {s:g}–{on:g} s" if c.has_fault else f"{s:g}–{on:g} s"
-    post = f"after fault, t ≥ {on:g} s" if c.has_fault else f"t ≥ {on:g} s"
+    st = c.settings
+    sp = metrics.spans(st)  # the window names of qsmc run's summary
+    pre, post, track = sp["pre"].label, sp["post"].label, sp["tracking"].label
     return {
         "rmse_pre": f"RMSE ‖e_p‖ {pre} [m]", "max_pre": f"max ‖e_p‖ {pre} [m]",
         "rmse_post": f"RMSE ‖e_p‖ {post} [m]", "max_post": f"max ‖e_p‖ {post} [m]",
-        "rmse_att": f"RMSE attitude t ≥ {s:g} s [rad]", "crash_time": "crashed",
-        "lost_time": f"lost control (‖e_p‖ > {cmp['lost_band']:g} m)",
-        "recovery_time": f"recovery (‖e_p‖ < {cmp['recovery_band']:g} m) [s]",
-        "control_effort": "effort ∫Σω² dt [rad²/s]", "chattering_index": f"chattering t ≥ {s:g} s [N m/s]",
+        "rmse_att": f"RMSE attitude {track} [rad]", "crash_time": "crashed",
+        "lost_time": f"lost control (‖e_p‖ > {st.lost_band:g} m)",
+        "recovery_time": f"recovery (‖e_p‖ < {st.recovery_band:g} m to the end, for ≥ {st.recovery_hold:g} s) [s]",
+        "control_effort": "effort ∫Σω² dt [rad²/s]", "chattering_index": f"chattering {track} [N m/s]",
         "saturation_fraction": "saturated [%]",
     }
 
@@ -445,7 +467,7 @@ def _cell(key: str, v: float, truncated: bool, has_fault: bool) -> str:
     if key == "recovery_time":
         if not has_fault:
             return "–"
-        return "never" if math.isinf(v) else "0 (in band)" if v == 0.0 else f"{v:.2f}"
+        return "not recovered" if math.isinf(v) else "0 (in band)" if v == 0.0 else f"{v:.2f}"
     if math.isnan(v):
         return "–"
     if key == "control_effort":
@@ -574,7 +596,7 @@ def _charts(c: Comparison, out_dir: Path, prefix: str) -> Iterator[_Chart]:
     Flights that lost control are drawn but do not set the axis limits (they would squash the others);
     their legend entry says so.
     """
-    settle = c.cfg["compare"]["settle"]
+    settle = c.settings.settle
     fault = c.onset if c.has_fault else None
     flights = list(c.flights.values())
     kept = [f for f in flights if math.isinf(f.row["lost_time"])] or flights

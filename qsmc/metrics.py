@@ -1,16 +1,92 @@
-"""Flight metrics computed from a FlightLog, and scenario assertions checked against them."""
+"""Flight metrics computed from a FlightLog, and scenario assertions checked against them.
+
+One place for what the metrics mean, used alike by ``qsmc run``'s summary, the scenario's assertions
+and ``qsmc compare``: the `Settings` of a scenario's ``metrics:`` section, the named windows of
+`spans` (whole flight, tracking, pre-fault, post-fault), `recovery` and `lost_time`.
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cache, cached_property
 
 import numpy as np
 
 from .flightlog import FlightLog
 
-RECOVERY_BAND = 0.1  # m: recovery_time is when the position error norm stays below this after the onset
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How a scenario's metrics are defined: its ``metrics:`` section, and where its windows end."""
+
+    settle: float  # s: end of the take-off; the tracking and pre-fault windows start here
+    recovery_band: float  # m: recovered when |e_p| stays below this ...
+    recovery_hold: float  # s: ... from some time after the onset until the end, for at least this long
+    lost_band: float  # m: "lost control" when |e_p| first exceeds this after settle
+    onset: float = 40.0  # s: faults.onset, where pre-fault ends and post-fault starts
+    has_fault: bool = True  # a rotor fault is injected (else the windows split at the onset without the names)
+    duration: float | None = None  # s: the planned end; a window up to it runs past an earlier crash
+
+    @classmethod
+    def of(cls, cfg: dict) -> Settings:
+        """The settings of a validated scenario's cfg."""
+        m, f = cfg["metrics"], cfg["faults"]
+        return cls(m["settle"], m["recovery"]["band"], m["recovery"]["hold"], m["lost_band"], f["onset"],
+                   bool(f["rotor_speed"]), cfg["duration"])
+
+
+@cache
+def default_settings() -> Settings:
+    """The settings of a scenario that sets nothing (the schema's defaults, so they live in one place)."""
+    from . import scenario
+
+    return Settings.of(scenario.loads("{}", "<defaults>").cfg)
+
+
+@dataclass(frozen=True)
+class Span:
+    """A named metric window after <= t < before (None: open)."""
+
+    key: str  # "whole", "tracking", "pre", "post"
+    name: str  # "whole flight", "tracking", "pre-fault", "post-fault"
+    after: float | None
+    before: float | None
+    range: str  # "t ≥ 10 s", "10–40 s", ""
+
+    @property
+    def label(self) -> str:
+        """e.g. "pre-fault 10–40 s": how every table names it."""
+        return f"{self.name} {self.range}".strip()
+
+
+def spans(settings: Settings) -> dict[str, Span]:
+    """The metric windows of a scenario, by key; every table and the README name them this way.
+
+    whole: the whole flight; tracking: t ≥ settle (after the take-off); pre-fault: settle ≤ t < onset;
+    post-fault: t ≥ onset. Without a fault the last two keep their times but not their names.
+    """
+    s, on = settings.settle, settings.onset
+    pre, post = ("pre-fault", "post-fault") if settings.has_fault else ("before onset", "after onset")
+    return {
+        "whole": Span("whole", "whole flight", None, None, ""),
+        "tracking": Span("tracking", "tracking", s, None, f"t ≥ {s:g} s"),
+        "pre": Span("pre", pre, s, on, f"{s:g}–{on:g} s"),
+        "post": Span("post", post, on, None, f"t ≥ {on:g} s"),
+    }
+
+
+def incomplete(log: FlightLog, before: float | None, settings: Settings | None = None) -> bool:
+    """True if the flight crashed before the window ending at `before` (None: the planned end) was flown."""
+    if log.crash_time is None:
+        return False
+    end = before if before is not None else (settings.duration if settings and settings.duration else math.inf)
+    return log.crash_time < end
+
+
+def crash_note(log: FlightLog) -> str:
+    return f"crashed at t = {log.crash_time:.3f} s, window incomplete"
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -82,8 +158,9 @@ class Windows:
     Metrics asked through it share their arrays; the values are bit-identical to `metric`'s.
     """
 
-    def __init__(self, log: FlightLog) -> None:
+    def __init__(self, log: FlightLog, settings: Settings | None = None) -> None:
         self.log = log
+        self.settings = settings
         self.whole = _Window(log)
         self._by: dict[tuple[float | None, float | None], _Window] = {(None, None): self.whole}
 
@@ -94,23 +171,36 @@ class Windows:
         return self._by[key]
 
     def metric(self, name: str, after: float | None = None, before: float | None = None) -> float:
-        return _metric(self.log, name, self.get(after, before))
+        return _metric(self.log, name, self.get(after, before), self.settings)
 
 
-def metric(log: FlightLog, name: str, after: float | None = None, before: float | None = None) -> float:
-    """One metric on the window after <= t < before (whole flight by default). NaN if the window is empty."""
-    return _metric(log, name, _Window(log, after, before))
+def metric(log: FlightLog, name: str, after: float | None = None, before: float | None = None,
+           settings: Settings | None = None) -> float:
+    """One metric on the window after <= t < before (whole flight by default). NaN if the window is empty.
+
+    recovery_time ignores the window (it starts at the fault onset) and takes the band and hold of `settings`.
+    """
+    return _metric(log, name, _Window(log, after, before), settings)
 
 
-def _metric(log: FlightLog, name: str, w: _Window) -> float:
-    """`metric` on the window `w` of `log`; computes only the arrays `name` needs."""
+def _metric(log: FlightLog, name: str, w: _Window, settings: Settings | None = None) -> float:
+    """`metric` on the window `w` of `log`; computes only the arrays `name` needs.
+
+    A diverged flight's values overflow to inf (or nan for inf - inf): that is the metric's value, so
+    NumPy is told not to warn about it.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _metric_of(log, name, w, settings)
+
+
+def _metric_of(log: FlightLog, name: str, w: _Window, settings: Settings | None) -> float:
     n = log.n
     t = log.t[:n]
     mask = w.mask
     if name == "crash_time":
         return math.inf if log.crash_time is None else float(log.crash_time)
     if name == "recovery_time":
-        return recovery_time(log)
+        return recovery_time(log, settings)
     if w.empty:
         return math.nan
     if name == "rmse_pos":
@@ -149,53 +239,107 @@ def _metric(log: FlightLog, name: str, w: _Window) -> float:
     raise KeyError(name)
 
 
-def recovery_time(log: FlightLog, band: float = RECOVERY_BAND) -> float:
-    """Seconds after the fault onset until the position error stays below `band` (inf if never)."""
+@dataclass(frozen=True)
+class Recovery:
+    """Whether and when the position error came back into the band after the fault onset, to stay."""
+
+    time: float  # s after the onset; inf if not recovered, nan if there is no fault
+    status: str  # "recovered", "not recovered", "crashed", "no fault"
+    detail: str  # why, in words
+
+    def __str__(self) -> str:
+        if self.status == "recovered":
+            return f"{self.time:.2f} s after the onset ({self.detail})"
+        return self.status if not self.detail else f"{self.status} ({self.detail})"
+
+
+def recovery(log: FlightLog, settings: Settings | None = None) -> Recovery:
+    """Recovery after the fault onset: the first time t_r >= onset from which |e_p| < band until the end.
+
+    Recovered (time t_r - onset) only if that last stretch in the band lasts at least `recovery_hold`:
+    a flight that ends inside the hold, that ends out of the band, or that crashed, is not recovered.
+    """
+    st = settings or default_settings()
+    band, hold = st.recovery_band, st.recovery_hold
     if log.fault_onset is None:
-        return math.nan
+        return Recovery(math.nan, "no fault", "")
+    if log.crash_time is not None:
+        return Recovery(math.inf, "crashed", f"at t = {log.crash_time:.3f} s")
     n = log.n
     t = log.t[:n]
     post = t >= log.fault_onset
-    if not post.any() or log.crash_time is not None:
-        return math.inf
-    norm = np.linalg.norm(log.pos[:n] - log.pos_ref[:n], axis=1)
-    bad = np.nonzero(post & (norm >= band))[0]
-    if bad.size == 0:
-        return 0.0
-    last = bad[-1]
-    if last == n - 1:
-        return math.inf
-    return float(t[last + 1] - log.fault_onset)
+    if not post.any():
+        return Recovery(math.inf, "not recovered", "the flight ends before the fault")
+    with np.errstate(over="ignore", invalid="ignore"):
+        norm = np.sqrt(((log.pos[:n] - log.pos_ref[:n]) ** 2).sum(axis=1))
+    bad = np.nonzero(post & ~(norm < band))[0]
+    end = float(t[-1])
+    if bad.size and bad[-1] == n - 1:
+        return Recovery(math.inf, "not recovered", f"‖e_p‖ ≥ {band:g} m at the end")
+    start = float(t[bad[-1] + 1]) if bad.size else float(t[post][0])
+    if end - start < hold:
+        return Recovery(math.inf, "not recovered", f"‖e_p‖ < {band:g} m only for the last {end - start:.2f} s, "
+                        f"less than the {hold:g} s hold")
+    return Recovery(start - log.fault_onset if bad.size else 0.0, "recovered",
+                    f"‖e_p‖ < {band:g} m from then to the end, {end - start:.1f} s" if bad.size else
+                    f"‖e_p‖ < {band:g} m throughout, {end - start:.1f} s")
+
+
+def recovery_time(log: FlightLog, settings: Settings | None = None) -> float:
+    """Seconds after the fault onset until |e_p| stays in the band (see `recovery`); inf if not, nan if no fault."""
+    return recovery(log, settings).time
+
+
+def lost_time(log: FlightLog, settings: Settings | None = None, norm: np.ndarray | None = None) -> float:
+    """First t >= settle at which |e_p| > lost_band, or the crash; inf if never (`norm`: |e_p| if known)."""
+    st = settings or default_settings()
+    n = log.n
+    t = log.t[:n]
+    if norm is None:
+        with np.errstate(over="ignore", invalid="ignore"):
+            norm = np.sqrt(((log.pos[:n] - log.pos_ref[:n]) ** 2).sum(axis=1))
+    bad = np.nonzero((t >= st.settle) & ~(norm <= st.lost_band))[0]
+    first = float(t[bad[0]]) if bad.size else math.inf
+    return min(first, math.inf if log.crash_time is None else float(log.crash_time))
+
+
+SUMMARY_ROWS = (("RMSE x [m]", "rmse_x"), ("RMSE y [m]", "rmse_y"), ("RMSE z [m]", "rmse_z"),
+                ("RMSE |p| [m]", "rmse_pos"), ("max |e_x| [m]", "max_err_x"), ("max |e_y| [m]", "max_err_y"),
+                ("max |e_z| [m]", "max_err_z"), ("max |p| error [m]", "max_pos_error"),
+                ("RMSE attitude [rad]", "rmse_att"))
 
 
 @dataclass
 class Summary:
     """The headline numbers of one flight, as `qsmc run` prints them."""
 
-    rows: list[tuple[str, str, str, str]]  # (quantity, whole flight, before fault, after fault)
+    windows: list[Span]  # the columns: whole flight, tracking, pre-fault, post-fault
+    rows: list[tuple[str, ...]]  # (quantity, one cell per window); "crashed" if the window was not reached
+    incomplete: list[str]  # keys of the windows that run past the crash (their cells are marked †)
     crashed: bool
     crash_time: float | None
     crash_reason: str | None
     peak_omega_cmd: float
+    recovery: Recovery
+    settings: Settings
 
 
-def summarize(log: FlightLog) -> Summary:
-    """The table `qsmc run` prints: each quantity on the whole flight, before and after the fault onset."""
-    onset = log.fault_onset
-    windows = Windows(log)  # the error arrays are computed once, on the whole flight, for the whole table
-    def fmt(v: float) -> str:
-        return "-" if math.isnan(v) else f"{v:.4f}"
-    rows = []
-    for label, name in (("RMSE x [m]", "rmse_x"), ("RMSE y [m]", "rmse_y"), ("RMSE z [m]", "rmse_z"),
-                        ("RMSE |p| [m]", "rmse_pos"), ("max |e_x| [m]", "max_err_x"), ("max |e_y| [m]", "max_err_y"),
-                        ("max |e_z| [m]", "max_err_z"), ("max |p| error [m]", "max_pos_error"),
-                        ("RMSE attitude [rad]", "rmse_att")):
-        whole = windows.metric(name)
-        pre = windows.metric(name, before=onset) if onset is not None else math.nan
-        post = windows.metric(name, after=onset) if onset is not None else math.nan
-        rows.append((label, fmt(whole), fmt(pre), fmt(post)))
-    return Summary(rows, log.crash_time is not None, log.crash_time, log.crash_reason,
-                   windows.metric("peak_omega_cmd"))
+def summarize(log: FlightLog, settings: Settings | None = None) -> Summary:
+    """The table `qsmc run` prints: each quantity on each named window (`spans`)."""
+    st = settings or default_settings()
+    windows = Windows(log, st)  # the error arrays are computed once, on the whole flight, for the whole table
+    cols = list(spans(st).values())
+    late = [w.key for w in cols if incomplete(log, w.before, st)]
+
+    def cell(name: str, w: Span) -> str:
+        v = windows.metric(name, w.after, w.before)
+        if math.isnan(v):
+            return "crashed" if w.key in late else "-"
+        return f"{v:.4f}" + ("†" if w.key in late else "")
+
+    rows = [(label, *(cell(name, w) for w in cols)) for label, name in SUMMARY_ROWS]
+    return Summary(cols, rows, late, log.crash_time is not None, log.crash_time, log.crash_reason,
+                   windows.metric("peak_omega_cmd"), recovery(log, st), st)
 
 
 @dataclass
@@ -203,32 +347,70 @@ class AssertionResult:
     text: str  # e.g. "max_pos_error[t >= 45 s] < 0.1"
     value: float
     passed: bool
+    measured: str = ""  # what was measured, in words: "0.1234", "not recovered (...)", "crashed at t = ..."
 
 
-def check_assertions(log: FlightLog, assertions: list[dict]) -> list[AssertionResult]:
-    out = []
-    windows = Windows(log)  # assertions share the error arrays
-    for a in assertions:
-        window = []
-        if a["after"] is not None:
-            window.append(f"t >= {a['after']:g} s")
-        if a["before"] is not None:
-            window.append(f"t < {a['before']:g} s")
-        w = f"[{', '.join(window)}]" if window else ""
-        if a["metric"] == "crashed":
-            crashed = log.crash_time is not None
-            where = f" at t = {log.crash_time:.3f} s" if crashed else ""
-            out.append(AssertionResult(f"crashed == {str(a['equals']).lower()} (crashed: {'yes' + where if crashed else 'no'})",
-                                       float(crashed), crashed == a["equals"]))
-            continue
-        v = windows.metric(a["metric"], a["after"], a["before"])
-        ok = not math.isnan(v)
-        parts = []
-        if a["below"] is not None:
-            ok = ok and v < a["below"]
-            parts.append(f"< {a['below']:g}")
-        if a["above"] is not None:
-            ok = ok and v > a["above"]
-            parts.append(f"> {a['above']:g}")
-        out.append(AssertionResult(f"{a['metric']}{w} {' and '.join(parts)}", v, ok))
-    return out
+def applies(a: dict, controller: str) -> bool:
+    """Does a per-flight assertion apply to a flight of `controller` (a kind, or a user's controller's name)?
+
+    Without ``controller:`` (or with ``any``) it applies to whatever flies; with a kind, only to that kind.
+    """
+    return a["controller"] in (None, "any", controller)
+
+
+def window_text(a: dict) -> str:
+    window = []
+    if a["after"] is not None:
+        window.append(f"t >= {a['after']:g} s")
+    if a["before"] is not None:
+        window.append(f"t < {a['before']:g} s")
+    return f"[{', '.join(window)}]" if window else ""
+
+
+def _num(v: float) -> str:
+    return f"{v:.4g}"
+
+
+def evaluate(log: FlightLog, a: dict, settings: Settings | None = None, windows: Windows | None = None,
+             text: str | None = None) -> AssertionResult:
+    """Check one assertion with a bound (below / above, or equals for crashed) on the flight of `log`.
+
+    A window that runs past a crash fails: the metric was not measured on the whole window.
+    """
+    st = settings or default_settings()
+    windows = windows or Windows(log, st)
+    crashed = log.crash_time is not None
+    if a["metric"] == "crashed":
+        where = f" at t = {log.crash_time:.3f} s" if crashed else ""
+        said = "yes" + where if crashed else "no"
+        return AssertionResult(text or f"crashed == {str(a['equals']).lower()} (crashed: {said})", float(crashed),
+                               crashed == a["equals"], said)
+    parts = []
+    if a["below"] is not None:
+        parts.append(f"< {a['below']:g}")
+    if a["above"] is not None:
+        parts.append(f"> {a['above']:g}")
+    text = text or f"{a['metric']}{window_text(a)} {' and '.join(parts)}"
+    name = a["metric"]
+    if name == "recovery_time":
+        r = recovery(log, st)
+        v, measured = r.time, str(r)
+    else:
+        v = windows.metric(name, a["after"], a["before"])
+        measured = "no data in the window (it starts after the flight ends)" if math.isnan(v) else _num(v)
+        if name != "crash_time" and incomplete(log, a["before"], st):
+            over = "" if math.isnan(v) else f"; {_num(v)} over the part flown"
+            return AssertionResult(text, v, False, f"{crash_note(log)}{over}")
+    ok = not math.isnan(v)
+    if a["below"] is not None:
+        ok = ok and v < a["below"]
+    if a["above"] is not None:
+        ok = ok and v > a["above"]
+    return AssertionResult(text, v, ok, measured)
+
+
+def check_assertions(log: FlightLog, assertions: list[dict], settings: Settings | None = None) -> list[AssertionResult]:
+    """Check `assertions` (already chosen with `applies`) on the flight of `log`."""
+    st = settings or default_settings()
+    windows = Windows(log, st)  # assertions share the error arrays
+    return [evaluate(log, a, st, windows) for a in assertions]

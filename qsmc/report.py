@@ -147,7 +147,7 @@ def _case1(c: compare.Comparison) -> list[Claim]:
         crashed = f.crashed and f.log.crash_time > c.onset
         lost = not math.isinf(f.row["lost_time"]) and f.row["lost_time"] > c.onset
         out.append(Claim(f"{k.upper()} crashes after the fault", crashed, f"{k}: {_when(f)}"))
-        out.append(Claim(f"{k.upper()} loses control after the fault (‖e_p‖ > {c.cfg['compare']['lost_band']:g} m "
+        out.append(Claim(f"{k.upper()} loses control after the fault (‖e_p‖ > {c.settings.lost_band:g} m "
                          "or a crash)", lost or crashed,
                          f"{k}: {_when(f)}; max ‖e_p‖ after the fault {_f(f.row['max_post'])} m, RMSE "
                          f"{_f(f.row['rmse_post'])} m"))
@@ -170,7 +170,7 @@ def _case1(c: compare.Comparison) -> list[Claim]:
                                                                          for k, f in fl.items())
                      + (f"; lower than the proposed: {', '.join(worse)}" if worse else "")))
     out.append(Claim("the proposed controller recovers faster than AIBS-ABFNITSMC", _faster(p, a),
-                     f"recovery (‖e_p‖ stays below {c.cfg['compare']['recovery_band']:g} m): proposed "
+                     f"recovery ({_band(c)}): proposed "
                      f"{_rec(p)}, aibs {_rec(a)}"))
     ci = ", ".join(f"{k} {f.row['chattering_index']:.3g}" for k, f in fl.items()) + " N m/s"
     switching = min(fl["tsmc"].row["chattering_index"], fl["btsmc"].row["chattering_index"])
@@ -184,9 +184,14 @@ def _case1(c: compare.Comparison) -> list[Claim]:
     return out
 
 
+def _band(c: compare.Comparison) -> str:
+    st = c.settings
+    return f"‖e_p‖ stays below {st.recovery_band:g} m to the end, for at least {st.recovery_hold:g} s"
+
+
 def _rec(f: compare.Flight) -> str:
     v = f.row["recovery_time"]
-    return "never" if math.isinf(v) else f"{v:.2f} s"
+    return ("crashed" if f.crashed else "not recovered") if math.isinf(v) else f"{v:.2f} s"
 
 
 def _faster(p: compare.Flight, a: compare.Flight) -> bool:
@@ -197,7 +202,7 @@ def _case2(c: compare.Comparison) -> list[Claim]:
     p, a = c.flights["proposed"], c.flights["aibs"]
     return [
         Claim("AIBS-ABFNITSMC needs a longer recovery than the proposed controller", _faster(p, a),
-              f"recovery (‖e_p‖ stays below {c.cfg['compare']['recovery_band']:g} m): proposed {_rec(p)}, "
+              f"recovery ({_band(c)}): proposed {_rec(p)}, "
               f"aibs {_rec(a)}"),
         Claim("the proposed controller tracks the position better after the fault", p.row["rmse_post"] < a.row["rmse_post"],
               f"RMSE ‖e_p‖ after the fault: proposed {_f(p.row['rmse_post'])} m, aibs {_f(a.row['rmse_post'])} m; "
@@ -213,7 +218,7 @@ def _case3(c: compare.Comparison) -> list[Claim]:
     ok = not p.crashed and math.isinf(p.row["lost_time"])
     claims = [
         Claim("the proposed controller keeps tracking under attitude measurement noise (no crash, never "
-              f"‖e_p‖ > {c.cfg['compare']['lost_band']:g} m)", ok,
+              f"‖e_p‖ > {c.settings.lost_band:g} m)", ok,
               f"proposed: {_when(p)}; RMSE ‖e_p‖ after 10 s {_f(worst)} m (the noise-free Case 0 gives about "
               "2 mm; the noise's 0.1 rad mean on roll and pitch is a bias the position loop must integrate away)"),
         Claim("its yaw error converges (the yaw error the controller sees, last 10 s, below 0.02 rad RMS)",
@@ -401,10 +406,12 @@ def _document(summary, sections, sens, results) -> str:
         "baselines' gains are not in the paper: qsmc chose them on Case 0 only (no fault), by a documented "
         "grid search (`scripts/tune_baselines.py`), and did not retune them for Cases 1–3.",
         "",
-        "Columns: RMSE and max of ‖p − p_ref‖ before the fault (from 10 s, after the take-off from the origin) "
-        "and after it; attitude RMSE (all three angles, from 10 s); crash (floor contact, tilt > 80° or "
+        "Columns, on the windows `qsmc run` names the same way (`metrics.spans`): RMSE and max of ‖p − p_ref‖ "
+        "pre-fault (from 10 s, after the take-off from the origin, to the onset) and post-fault (from the onset); "
+        "attitude RMSE (all three angles) while tracking (from 10 s); crash (floor contact, tilt > 80° or "
         "divergence); lost control (first time ‖e_p‖ exceeds the band after 10 s, or the crash); recovery (time "
-        "after the onset until ‖e_p‖ stays below the band); effort ∫Σω² dt; chattering index (total variation "
+        "after the onset from which ‖e_p‖ stays below the band to the end, for at least the hold time, else "
+        "not recovered); effort ∫Σω² dt; chattering index (total variation "
         "of the commanded moments per second, from 10 s); share of control steps with the allocator saturated.",
         "",
         "## Summary",

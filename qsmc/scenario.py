@@ -79,7 +79,7 @@ _Loader.add_implicit_resolver(
 
 
 MAX_FILE_BYTES = 1_000_000  # a scenario is a few kB; refuse anything that is not plausibly one
-MAX_STEPS = 1_000_000  # physics steps per flight: the flight log holds every step (~3 kB each)
+MAX_STEPS = 1_000_000  # physics steps per flight: the flight log holds every step (sim.bytes_per_step each)
 MIN_MASS, MIN_INERTIA = 1e-9, 1e-12  # kg, kg m^2: MuJoCo refuses bodies below mjMINVAL = 1e-15
 MAX_DEPTH = 50  # nesting levels; real scenarios use fewer than 10
 _NULL_TAG = "tag:yaml.org,2002:null"
@@ -285,9 +285,11 @@ class ListOf(Spec):
 class Map(Spec):
     what = "a mapping"
 
-    def __init__(self, fields: dict[str, Spec], doc: str = "", default_ok: bool = True, label: str = "") -> None:
+    def __init__(self, fields: dict[str, Spec], doc: str = "", default_ok: bool = True, label: str = "",
+                 refused: dict[str, str] | None = None) -> None:
         self.fields, self.doc, self.default_ok = fields, doc, default_ok
         self.label = label  # e.g. "trajectory kind 'hexagon'", named in unknown-key messages
+        self.refused = refused or {}  # keys that are not allowed here, with why (e.g. where they moved)
 
     def child(self, key):
         return self.fields.get(key) if isinstance(key, str) else None
@@ -308,6 +310,8 @@ class Map(Spec):
                 raise _fail(_loc(knode, ctx.file), path, "keys must be plain strings")
             key = knode.value
             kpath = _join(path, key)
+            if key in self.refused:
+                raise _fail(_loc(knode, ctx.file), kpath, self.refused[key])
             if key not in self.fields:
                 hint = difflib.get_close_matches(key, list(self.fields), 1)
                 extra = f"; did you mean {hint[0]!r}?" if hint else f"; allowed: {', '.join(self.fields)}"
@@ -325,8 +329,10 @@ class Tagged(Spec):
 
     what = "a mapping"
 
-    def __init__(self, kinds: dict[str, dict[str, Spec]], default_kind: str | None, doc: str = "") -> None:
+    def __init__(self, kinds: dict[str, dict[str, Spec]], default_kind: str | None, doc: str = "",
+                 refused: dict[str, dict[str, str]] | None = None) -> None:
         self.kinds, self.default_kind, self.doc = kinds, default_kind, doc
+        self.refused = refused or {}  # per kind: keys other kinds have that this one refuses, with why
 
     def make_default(self, path, ctx, loc=None):
         if self.default_kind is None:
@@ -352,7 +358,8 @@ class Tagged(Spec):
             kind = Str(choices=tuple(self.kinds)).check(kind_node, _join(path, "kind"), ctx)
         rest = MappingNode(node.tag, [(k, v) for k, v in node.value if not (isinstance(k, ScalarNode) and k.value == "kind")],
                            node.start_mark, node.end_mark)
-        return {"kind": kind, **Map(self.kinds[kind], label=f"{path or 'the'} kind {kind!r}").check(rest, path, ctx)}
+        return {"kind": kind, **Map(self.kinds[kind], label=f"{path or 'the'} kind {kind!r}",
+                                    refused=self.refused.get(kind)).check(rest, path, ctx)}
 
 
 class ProfileSpec(Spec):
@@ -407,7 +414,7 @@ ASSERTION = Map({
     "below": Num(None, nullable=True, doc="pass if value < below"),
     "above": Num(None, nullable=True, doc="pass if value > above"),
     "equals": Bool(None, doc="for 'crashed': pass if crashed == equals"),
-    "controller": Str("proposed", doc="which controller the assertion is about (qsmc compare)"),
+    "controller": Str(None, nullable=True, doc="check only when this kind flies; default (or any): whatever flies"),
 })
 
 XY_GAINS = Map({  # [Z25] Table 2, position control on x and y
@@ -496,25 +503,36 @@ CONTROLLER_GAINS = {"proposed": PROPOSED_GAINS, "tsmc": TSMC_GAINS, "btsmc": BTS
 CONTROLLER_KINDS = tuple(CONTROLLER_GAINS)
 ASSERTION.fields["controller"].choices = CONTROLLER_KINDS + ("any",)  # reject unknown names at load time
 
-COMPARE_ASSERTION = Map({  # qsmc compare: `controller`'s value is lower (higher) than each listed one's
-    "metric": Str(choices=METRICS, doc="metric name, see docs/scenarios.md"),
+COMPARE_ASSERTION = Map({  # qsmc compare: a claim about `controller`'s flight, or a comparison with others'
+    "metric": Str(choices=METRICS + ("crashed",), doc="metric name, see docs/scenarios.md"),
     "after": Num(None, nullable=True, ge=0.0, unit="s", doc="evaluate on t >= after"),
     "before": Num(None, nullable=True, ge=0.0, unit="s", doc="evaluate on t < before"),
     "controller": Str("proposed", choices=CONTROLLER_KINDS, doc="the controller the assertion is about"),
     "less_than": ListOf(Str(choices=CONTROLLER_KINDS), default=(), doc="pass if its value < each of these'"),
     "greater_than": ListOf(Str(choices=CONTROLLER_KINDS), default=(), doc="pass if its value > each of these'"),
+    "below": Num(None, nullable=True, doc="a claim on its own flight: pass if its value < below"),
+    "above": Num(None, nullable=True, doc="a claim on its own flight: pass if its value > above"),
+    "equals": Bool(None, doc="for 'crashed': pass if it crashed == equals"),
 }, default_ok=False)
+
+_MOVED = "moved to metrics.{} (one setting for qsmc run, its assertions and qsmc compare)"
+METRICS_SECTION = Map({  # how the metrics are defined, for qsmc run, the assertions and qsmc compare alike
+    "settle": Num(10.0, ge=0.0, unit="s", doc="end of the take-off: the tracking and pre-fault windows start here"),
+    "recovery": Map({
+        "band": Num(0.1, gt=0.0, unit="m", doc="recovered: |e_p| stays below this after the fault ..."),
+        "hold": Num(5.0, ge=0.0, unit="s", doc="... until the end, for at least this long (else: not recovered)"),
+    }),
+    "lost_band": Num(1.0, gt=0.0, unit="m", doc="'lost control' when |e_p| first exceeds this after settle"),
+})
 
 COMPARE = Map({  # qsmc compare (docs/baselines.md)
     "controllers": ListOf(Str(choices=CONTROLLER_KINDS), default=CONTROLLER_KINDS, min_len=1,
                           doc="the controllers qsmc compare flies (--controllers overrides)"),
     "gains": Map({k: Map(v) for k, v in CONTROLLER_GAINS.items()},
                  doc="gains of the kinds other than controller.kind (which uses the controller block)"),
-    "settle": Num(10.0, ge=0.0, unit="s", doc="the pre-fault window and the attitude RMSE start here"),
-    "recovery_band": Num(0.1, gt=0.0, unit="m", doc="recovery: |e_p| stays below this after the fault"),
-    "lost_band": Num(1.0, gt=0.0, unit="m", doc="'lost control' when |e_p| first exceeds this after settle"),
     "assertions": ListOf(COMPARE_ASSERTION, default=()),
-})
+}, refused={"settle": _MOVED.format("settle"), "recovery_band": _MOVED.format("recovery.band"),
+            "lost_band": _MOVED.format("lost_band")})
 
 WAYPOINT = Map({"t": Num(ge=0.0, unit="s"), "pos": Vec(3), "yaw": Num(0.0, unit="rad")}, default_ok=False)
 YAW_STEPS = ListOf(Vec(2), default=[(0.0, 0.0), (20.0, 0.5), (60.0, 0.0)], min_len=1)
@@ -549,8 +567,9 @@ SCHEMA = Map({
         "hexagon": {"speed": Num(0.05, gt=0.0, unit="m/s"), "altitude": Num(0.5, unit="m"), "yaw_steps": YAW_STEPS},
         "spiral": {"radius": Num(0.5, gt=0.0, unit="m"), "omega": Num(0.5, gt=0.0, unit="rad/s"),
                    "climb_rate": Num(0.025, unit="m/s"), "yaw_steps": YAW_STEPS},
-        "waypoints": {"waypoints": ListOf(WAYPOINT, min_len=1), "yaw_steps": YAW_STEPS},
-    }, default_kind="hexagon"),
+        "waypoints": {"waypoints": ListOf(WAYPOINT, min_len=1)},
+    }, default_kind="hexagon", refused={"waypoints": {
+        "yaw_steps": "not used by waypoints, which set their own yaw: give each waypoint a yaw (rad) instead"}}),
     "disturbance": Map({  # [Z25] Table 3
         "force": Map({"x": ProfileSpec(), "y": ProfileSpec(), "z": ProfileSpec()}, doc="world frame, N"),
         "torque": Map({"x": ProfileSpec(), "y": ProfileSpec(), "z": ProfileSpec()}, doc="body frame, N m"),
@@ -568,6 +587,7 @@ SCHEMA = Map({
     "controller": Tagged(CONTROLLER_GAINS, default_kind="proposed",
                          doc="proposed = STATSMC-STABATSMC; tsmc, btsmc, aibs = the baselines (docs/baselines.md)"),
     "assertions": ListOf(ASSERTION, default=[]),
+    "metrics": METRICS_SECTION,
     "compare": COMPARE,
     "output": Map({
         "rrd": Str(None, nullable=True, doc="default runs/<name>.rrd"),
@@ -687,6 +707,8 @@ def _apply_set(root: MappingNode, item: str) -> None:
         if sub is None:
             if isinstance(part, int):
                 raise ScenarioError(f"{label}: {path}: is {spec.what}, not a list, so it has no item [{part}]")
+            if isinstance(spec, Map) and part in spec.refused:
+                raise ScenarioError(f"{label}: {_join(path, part)}: {spec.refused[part]}")
             if isinstance(spec, Map):
                 keys = list(spec.fields)
             elif isinstance(spec, Tagged):
@@ -844,8 +866,9 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
                       "(Jxx + Jyy >= Jzz and permutations); no rigid body has it")
         hover = math.sqrt(mass * v["gravity"] / (4.0 * v["c_t"]))
         if v["omega_max"] <= hover:
+            shown = f"{hover:.0f}" if hover < 1e9 else f"{hover:.3g}"
             raise err(["vehicle", "omega_max"], f"omega_max = {v['omega_max']:g} rad/s is below the {label} "
-                      f"hover speed {hover:.0f} rad/s: the drone cannot lift itself")
+                      f"hover speed {shown} rad/s: the drone cannot lift itself")
     sim = cfg["sim"]
     if sim["control_rate_hz"] is not None:
         ratio = 1.0 / (sim["control_rate_hz"] * sim["timestep"])
@@ -855,9 +878,15 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
         if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
             raise err(["sim", "control_rate_hz"], f"the physics rate {1 / sim['timestep']:g} Hz must be a "
                       "whole multiple of control_rate_hz")
+    if cfg["duration"] < sim["timestep"]:
+        raise err(["duration"], f"duration = {cfg['duration']:g} s is shorter than one timestep "
+                  f"({sim['timestep']:g} s): nothing would be flown")
     if cfg["duration"] / sim["timestep"] > MAX_STEPS:
+        from .sim import bytes_per_step  # only on this error path: it imports MuJoCo
+
         raise err(["duration"], f"duration / timestep = {cfg['duration'] / sim['timestep']:.3g} steps; at most "
-                  f"{MAX_STEPS:g} (the flight log needs about 3 kB per step)")
+                  f"{MAX_STEPS:g} (the flight log keeps every step: up to {bytes_per_step(0) / 1000:.2f} kB each "
+                  "while it is built, plus 16 B per telemetry value of the controller)")
     if not 1.0 / (cfg["output"]["log_rate_hz"] * sim["timestep"]) <= MAX_STEPS:
         raise err(["output", "log_rate_hz"], f"log_rate_hz = {cfg['output']['log_rate_hz']:g} Hz is less than "
                   f"one row per {MAX_STEPS:g} physics steps")
@@ -868,7 +897,7 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
             if times[i] <= times[i - 1]:
                 raise err(["trajectory", "waypoints", i, "t"], f"waypoint times must increase: {times[i]:g} s "
                           f"follows {times[i - 1]:g} s")
-    steps = [s[0] for s in tr["yaw_steps"]]
+    steps = [s[0] for s in tr.get("yaw_steps", ())]
     if any(b <= a for a, b in zip(steps, steps[1:])):
         raise err(["trajectory", "yaw_steps"], "yaw step times must increase")
     ctl = cfg["controller"]
@@ -890,29 +919,42 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
         raise err(["compare", "gains", ctl["kind"]], f"{ctl['kind']} is this scenario's controller.kind: "
                   "its gains are the controller block; remove them here")
     for i, a in enumerate(cmp["assertions"]):
-        if not a["less_than"] and not a["greater_than"]:
-            raise err(["compare", "assertions", i], "a comparison needs less_than or greater_than "
-                      "(a list of controllers)")
+        where = ["compare", "assertions", i]
+        comparison = bool(a["less_than"] or a["greater_than"])
+        claim = a["below"] is not None or a["above"] is not None or a["equals"] is not None
+        if comparison == claim:
+            raise err(where, "a compare assertion needs either less_than / greater_than (a list of controllers) "
+                      f"or a bound on {a['controller']}'s own flight (below / above, or equals for crashed)"
+                      if not comparison else "give either less_than / greater_than or below / above / equals, not both")
+        if claim:
+            _check_bounds(a, where, err)
+        elif a["metric"] == "crashed":
+            raise err(where, "'crashed' is not compared between controllers; compare crash_time, or give equals")
         if a["controller"] in a["less_than"] or a["controller"] in a["greater_than"]:
             raise err(["compare", "assertions", i], f"{a['controller']} is compared with itself")
         if a["after"] is not None and a["before"] is not None and a["before"] <= a["after"]:
             raise err(["compare", "assertions", i, "before"], f"the window is empty: before = {a['before']:g} s "
                       f"is not after after = {a['after']:g} s")
     for i, a in enumerate(cfg["assertions"]):
-        if a["metric"] == "crashed":
-            if a["equals"] is None:
-                raise err(["assertions", i], "a 'crashed' assertion needs equals: true or false")
-            for key in ("below", "above", "after", "before"):
-                if a[key] is not None:
-                    raise err(["assertions", i, key], f"a 'crashed' assertion takes only equals, not {key}")
-        else:
-            if a["below"] is None and a["above"] is None:
-                raise err(["assertions", i], f"assertion on {a['metric']} needs 'below' or 'above'")
-            if a["equals"] is not None:
-                raise err(["assertions", i, "equals"], f"equals is only for 'crashed'; give below or above for {a['metric']}")
-        if a["after"] is not None and a["before"] is not None and a["before"] <= a["after"]:
-            raise err(["assertions", i, "before"], f"the window is empty: before = {a['before']:g} s is not after "
-                      f"after = {a['after']:g} s")
+        _check_bounds(a, ["assertions", i], err)
+
+
+def _check_bounds(a: dict, where: list[str | int], err) -> None:
+    """An assertion with a bound (per flight, or a compare claim on one controller's flight)."""
+    if a["metric"] == "crashed":
+        if a["equals"] is None:
+            raise err(where, "a 'crashed' assertion needs equals: true or false")
+        for key in ("below", "above", "after", "before"):
+            if a[key] is not None:
+                raise err(where + [key], f"a 'crashed' assertion takes only equals, not {key}")
+    else:
+        if a["below"] is None and a["above"] is None:
+            raise err(where, f"assertion on {a['metric']} needs 'below' or 'above'")
+        if a["equals"] is not None:
+            raise err(where + ["equals"], f"equals is only for 'crashed'; give below or above for {a['metric']}")
+    if a["after"] is not None and a["before"] is not None and a["before"] <= a["after"]:
+        raise err(where + ["before"], f"the window is empty: before = {a['before']:g} s is not after "
+                  f"after = {a['after']:g} s")
 
 
 def reference_table() -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 from array import array
 import sys
@@ -263,6 +264,12 @@ def _rotate(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: fl
 ROW_WIDTH = 36  # floats per logged step before the controller's telemetry; see the log_row call
 
 
+def bytes_per_step(telemetry: int) -> int:
+    """Memory per physics step while a flight log is built: its row, and the FlightLog made from the rows."""
+    log = FlightLog.allocate(1, ("",) * telemetry)
+    return 8 * (ROW_WIDTH + telemetry) + sum(getattr(log, k).nbytes for k in FlightLog.SERIES)
+
+
 def _to_log(a: np.ndarray, ctrl: controllers.Controller, s: Setup, crash_time: float | None,
             crash_reason: str | None, model: mujoco.MjModel) -> FlightLog:
     k = len(ctrl.telemetry_names)
@@ -299,9 +306,24 @@ class RunResult:
     wall_time: float  # s, simulation only
     plant: VehicleParams
 
+    skipped: list = dataclasses.field(default_factory=list)  # the scenario's assertions for other controllers
+
+    @property
+    def applied(self) -> int:
+        """How many of the scenario's assertions applied to this flight (were checked)."""
+        return len(self.assertions)
+
+    @property
+    def status(self) -> str:
+        """"passed", "failed", or "unchecked" when no assertion applied (nothing was checked)."""
+        if not self.assertions:
+            return "unchecked"
+        return "passed" if all(a.passed for a in self.assertions) else "failed"
+
     @property
     def passed(self) -> bool:
-        return all(a.passed for a in self.assertions)
+        """True only if at least one assertion applied and every one held: zero checks is not a pass."""
+        return self.status == "passed"
 
 
 def flat_params(cfg: dict, prefix: str = "") -> dict[str, object]:
@@ -327,9 +349,11 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
     t0 = time.perf_counter()
     log = simulate(s, progress, loop)
     wall = time.perf_counter() - t0
-    results = metrics.check_assertions(log, [a for a in scenario.cfg["assertions"]
-                                             if a["controller"] in (log.controller, "any")])
-    result = RunResult(scenario, log, results, None, wall, s.plant)
+    cfg = scenario.cfg
+    mine = [a for a in cfg["assertions"] if metrics.applies(a, log.controller)]  # the rest: other kinds'
+    results = metrics.check_assertions(log, mine, metrics.Settings.of(cfg))
+    result = RunResult(scenario, log, results, None, wall, s.plant,
+                       [a for a in cfg["assertions"] if not metrics.applies(a, log.controller)])
     if rrd_path is not None:
         write_rrd(result, rrd_path)
     return result

@@ -122,11 +122,11 @@ class Waypoints:
 def from_config(cfg: dict) -> Trajectory:
     """Build a trajectory from the validated ``trajectory:`` block of a scenario."""
     kind = cfg["kind"]
+    if kind == "waypoints":  # each waypoint has its own yaw; the schema refuses yaw_steps here
+        return Waypoints([(w["t"], *w["pos"], w["yaw"]) for w in cfg["waypoints"]])
     yaw = YawSteps(tuple((float(a), float(b)) for a, b in cfg["yaw_steps"]))
     if kind == "hexagon":
         return Hexagon(speed=cfg["speed"], altitude=cfg["altitude"], yaw=yaw)
     if kind == "spiral":
         return Spiral(radius=cfg["radius"], omega=cfg["omega"], climb_rate=cfg["climb_rate"], yaw=yaw)
-    if kind == "waypoints":
-        return Waypoints([(w["t"], *w["pos"], w["yaw"]) for w in cfg["waypoints"]])
     raise ValueError(f"unknown trajectory kind {kind!r}")

@@ -45,24 +45,28 @@ controller:
              mu: 0.05, eta_max: 200.0, boundary: 0.05, nu_max: 500.0}
   shaping: {max_tilt: 0.6, min_lift: 1.0, omega_n: 25.0, zeta: 1.0}
 
-assertions:               # bounds set from measured values (docs/reproduction.md) with margin
+assertions:               # every flight, whichever controller flies; bounds set from measured values with margin
   - {metric: crashed, equals: false}
   - {metric: rmse_pos, after: 10.0, below: 0.005}          # m; measured 0.002
   - {metric: max_pos_error, after: 10.0, below: 0.03}      # m; measured 0.019
   - {metric: rmse_att, after: 10.0, below: 0.04}           # rad; measured 0.025
-  - {metric: chattering_index, after: 10.0, below: 0.3}    # N m/s; measured 0.15
-  # qsmc compare: "All these control methods can achieve ... accurate tracking" (Section 4.1)
-  - {metric: crashed, equals: false, controller: tsmc}
-  - {metric: crashed, equals: false, controller: btsmc}
-  - {metric: crashed, equals: false, controller: aibs}
-  - {metric: rmse_pos, after: 10.0, below: 0.02, controller: tsmc}    # m
-  - {metric: rmse_pos, after: 10.0, below: 0.02, controller: btsmc}   # m
-  - {metric: rmse_pos, after: 10.0, below: 0.02, controller: aibs}    # m
+  # the proposed controller's only: TSMC and BTSMC switch (sgn) by design, which the paper says (compare:)
+  - {metric: chattering_index, after: 10.0, below: 0.3, controller: proposed}   # N m/s; measured 0.15
+
+metrics:                  # how every metric is defined, for qsmc run, the assertions and qsmc compare alike
+  settle: 10.0            # s: the take-off ends; the tracking window (t >= 10 s) starts here
 
 compare:                  # qsmc compare (docs/baselines.md); baselines fly their documented default gains
   controllers: [proposed, tsmc, btsmc, aibs]
-  settle: 10.0            # s: the pre-fault window and the attitude RMSE start after the take-off
-  assertions:             # the paper's claim: "the attitude angle responses of TSMC and BTSMC exist chattering"
+  assertions:             # the paper's claims (Section 4.1)
+    # "All these control methods can achieve ... accurate tracking of the desired trajectory"
+    - {metric: crashed, controller: tsmc, equals: false}
+    - {metric: crashed, controller: btsmc, equals: false}
+    - {metric: crashed, controller: aibs, equals: false}
+    - {metric: rmse_pos, after: 10.0, controller: tsmc, below: 0.02}    # m
+    - {metric: rmse_pos, after: 10.0, controller: btsmc, below: 0.02}   # m
+    - {metric: rmse_pos, after: 10.0, controller: aibs, below: 0.02}    # m
+    # "the attitude angle responses of TSMC and BTSMC exist chattering"
     - {metric: chattering_index, after: 10.0, controller: proposed, less_than: [tsmc, btsmc]}
 
 output:

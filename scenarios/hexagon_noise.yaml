@@ -56,14 +56,16 @@ controller:
              mu: 0.05, eta_max: 200.0, boundary: 0.05, nu_max: 500.0}
   shaping: {max_tilt: 0.6, min_lift: 1.0, omega_n: 25.0, zeta: 1.0}
 
-assertions:               # bounds set from measured values (docs/reproduction.md) with margin
+assertions:               # every flight, whichever controller flies; bounds set from measured values with margin
   - {metric: crashed, equals: false}
   - {metric: rmse_pos, after: 10.0, below: 0.18}           # m; measured 0.126
   - {metric: max_pos_error, after: 10.0, below: 0.60}      # m; measured 0.46
 
+metrics:                  # how every metric is defined, for qsmc run, the assertions and qsmc compare alike
+  settle: 10.0            # s: the take-off ends; the tracking window (t >= 10 s) starts here
+
 compare:                  # qsmc compare (docs/baselines.md); the paper compares no controllers in Case 3,
   controllers: [proposed, tsmc, btsmc, aibs]   # so there are no comparison assertions; the table is evidence
-  settle: 10.0            # s: the pre-fault window and the attitude RMSE start after the take-off
 
 output:
   rrd: null               # default runs/<name>.rrd

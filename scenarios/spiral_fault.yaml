@@ -56,17 +56,22 @@ controller:
              mu: 0.05, eta_max: 200.0, boundary: 0.05, nu_max: 500.0}
   shaping: {max_tilt: 0.6, min_lift: 1.0, omega_n: 25.0, zeta: 1.0}
 
-assertions:               # bounds set from measured values (docs/reproduction.md) with margin
+assertions:               # every flight, whichever controller flies; bounds set from measured values with margin
   - {metric: crashed, equals: false}
   - {metric: max_pos_error, after: 45.0, below: 0.40}      # m; measured 0.29
   - {metric: rmse_pos, after: 45.0, below: 0.20}           # m; measured 0.146
   - {metric: rmse_att, after: 10.0, below: 0.04}           # rad; measured 0.028
 
+metrics:                  # how every metric is defined, for qsmc run, the assertions and qsmc compare alike
+  settle: 10.0            # s: the take-off ends; the tracking (t >= 10 s) and pre-fault (10-40 s) windows start here
+  recovery:
+    band: 0.2             # m: above every controller's pre-fault max error (the Table 3 disturbance alone
+                          # moves the proposed controller by up to 0.16 m), so recovery measures the fault
+    hold: 5.0             # s: recovered only if in the band from then to the end, for at least this long
+  lost_band: 1.0          # m: "lost control" once the position error exceeds this
+
 compare:                  # qsmc compare (docs/baselines.md); baselines fly their documented default gains
   controllers: [proposed, tsmc, btsmc, aibs]
-  settle: 10.0            # s: the pre-fault window and the attitude RMSE start after the take-off
-  recovery_band: 0.2      # m: above every controller's pre-fault max error, as in hexagon_fault.yaml
-  lost_band: 1.0          # m: "lost control" once the position error exceeds this
   assertions:             # the paper's claims (Section 4.3); FAIL = not reproduced here (docs/reproduction.md)
     - {metric: recovery_time, controller: proposed, less_than: [aibs]}     # AIBS "requiring a longer recovery time"
     - {metric: rmse_pos, after: 40.0, controller: proposed, less_than: [aibs]}   # "tracks ... more accurately"
