@@ -539,8 +539,9 @@ def write_rrd(c: Comparison, path: Path) -> Path:
     params = sim.flat_params(cfg)
     for kind, f in c.flights.items():
         params.update(sim.flat_params(f.gains, f"{kind}."))
-    rerun_log.write_rrd(str(path), {k: f.log for k, f in c.flights.items()}, scenario_name=f"{c.scenario.name}_compare",
-                        scenario_text=c.scenario.text, params=params)
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's huge values go in as ±inf (float32)
+        rerun_log.write_rrd(str(path), {k: f.log for k, f in c.flights.items()},
+                            scenario_name=f"{c.scenario.name}_compare", scenario_text=c.scenario.text, params=params)
     return path
 
 

@@ -37,9 +37,15 @@ from .plant import Constant, Profile, Sine, Sum, Window
 
 try:
     from . import _kernel
-except ImportError:  # not built (no C compiler at install time): the Python loop flies
+except ImportError:  # not built (no C compiler at install time, or a source tree): the Python loop flies
     _kernel = None
-    _IMPORT_ERROR = "the compiled loop is not built: `pip install .` builds it where a C compiler is found"
+    _HERE = Path(__file__).resolve().parent
+    if (_HERE.parent / "setup.py").is_file():  # imported from a checkout, e.g. run from the repository root
+        _IMPORT_ERROR = (f"qsmc was imported from the source tree {_HERE} (the current directory or PYTHONPATH "
+                         "comes first), where the compiled loop is not built; an installed copy is not used from "
+                         "there: `pip install -e .` builds it in the tree, or run from another directory")
+    else:
+        _IMPORT_ERROR = "the compiled loop is not built: `pip install .` builds it where a C compiler is found"
 else:
     _IMPORT_ERROR = None
 

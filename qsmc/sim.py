@@ -368,6 +368,7 @@ def write_rrd(result: RunResult, rrd_path: str) -> None:
     params.update({"plant.mass": result.plant.mass, "plant.inertia": result.plant.inertia,
                    "plant.hover_omega": round(result.plant.hover_omega, 2), "controller.name": log.controller})
     every = max(1, round(1.0 / (sc.cfg["output"]["log_rate_hz"] * sc.cfg["sim"]["timestep"])))
-    rerun_log.write_rrd(rrd_path, {log.controller: log.decimated(every)}, scenario_name=sc.name,
-                        scenario_text=sc.text, params=params)
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's huge values go in as ±inf (float32)
+        rerun_log.write_rrd(rrd_path, {log.controller: log.decimated(every)}, scenario_name=sc.name,
+                            scenario_text=sc.text, params=params)
     result.rrd_path = rrd_path

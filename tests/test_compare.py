@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qsmc import cli, compare, scenario
+from qsmc import cli, compare, metrics, scenario
 from qsmc.flightlog import FlightLog
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -29,7 +29,7 @@ ASSERTS = [
 
 @pytest.fixture(scope="module")
 def short_runs():
-    sc = scenario.load(CASE0, SHORT + ASSERTS + ["compare.settle=1.0"])
+    sc = scenario.load(CASE0, SHORT + ASSERTS + ["metrics.settle=1.0"])
     return sc, compare.run(sc, ["proposed", "tsmc"], jobs=1), compare.run(sc, ["proposed", "tsmc"], jobs=2)
 
 
@@ -49,9 +49,12 @@ def test_comparison_assertions_are_evaluated_and_one_fails(short_runs):
     assert not fails.passed and "tsmc < proposed" in fails.text
     assert not c.passed
     assert any("aibs not flown" in s for s in c.skipped)  # a comparison with a controller not flown is skipped
-    # the scenario's per-flight assertions are checked for the controllers flown, each its own
+    # the scenario's per-flight assertions are checked on every flight they apply to: case0's four without
+    # controller: on both, its chattering bound (controller: proposed) on the proposed controller only
     assert {who for who, _ in c.results} == {"proposed", "tsmc", "compare"}
-    assert sum(who == "tsmc" for who, _ in c.results) == 2  # case0: crashed == false, rmse_pos < 0.02
+    assert sum(who == "tsmc" for who, _ in c.results) == 4
+    assert sum(who == "proposed" for who, _ in c.results) == 5
+    assert not any(who == "tsmc" and r.text.startswith("chattering") for who, r in c.results)
 
 
 def test_each_controller_flies_its_own_gains(short_runs):
@@ -72,13 +75,17 @@ def _crashed_log(crash: float) -> FlightLog:
     return log
 
 
+SETTINGS = metrics.Settings(settle=0.0, recovery_band=0.1, recovery_hold=0.0, lost_band=1.0, onset=0.2,
+                            duration=1.0)
+
+
 def test_a_crash_counts_as_infinitely_bad_in_comparisons():
     log = _crashed_log(0.99)
-    assert compare._windowed(log, "rmse_pos", 0.5, None, 0.1) == math.inf  # window runs past the crash
-    assert compare._windowed(log, "rmse_pos", 0.1, 0.5, 0.1) == 0.0  # the window ended before it
-    assert compare._windowed(log, "crash_time", None, None, 0.1) == pytest.approx(0.99)
-    assert compare._windowed(log, "recovery_time", None, None, 0.1) == math.inf
-    assert compare.lost_time(log, 0.0, 1.0) == pytest.approx(0.99)
+    assert compare._windowed(log, "rmse_pos", 0.5, None, SETTINGS) == math.inf  # window runs past the crash
+    assert compare._windowed(log, "rmse_pos", 0.1, 0.5, SETTINGS) == 0.0  # the window ended before it
+    assert compare._windowed(log, "crash_time", None, None, SETTINGS) == pytest.approx(0.99)
+    assert compare._windowed(log, "recovery_time", None, None, SETTINGS) == math.inf
+    assert metrics.lost_time(log, SETTINGS) == pytest.approx(0.99)
 
 
 def test_figures_are_skipped_with_a_note_without_matplotlib(short_runs, tmp_path, monkeypatch, capsys):
@@ -203,7 +210,7 @@ def test_qsmc_compare_end_to_end(tmp_path):
     scen.write_text(text, encoding="utf-8")
     proc = subprocess.run(
         [sys.executable, "-m", "qsmc", "compare", str(scen), "--jobs", "2", "--out", str(out),
-         "--set", "duration=3", "--set", "faults.onset=1.5", "--set", "compare.settle=0.5",
+         "--set", "duration=3", "--set", "faults.onset=1.5", "--set", "metrics.settle=0.5",
          "--set", "compare.assertions=[{metric: chattering_index, after: 0.5, controller: proposed, "
                   "less_than: [tsmc, btsmc]}]"],
         capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=tmp_path)

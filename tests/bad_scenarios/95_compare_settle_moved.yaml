@@ -1,0 +1,3 @@
+# expect: :3:3: compare.settle: moved to metrics.settle
+compare:
+  settle: 5.0
