@@ -519,10 +519,10 @@ _MOVED = "moved to metrics.{} (one setting for qsmc run, its assertions and qsmc
 METRICS_SECTION = Map({  # how the metrics are defined, for qsmc run, the assertions and qsmc compare alike
     "settle": Num(10.0, ge=0.0, unit="s", doc="end of the take-off: the tracking and pre-fault windows start here"),
     "recovery": Map({
-        "band": Num(0.1, gt=0.0, unit="m", doc="recovered: |e_p| stays below this after the fault ..."),
+        "band": Num(0.1, gt=0.0, unit="m", doc="recovered: ‖e_p‖ stays below this after the fault ..."),
         "hold": Num(5.0, ge=0.0, unit="s", doc="... until the end, for at least this long (else: not recovered)"),
     }),
-    "lost_band": Num(1.0, gt=0.0, unit="m", doc="'lost control' when |e_p| first exceeds this after settle"),
+    "lost_band": Num(1.0, gt=0.0, unit="m", doc="'lost control' when ‖e_p‖ first exceeds this after settle"),
 })
 
 COMPARE = Map({  # qsmc compare (docs/baselines.md)

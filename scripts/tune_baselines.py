@@ -63,7 +63,7 @@ TIED = {("aibs", "position_xy"): ("lam", lambda g: g["c1"] ** 2 / 4.0),  # integ
 
 def cost(f: compare.Flight, cfg: dict) -> tuple[float, bool]:
     r = f.row
-    settle, onset, end = cfg["compare"]["settle"], cfg["faults"]["onset"], cfg["duration"]
+    settle, onset, end = cfg["metrics"]["settle"], cfg["faults"]["onset"], cfg["duration"]
     pre, post = onset - settle, end - onset
     rmse = math.sqrt((pre * r["rmse_pre"] ** 2 + post * r["rmse_post"] ** 2) / (pre + post))
     ok = not f.crashed and r["saturation_fraction"] <= MAX_SATURATION
