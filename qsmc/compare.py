@@ -425,7 +425,8 @@ def check(c: Comparison) -> None:
         name = f"{a['metric']}{_window_text(a)}"
         if not _is_comparison(a):  # a claim on one flight, evaluated where it flew
             if who in c.flights:
-                c.results.append(("compare", c.flights[who].claims[i]))
+                r = c.flights[who].claims[i]
+                c.results.append(("compare", dataclasses.replace(r, text=f"{r.text}  ({who}: {r.measured})")))
             else:
                 c.skipped.append(f"{name}: {who} {_bound(a)} ({who} not flown)")
             continue

@@ -70,7 +70,9 @@ def test_compare_claims_on_one_flight_and_zero_checks():
                                " {metric: crashed, controller: aibs, equals: false}]"])
     c = compare.run(sc, ["proposed", "tsmc"], jobs=1)
     texts = [(r.text, r.passed) for _, r in c.results]
-    assert texts == [("crashed: tsmc == true", False), ("rmse_pos[t >= 1 s]: tsmc < 0.5", True)]
+    assert [(t.split("  (")[0], ok) for t, ok in texts] == [("crashed: tsmc == true", False),
+                                                            ("rmse_pos[t >= 1 s]: tsmc < 0.5", True)]
+    assert texts[0][0].endswith("(tsmc: no)")
     assert c.skipped == ["crashed: aibs == false (aibs not flown)"]
     none = compare.run(scenario.load(CASE0, ["duration=2", "assertions=[]", "compare.assertions=[]"]), ["tsmc"], 1)
     assert none.results == [] and not none.passed  # zero checks is not a pass

@@ -125,14 +125,14 @@ def test_mutated_scenarios_fly_or_fail_in_one_line(mutations: list, splice: tupl
                 raise AssertionError(f"SystemExit {e.code}: {stderr.getvalue()}") from None
         o, e = stdout.getvalue(), stderr.getvalue()
         leftovers = sorted(p.name for p in out.parent.iterdir())
-    assert code in (0, 1, 2), (code, o, e)
+    assert code in (0, 1, 2, cli.EXIT_NO_ASSERTIONS), (code, o, e)  # 5: a mutant without (applicable) assertions
     if code == 2:
         assert e.startswith("qsmc: ") and e.endswith("\n") and len(e.splitlines()) == 1, e
         assert o == "" and leftovers == [], (o, leftovers)
     else:
         assert "crashed" in o and leftovers == ["x.rrd"], (o, e, leftovers)
         for line in e.splitlines():
-            assert line.startswith(("assertion failed: ", "qsmc: MuJoCo warning: ")), e
+            assert line.startswith(("assertion failed: ", "qsmc: MuJoCo warning: ", "qsmc: no assertion applied")), e
 
 
 def _dotted(path: tuple) -> str:
@@ -164,7 +164,7 @@ def test_random_set_overrides_fly_or_fail_in_one_line(items: list) -> None:
             code = cli.main(["run", str(src), *args, "--out", str(out), "-q"])
         o, e = stdout.getvalue(), stderr.getvalue()
         leftovers = sorted(p.name for p in Path(d).iterdir())
-    assert code in (0, 1, 2), (code, o, e)
+    assert code in (0, 1, 2, cli.EXIT_NO_ASSERTIONS), (code, o, e)
     if code == 2:
         assert e.startswith("qsmc: ") and len(e.splitlines()) == 1 and o == "" and leftovers == [], (e, o, leftovers)
     else:
