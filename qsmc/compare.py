@@ -29,7 +29,7 @@ import sys
 import threading
 import warnings
 import weakref
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterator
 
@@ -417,7 +417,7 @@ def check(c: Comparison) -> None:
         if not _is_comparison(a):  # a claim on one flight, evaluated where it flew
             if who in c.flights:
                 r = c.flights[who].claims[i]
-                c.results.append(("compare", dataclasses.replace(r, text=f"{r.text}  ({who}: {r.measured})")))
+                c.results.append(("compare", replace(r, text=f"{r.text}  ({who}: {r.measured})")))
             else:
                 c.skipped.append(f"{name}: {who} {_bound(a)} ({who} not flown)")
             continue

@@ -12,7 +12,7 @@ from qsmc import kernel, metrics, scenario, sim
 
 ROOT = Path(__file__).resolve().parent.parent
 CASE0 = ROOT / "scenarios" / "case0_hexagon_nofault.yaml"
-HOVER = ["trajectory.kind=waypoints", "trajectory.waypoints=[{t: 0, pos: [0, 0, 1]}]", "trajectory.yaw_steps=[[0, 0]]"]
+HOVER = ["trajectory.kind=waypoints", "trajectory.waypoints=[{t: 0, pos: [0, 0, 1]}]"]  # waypoints have their own yaw (0)
 
 
 def _fly(overrides, loop="auto"):
