@@ -395,9 +395,11 @@ def run(sc: Scenario, kinds: list[str] | None = None, jobs: int | None = None) -
 _window_text = metrics.window_text
 
 
-def _num(v: float, f: Flight) -> str:
+def _num(v: float, f: Flight, metric: str = "") -> str:
     if math.isnan(v):
         return "nan"
+    if math.isinf(v) and metric == "recovery_time":
+        return "crashed" if f.crashed else "not recovered"
     if math.isinf(v) and f.crashed:
         return f"crashed at t = {f.log.crash_time:.2f} s, window incomplete"
     return "inf" if math.isinf(v) else f"{v:.4g}"
@@ -430,8 +432,9 @@ def check(c: Comparison) -> None:
                 fw, fo = c.flights[who], c.flights[other]
                 v, w = fw.values[i], fo.values[i]
                 ok = not (math.isnan(v) or math.isnan(w)) and (v < w if op == "<" else v > w)
-                text = f"{name}: {who} {op} {other}  ({who} {_num(v, fw)}, {other} {_num(w, fo)})"
-                c.results.append(("compare", metrics.AssertionResult(text, v, ok, f"{_num(v, fw)} vs {_num(w, fo)}")))
+                nv, nw = _num(v, fw, a["metric"]), _num(w, fo, a["metric"])
+                text = f"{name}: {who} {op} {other}  ({who} {nv}, {other} {nw})"
+                c.results.append(("compare", metrics.AssertionResult(text, v, ok, f"{nv} vs {nw}")))
 
 
 # --------------------------------------------------------------------------- table
