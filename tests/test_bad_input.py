@@ -36,6 +36,30 @@ def qsmc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           text=True, timeout=120, stdin=subprocess.DEVNULL)
 
 
+def qsmc_in_process(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    """`qsmc run ARGS` through cli.main in this process (the corpus: ~0.5 s less per case than a subprocess).
+
+    An exception escaping main fails the test as a traceback would; a few corpus cases and every
+    filesystem case still run in a subprocess, for the real stderr."""
+    import contextlib
+    import io
+
+    from qsmc import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    here = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = cli.main(["run", *args])
+    finally:
+        os.chdir(here)
+    return subprocess.CompletedProcess(["qsmc", "run", *args], code, out.getvalue(), err.getvalue())
+
+
+SUBPROCESS_CASES = {p.name for p in CASES[::15]}  # these also prove "no traceback" on the real stderr
+
+
 def assert_bad_input(proc: subprocess.CompletedProcess, expect: str, out: Path, *, out_dir_empty: bool = True) -> str:
     """Exit 2, exactly one line on stderr starting 'qsmc: ' and holding `expect`, nothing else written."""
     assert "Traceback" not in proc.stderr + proc.stdout, proc.stderr
@@ -69,7 +93,8 @@ def test_corpus_has_one_file_per_failure() -> None:
 
 @pytest.mark.parametrize("path", CASES, ids=lambda p: p.stem)
 def test_bad_scenario_file(path: Path, out: Path, tmp_path: Path) -> None:
-    proc = qsmc(str(path), "--out", str(out), cwd=tmp_path)
+    run = qsmc if path.name in SUBPROCESS_CASES else qsmc_in_process
+    proc = run(str(path), "--out", str(out), cwd=tmp_path)
     line = assert_bad_input(proc, expectation(path), out)
     assert line.startswith(f"qsmc: {path}"), "the message names the file first"
     assert not (tmp_path / "qsmc-pwned").exists(), "no scenario string is ever run as code"
@@ -230,7 +255,7 @@ SET_CASES = [
 @pytest.mark.parametrize("args,expect", SET_CASES, ids=[" ".join(a) for a, _ in SET_CASES])
 def test_bad_set(args: list[str], expect: str, out: Path, tmp_path: Path) -> None:
     sets = [x for a in args for x in ("--set", a)]
-    assert_bad_input(qsmc(str(BASE), *sets, "--out", str(out), cwd=tmp_path), expect, out)
+    assert_bad_input(qsmc_in_process(str(BASE), *sets, "--out", str(out), cwd=tmp_path), expect, out)
     assert not (tmp_path / "qsmc-pwned").exists()
 
 
