@@ -1,18 +1,19 @@
 """Command line: ``qsmc run SCENARIO``. Exit status 0 = assertions hold, 1 = one failed, 2 = bad input,
-5 = flown but no assertion applied (nothing was checked; as pytest's 5 for "no tests collected")."""
+3 = an output file could not be written, 5 = flown but no assertion applied (nothing was checked; as
+pytest's 5 for "no tests collected"), 130 = interrupted."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import os
 import signal
 import sys
-import tempfile
 import threading
 from pathlib import Path
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+from . import output
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 EXIT_NO_ASSERTIONS = 5  # flown, but no assertion applied: CI must not go green on zero checks
 
 
@@ -32,7 +33,7 @@ def _parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=epilog,
                        description="Fly one scenario headless, print metrics, check its assertions and write "
                                    "a Rerun .rrd. Exit 0 if every assertion holds, 1 if one fails, 2 on bad input, "
-                                   "5 if no assertion applied to the flight.")
+                                   "3 if the .rrd cannot be written, 5 if no assertion applied to the flight.")
     r.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override a scenario value, e.g. --set controller.attitude.K=6 (repeatable)")
@@ -50,7 +51,8 @@ def _parser() -> argparse.ArgumentParser:
                     "one metrics table, write it as table.md and table.csv, one compare.rrd with every flight "
                     "under its own entity path, and PNG figures (with matplotlib, the 'plots' extra). Exit 0 if "
                     "every assertion holds (the per-flight assertions of each flown controller and the "
-                    "scenario's compare.assertions), 1 if one fails, 2 on bad input, 5 if none applied.",
+                    "scenario's compare.assertions), 1 if one fails, 2 on bad input, 3 if an output file "
+                    "cannot be written, 5 if none applied.",
         epilog=epilog + "Gains of the other kinds: compare.gains.<kind> in the scenario, else the registered defaults.")
     c.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml")
     c.add_argument("--controllers", metavar="LIST",
@@ -80,7 +82,7 @@ def _compare_dir(arg: str | None, name: str) -> Path:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise BadInput(f"{path}: cannot create the output directory: {e.strerror}") from None
-    why = _cannot_create_in(path)
+    why = output.cannot_create_in(path)
     if why:
         raise BadInput(f"{path}: cannot write in the output directory: {why}")
     return path
@@ -112,11 +114,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
     result = compare.run(sc, kinds, args.jobs)
     print(f"\n{sc.name}: qsmc compare, {sc.cfg['duration']:g} s, seed {sc.cfg['seed']}")
     print(compare.table_text(result))
-    written = compare.write_tables(result, out)
-    if not args.no_rrd:
-        written.append(compare.write_rrd(result, out / "compare.rrd"))
-    if not args.no_figures:
-        written.extend(compare.write_figures(result, out))
     for f in result.flights.values():
         if f.crashed:
             print(f"{f.kind}: crashed at t = {f.log.crash_time:.3f} s: {f.log.crash_reason}")
@@ -129,11 +126,17 @@ def cmd_compare(args: argparse.Namespace) -> int:
             print(f"  SKIP  {s}")
     if not result.results:
         print("no assertion applied: nothing was checked")
-    for p in written:
-        print(f"wrote {p}")
     failed = [(w, a) for w, a in result.results if not a.passed]
     for who, a in failed:
         print(f"assertion failed: {who + ': ' if who != 'compare' else ''}{a.text}", file=sys.stderr)
+    sys.stdout.flush()  # every result is out before the files are written (an OutputError ends the run)
+    written = compare.write_tables(result, out)
+    if not args.no_rrd:
+        written.append(compare.write_rrd(result, out / "compare.rrd"))
+    if not args.no_figures:
+        written.extend(compare.write_figures(result, out))
+    for p in written:
+        print(f"wrote {p}")
     if not result.results:
         print(f"qsmc: no assertion applied to the flights: nothing was checked (exit {EXIT_NO_ASSERTIONS})",
               file=sys.stderr)
@@ -141,44 +144,23 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return EXIT_FAILED if failed else EXIT_OK
 
 
-def _cannot_create_in(directory: Path) -> str | None:
-    """Why no file can be created in `directory`, or None if one can.
-
-    Tried for real with a temporary file: os.access is wrong for root and for read-only mounts.
-    """
-    try:
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".qsmc-write-test-")
-    except OSError as e:
-        return e.strerror or str(e)
-    os.close(fd)
-    os.unlink(tmp)
-    return None
-
-
 def _output_path(arg: str | None, cfg_rrd: str | None, name: str) -> Path:
     """Resolve and check the .rrd path before any simulation work.
 
     --out must name a file in an existing directory; the scenario's output.rrd and the default
-    runs/<name>.rrd get their directory created. The file is written as <path>.partial, then renamed.
+    runs/<name>.rrd get their directory created. The file is written by `qsmc.output` (atomically).
     """
     path = Path(arg) if arg is not None else Path(cfg_rrd) if cfg_rrd else Path("runs") / f"{name}.rrd"
     where = f"--out {arg}" if arg is not None else f"output.rrd {path}" if cfg_rrd else str(path)
-    if path.is_dir():
-        raise BadInput(f"{where}: is a directory; give a file name such as {path / (name + '.rrd')}")
-    if path.exists() and not path.is_file():  # os.replace would put a regular file in place of a device
-        raise BadInput(f"{where}: exists and is not a regular file")
-    parent = path.parent
-    if arg is None:
+    if arg is None and not path.is_dir():
         try:
-            parent.mkdir(parents=True, exist_ok=True)
+            path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as e:
-            raise BadInput(f"{where}: cannot create the output directory {parent}: {e.strerror}") from None
-    if not parent.is_dir():
-        raise BadInput(f"{where}: {parent} is not a directory" if parent.exists() else
-                       f"{where}: the directory {parent} does not exist")
-    why = _cannot_create_in(parent)
-    if why:
-        raise BadInput(f"{where}: cannot write in the directory {parent}: {why}")
+            raise BadInput(f"{where}: cannot create the output directory {path.parent}: {e.strerror}") from None
+    try:
+        output.check_target(path, where, example=str(path / f"{name}.rrd"))
+    except output.OutputError as e:
+        raise BadInput(str(e)) from None
     return path
 
 
@@ -243,10 +225,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         v = "" if a.text.startswith("crashed") else f": measured {a.measured}"
         print(f"assertion failed: {a.text}{v}", file=sys.stderr)
     if out is not None:
-        try:
-            sim.write_rrd(result, str(out))
-        except OSError as e:  # the metrics above are printed; nothing is left under the name
-            raise BadInput(f"{out}: cannot write the .rrd: {e.strerror or e}") from None
+        sys.stdout.flush()  # the metrics are out before the .rrd is written (an OutputError ends the run)
+        sim.write_rrd(result, str(out))
         args.written = out  # for the message if Ctrl-C comes now: the .rrd is complete
         print(f"wrote {out}")
     if result.status == "unchecked":
@@ -294,6 +274,9 @@ def main(argv: list[str] | None = None) -> int:
                 except (ScenarioError, BadInput) as e:
                     print(f"qsmc: {one_line(str(e))}", file=sys.stderr)
                     return EXIT_BAD_INPUT
+                except output.OutputError as e:  # the results are printed; nothing is left under the name
+                    print(f"qsmc: {one_line(str(e))}", file=sys.stderr)
+                    return EXIT_OUTPUT
             except BaseException:
                 if not _Signals.received:
                     raise

@@ -31,7 +31,7 @@ from .vehicle import VehicleParams
 _V = VehicleParams()  # the vehicle defaults are written once, in qsmc/vehicle.py
 
 MAX_FILE_BYTES = 1_000_000  # a scenario is a few kB; refuse anything that is not plausibly one
-MAX_STEPS = 1_000_000  # physics steps per flight: the flight log holds every step (sim.bytes_per_step each)
+MAX_STEPS = 1_000_000  # physics steps per flight: the flight log holds every step (flightlog.bytes_per_step each)
 MIN_MASS, MIN_INERTIA = 1e-9, 1e-12  # kg, kg m^2: MuJoCo refuses bodies below mjMINVAL = 1e-15
 
 METRICS = (
@@ -547,7 +547,7 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
         raise err(["duration"], f"duration = {cfg['duration']:g} s is shorter than one timestep "
                   f"({sim['timestep']:g} s): nothing would be flown")
     if cfg["duration"] / sim["timestep"] > MAX_STEPS:
-        from .sim import bytes_per_step  # only on this error path: it imports MuJoCo
+        from .flightlog import bytes_per_step  # only on this error path: it imports NumPy
 
         raise err(["duration"], f"duration / timestep = {cfg['duration'] / sim['timestep']:.3g} steps; at most "
                   f"{MAX_STEPS:g} (the flight log keeps every step: up to {bytes_per_step(0) / 1000:.2f} kB each "

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qsmc import cli, compare, metrics, scenario, sim
+from qsmc import cli, compare, flightlog, metrics, scenario, sim
 from qsmc.flightlog import FlightLog
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -156,13 +156,13 @@ def test_step_cap_message_gives_the_measured_size():
     with pytest.raises(scenario.ScenarioError) as e:
         scenario.load(BASE, ["duration=2000"])
     kb = re.search(r"up to ([0-9.]+) kB each", str(e.value)).group(1)
-    assert kb == f"{sim.bytes_per_step(0) / 1000:.2f}"
+    assert kb == f"{flightlog.bytes_per_step(0) / 1000:.2f}"
     # what a flight really holds per step: its rows and the FlightLog built from them (the Python loop)
     s = sim.setup(scenario.load(BASE, ["duration=0.2"]))
     k = len(s.controller.telemetry_names)
     log = sim.simulate(s, loop="python")
-    held = sum(getattr(log, name).nbytes for name in FlightLog.SERIES) / log.n + 8 * (sim.ROW_WIDTH + k)
-    assert held == sim.bytes_per_step(k) and 500 < held < 1500  # not the "about 3 kB" it used to claim
+    held = sum(getattr(log, name).nbytes for name in FlightLog.SERIES) / log.n + 8 * (flightlog.ROW_WIDTH + k)
+    assert held == flightlog.bytes_per_step(k) and 500 < held < 1500  # not the "about 3 kB" it used to claim
 
 
 HUGE = ["trajectory.altitude=1e300", "vehicle.arm_length=1e300", "noise.roll.variance=1e300",
