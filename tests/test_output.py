@@ -17,7 +17,10 @@ from qsmc import cli, output, rerun_log, scenario, sim
 
 ROOT = Path(__file__).resolve().parent.parent
 FAULT = ROOT / "scenarios" / "hexagon_fault.yaml"
-QUIET = ["--set", "assertions=[]", "-q"]  # no assertion lines on stderr: a failure must be its only line
+# one assertion that always holds: nothing on stderr (a failure must be its only line), and not "nothing was
+# checked" (exit 5)
+ALWAYS = "assertions=[{metric: crash_time, above: -1.0}]"
+QUIET = ["--set", ALWAYS, "-q"]
 ENOSPC_LINE = "cannot write the file: No space left on device"
 
 
@@ -189,7 +192,7 @@ def test_full_disk_mid_rrd_keeps_the_previous_file(tmp_path: Path) -> None:
 
 def test_full_disk_in_compare(tmp_path: Path) -> None:
     """qsmc compare: a full disk at the tables, and one that fills in the middle of compare.rrd."""
-    args = ["compare", str(FAULT), "--controllers", "proposed", "--set", "duration=2", "--set", "assertions=[]",
+    args = ["compare", str(FAULT), "--controllers", "proposed", "--set", "duration=2", "--set", ALWAYS,
             "--set", "compare.assertions=[]", "--no-figures"]
     probe = qsmc(*args, "--out", str(tmp_path / "probe"), cwd=tmp_path)
     assert probe.returncode == 0, probe.stderr
