@@ -1,5 +1,7 @@
+"""Shared fixtures. The tests import the installed qsmc (`pip install -e '.[test]'`): no sys.path edits,
+so they pass from any working directory."""
+
 import math
-import sys
 from pathlib import Path
 
 import pytest
@@ -7,13 +9,16 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
 
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
 
 @pytest.fixture
 def root() -> Path:
     return ROOT
+
+
+@pytest.fixture(name="double_integrator")
+def double_integrator_fixture():
+    """`double_integrator(step, ...)`: close one axis law around a double integrator (see below)."""
+    return double_integrator
 
 
 def double_integrator(step, e0=0.5, de0=0.0, T=15.0, dt=1e-3, dist=lambda t: 0.3 * math.sin(2 * t)):

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from conftest import double_integrator
 
 from qsmc import controllers, metrics, scenario, sim
 from qsmc.controllers.aibs import ABFNITSMAxis, AIBSAxis
@@ -27,10 +26,13 @@ controller: {{kind: {kind}}}
 """
 
 
-def _double_integrator(step, **kw):
+@pytest.fixture(name="_double_integrator")
+def _double_integrator_fixture(double_integrator):
     """The shared double integrator, with a constant + sine disturbance by default."""
-    kw.setdefault("dist", lambda t: 0.3 + 0.3 * math.sin(2 * t))
-    return double_integrator(step, **kw)
+    def close(step, **kw):
+        kw.setdefault("dist", lambda t: 0.3 + 0.3 * math.sin(2 * t))
+        return double_integrator(step, **kw)
+    return close
 
 
 def test_kinds_match_the_schema():
@@ -38,21 +40,21 @@ def test_kinds_match_the_schema():
     assert set(controllers.TITLES) == set(controllers.KINDS)
 
 
-def test_btsmc_rejects_a_constant_disturbance():
+def test_btsmc_rejects_a_constant_disturbance(_double_integrator):
     """The integral terminal surface acts as integral action: a constant + sine disturbance leaves no offset."""
     law = BTSMCAxis(A=7, B=5, beta=0.5, K1=2.0, k=2.0, eta=0.5, boundary=0.05)
     e, de = _double_integrator(lambda e, de, dt: law.step(e, de, 0.0, dt, False))
     assert abs(e) < 0.01 and abs(de) < 0.05
 
 
-def test_tsmc_without_integral_action_keeps_an_offset_beyond_eta():
+def test_tsmc_without_integral_action_keeps_an_offset_beyond_eta(_double_integrator):
     """NTSM with |D| > eta settles where k s = D: an offset (the reason TSMC needs stiff gains)."""
     law = TSMCAxis(A=7, B=5, beta=0.5, k=1.0, eta=0.1, boundary=0.0)
     e, _ = _double_integrator(lambda e, de, dt: law.step(e, de, 0.0), dist=lambda t: 0.5)
     assert e == pytest.approx(0.4, abs=0.05)
 
 
-def test_aibs_axis_converges_and_its_bound_estimate_stays_bounded():
+def test_aibs_axis_converges_and_its_bound_estimate_stays_bounded(_double_integrator):
     law = AIBSAxis(c1=4.0, c2=8.0, lam=4.0, gamma=2.0, sigma=0.5, D0=0.0, D_max=5.0, boundary=0.05)
     e, de = _double_integrator(lambda e, de, dt: law.step(e, de, 0.0, dt, False))
     assert abs(e) < 0.01 and abs(de) < 0.05
@@ -68,7 +70,7 @@ def test_aibs_integral_is_held_while_saturated():
     assert law.chi == pytest.approx(1e-3)  # only the first step, from 0, may start it
 
 
-def test_abfnitsm_axis_rejects_a_disturbance_torque():
+def test_abfnitsm_axis_rejects_a_disturbance_torque(_double_integrator):
     J = 1.45e-3
     law = ABFNITSMAxis(c1=20.0, k1=10.0, k2=5.0, gamma_exp=0.7, k3=10.0, rho0=0.0, gamma_rho=50.0, sigma=0.5,
                        rho_max=50.0, boundary=0.05, J=J)

@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 import pytest
+from pathlib import Path
 
 from qsmc import kernel, scenario, sim, trajectories
 from qsmc.compare import flight_scenario
@@ -14,8 +15,8 @@ from qsmc.controllers.proposed import Proposed
 from qsmc.flightlog import FlightLog
 from qsmc.plant import Disturbance, RotorFaults
 
-from conftest import ROOT
 
+ROOT = Path(__file__).resolve().parent.parent
 FAULT = ROOT / "scenarios" / "hexagon_fault.yaml"
 
 

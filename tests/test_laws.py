@@ -4,7 +4,6 @@ import math
 
 import pytest
 
-from conftest import double_integrator
 
 from qsmc.controllers.base import sat, sig
 from qsmc.controllers.command_filter import CommandFilter, wrap_near
@@ -49,13 +48,13 @@ def test_ntsm_equivalent_control_cancels_e_dot():
     assert law.s == pytest.approx(s0, abs=2e-3)
 
 
-def test_tsmc_converges_under_bounded_disturbance():
+def test_tsmc_converges_under_bounded_disturbance(double_integrator):
     law = TSMCAxis(A=5, B=3, beta=0.05, k=100.0, eta=150.0, boundary=2.0)
     e, de = double_integrator(lambda e, de, dt: law.step(e, de, 0.0))
     assert abs(e) < 0.01 and abs(de) < 0.05
 
 
-def test_statsmc_converges_and_integral_rejects_constant_disturbance():
+def test_statsmc_converges_and_integral_rejects_constant_disturbance(double_integrator):
     law = STATSMCAxis(A=7, B=5, beta=0.5, K=3.0, eta=3.0, boundary=0.0, nu_max=5.0)
     e, de = double_integrator(lambda e, de, dt: law.step(e, de, 0.0, dt, False), T=30.0, dist=lambda t: 0.4)
     assert abs(e) < 0.01

@@ -13,11 +13,10 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from qsmc import kernel, metrics, scenario, sim
+from qsmc.compare import flight_scenario
 
-from qsmc import kernel, metrics, scenario, sim  # noqa: E402
-from qsmc.compare import flight_scenario  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 PINNED = Path(__file__).parent / "data" / "pinned_flights.json"
 CASES = {  # name: (scenario, --set overrides, controller kind)
