@@ -1,4 +1,5 @@
-"""Command line: ``qsmc run SCENARIO``. Exit status 0 = assertions hold, 1 = one failed, 2 = bad input."""
+"""Command line: ``qsmc run SCENARIO``, ``qsmc compare SCENARIO``, ``qsmc export SOURCE``.
+Exit status 0 = assertions hold, 1 = one failed, 2 = bad input."""
 
 from __future__ import annotations
 
@@ -20,7 +21,10 @@ class BadInput(Exception):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .export import version
+
     p = argparse.ArgumentParser(prog="qsmc", description="Fault-tolerant quadrotor control test bench on MuJoCo.")
+    p.add_argument("--version", action="version", version=f"qsmc {version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     r = sub.add_parser("run", help="fly one scenario and check its assertions",
                        description="Fly one scenario headless, print metrics, check its assertions and write "
@@ -61,7 +65,94 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--jobs", type=int, metavar="N", help="parallel processes (default: min(4, CPUs))")
     c.add_argument("--no-rrd", action="store_true", help="do not write compare.rrd")
     c.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
+
+    e = sub.add_parser(
+        "export", help="write a flight's time series as Parquet or CSV",
+        description="Write one flight's time series as a table, Parquet or CSV, with unit-suffixed column names. "
+                    "From a scenario (.yaml): fly it and write every logged step at full rate (time, states, "
+                    "references, errors, commanded and actual rotor speeds, wrenches, controller internals). From "
+                    "an .rrd: read back the plotted series of one flight; above 10000 samples a series is stored "
+                    "as its min/max envelope, so rows are not evenly spaced and NaN marks a series without a "
+                    "sample at that time (docs/api.md). Exit 0, or 2 on bad input.")
+    e.add_argument("source", help="scenario YAML file (fly it) or qsmc .rrd file (read it back)")
+    e.add_argument("--out", help="output file, .parquet or .csv (default: runs/<scenario>.parquet, or the "
+                                 ".rrd's name with .parquet)")
+    e.add_argument("--format", choices=("parquet", "csv"), help="output format (default: from the --out suffix)")
+    e.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="scenario only: override a scenario value (repeatable)")
+    e.add_argument("--controller", metavar="KIND", help="scenario only: fly this controller instead")
+    e.add_argument("--flight", metavar="NAME", help=".rrd only: which flight of a compare.rrd (e.g. tsmc)")
     return p
+
+
+def _export_path(arg: str | None, default: Path, fmt: str | None) -> tuple[Path, str]:
+    """Resolve and check the output of qsmc export before any simulation work: (path, format)."""
+    from .export import format_of
+
+    path = Path(arg) if arg is not None else default.with_suffix(f".{fmt or 'parquet'}")
+    where = f"--out {arg}" if arg is not None else str(path)
+    try:
+        fmt = format_of(path, fmt)
+    except ValueError as e:
+        raise BadInput(f"--out {arg}: {str(e).split(': ', 1)[1]}") from None
+    if path.is_dir():
+        raise BadInput(f"{where}: is a directory; give a file name such as {path / ('flight.' + fmt)}")
+    if path.exists() and not path.is_file():
+        raise BadInput(f"{where}: exists and is not a regular file")
+    if arg is None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise BadInput(f"{where}: cannot create the output directory {path.parent}: {e.strerror}") from None
+    if not path.parent.is_dir():
+        raise BadInput(f"{where}: the directory {path.parent} does not exist")
+    why = _cannot_create_in(path.parent)
+    if why:
+        raise BadInput(f"{where}: cannot write in the directory {path.parent}: {why}")
+    return path, fmt
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from . import export
+
+    src = Path(args.source)
+    if src.suffix.lower() == ".rrd":
+        for flag, given in (("--set", args.overrides), ("--controller", args.controller)):
+            if given:
+                raise BadInput(f"{flag}: only for a scenario; {src} is an .rrd")
+        out, fmt = _export_path(args.out, src, args.format)
+        try:
+            table = export.rrd_table(src, args.flight)
+        except (OSError, ValueError) as e:
+            raise BadInput(str(e)) from None
+        what = f"{table.schema.metadata[b'qsmc.flight'].decode()} from {src} (plotted series, see --help)"
+    else:
+        if args.flight is not None:
+            raise BadInput(f"--flight: only for an .rrd; {src} is a scenario")
+        from . import scenario as scn
+
+        sc = scn.load(args.source, args.overrides)
+        if args.controller is not None and args.controller != sc.cfg["controller"]["kind"]:
+            from .compare import flight_scenario
+
+            try:
+                sc = flight_scenario(sc, args.controller)
+            except ValueError as e:
+                raise BadInput(f"--controller {args.controller}: {e}") from None
+        out, fmt = _export_path(args.out, Path("runs") / sc.name, args.format)
+        from . import sim
+
+        result = sim.run(sc, None)
+        table = export.log_table(result.log, sc.name)
+        crash = f", crashed at t = {result.log.crash_time:.3f} s" if result.log.crash_time is not None else ""
+        what = f"{result.log.controller} on {sc.name}, full rate{crash}"
+    try:
+        export.write_table(table, out, fmt)
+    except OSError as e:  # nothing is left under the name
+        raise BadInput(f"{out}: cannot write: {e.strerror or e}") from None
+    args.written = out
+    print(f"wrote {out}: {table.num_rows} rows x {table.num_columns} columns, {what}")
+    return EXIT_OK
 
 
 def _compare_dir(arg: str | None, name: str) -> Path:
@@ -269,7 +360,7 @@ def main(argv: list[str] | None = None) -> int:
                 from .scenario import ScenarioError, one_line
 
                 try:
-                    return {"run": cmd_run, "compare": cmd_compare}[args.command](args)
+                    return {"run": cmd_run, "compare": cmd_compare, "export": cmd_export}[args.command](args)
                 except (ScenarioError, BadInput) as e:
                     print(f"qsmc: {one_line(str(e))}", file=sys.stderr)
                     return EXIT_BAD_INPUT

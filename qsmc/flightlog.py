@@ -1,10 +1,54 @@
-"""Preallocated per-step buffers of one flight, filled by `sim.simulate` and read by logging and metrics."""
+"""Preallocated per-step buffers of one flight, filled by `sim.simulate` and read by logging and metrics.
+
+`COLUMNS` declares every logged field's exported column names and unit, once: `FlightLog.to_arrow()`,
+`.to_pandas()` and `qsmc export` read it. A new field of FlightLog needs one entry there
+(tests/test_export.py fails for a field without one).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
+
+
+class Column(NamedTuple):
+    """Exported columns of one FlightLog field: `{name}_{part}_{unit}` per part (or `{name}_{unit}` for a 1-D field),
+    without the unit suffix when `unit` is empty. `source` is the FlightLog field, or a derived series
+    (see `FlightLog.series`)."""
+
+    source: str
+    name: str
+    parts: tuple[str, ...]  # one per column of the field; () for a 1-D field
+    unit: str  # as an identifier: m, m_per_s, rad, rad_per_s, N, N_m; "" for none
+    first: int = 0  # the field's column of the first part
+
+
+XYZ, RPY, ROTORS = ("x", "y", "z"), ("roll", "pitch", "yaw"), ("1", "2", "3", "4")
+WRENCH_PARTS = ("T", "Mx", "My", "Mz")
+
+COLUMNS: tuple[Column, ...] = (
+    Column("t", "t", (), "s"),
+    Column("pos", "pos", XYZ, "m"),
+    Column("vel", "vel", XYZ, "m_per_s"),
+    Column("quat", "quat", ("w", "x", "y", "z"), ""),
+    Column("euler", "euler", RPY, "rad"),
+    Column("euler_meas", "euler_meas", RPY, "rad"),
+    Column("pos_ref", "pos_ref", XYZ, "m"),
+    Column("euler_ref", "euler_ref", RPY, "rad"),
+    Column("pos_err", "pos_err", XYZ, "m"),  # derived: pos - pos_ref
+    Column("euler_err", "euler_err", RPY, "rad"),  # derived: euler - euler_ref wrapped to [-pi, pi)
+    Column("omega_cmd", "omega_cmd", ROTORS, "rad_per_s"),
+    Column("omega_act", "omega_act", ROTORS, "rad_per_s"),
+    Column("wrench_cmd", "wrench_cmd", WRENCH_PARTS[:1], "N"),
+    Column("wrench_cmd", "wrench_cmd", WRENCH_PARTS[1:], "N_m", first=1),
+    Column("wrench_act", "wrench_act", WRENCH_PARTS[:1], "N"),
+    Column("wrench_act", "wrench_act", WRENCH_PARTS[1:], "N_m", first=1),
+    Column("saturated", "saturated", (), ""),
+    # telemetry: one column ctrl_<name> per controller internal, in the controller's own units (not declared)
+)
+DERIVED = frozenset({"pos_err", "euler_err"})
 
 
 @dataclass
@@ -68,3 +112,60 @@ class FlightLog:
             kw[k] = kw[k][:n][idx] if every > 1 else kw[k][:n]
         kw["n"] = len(idx)
         return FlightLog(**kw)
+
+    def series(self, source: str) -> np.ndarray:
+        """The valid rows of a field of `COLUMNS`, or of a derived series (pos_err, euler_err)."""
+        n = self.n
+        if source == "pos_err":
+            return self.pos[:n] - self.pos_ref[:n]
+        if source == "euler_err":
+            d = self.euler[:n] - self.euler_ref[:n]
+            return (d + np.pi) % (2.0 * np.pi) - np.pi
+        return getattr(self, source)[:n]
+
+    def column_names(self) -> list[str]:
+        """The names of the columns of `to_arrow()`, in order."""
+        return [name for name, _ in self._columns()]
+
+    def _columns(self):
+        """(column name, 1-D valid rows) of every exported column, in the order of COLUMNS, then telemetry."""
+        for c in COLUMNS:
+            data = self.series(c.source)
+            unit = f"_{c.unit}" if c.unit else ""
+            if not c.parts:
+                yield f"{c.name}{unit}", data
+                continue
+            for j, part in enumerate(c.parts):
+                yield f"{c.name}_{part}{unit}", data[:, c.first + j]
+        for j, name in enumerate(self.telemetry_names):
+            yield f"ctrl_{name}", self.telemetry[:self.n, j]
+
+    def metadata(self) -> dict[str, str]:
+        """What is known of the flight besides its time series, as strings (Arrow schema metadata)."""
+        none = lambda v: "" if v is None else repr(float(v)) if isinstance(v, float) else str(v)  # noqa: E731
+        return {"qsmc.controller": self.controller, "qsmc.fault_onset_s": none(self.fault_onset),
+                "qsmc.crash_time_s": none(self.crash_time), "qsmc.crash_reason": none(self.crash_reason),
+                "qsmc.loop": self.loop, "qsmc.rows": str(self.n)}
+
+    def to_arrow(self):
+        """The valid rows as a pyarrow.Table, one column per component with a unit-suffixed name (see COLUMNS):
+        float64 everywhere except the bool `saturated`; flight facts (controller, fault onset, crash) in the schema
+        metadata. Values are the logged ones, bit for bit."""
+        import pyarrow as pa
+
+        names, arrays = [], []
+        for name, data in self._columns():
+            names.append(name)
+            arrays.append(pa.array(np.ascontiguousarray(data)))
+        return pa.Table.from_arrays(arrays, names=names, metadata=self.metadata())
+
+    def to_pandas(self):
+        """The valid rows as a pandas.DataFrame (columns as in `to_arrow()`); needs pandas (pip install pandas)."""
+        try:
+            import pandas  # noqa: F401
+        except ImportError:
+            raise ImportError("FlightLog.to_pandas() needs pandas, which is not installed (pip install pandas); "
+                              "FlightLog.to_arrow() works without it") from None
+        df = self.to_arrow().to_pandas()
+        df.attrs.update(self.metadata())
+        return df
