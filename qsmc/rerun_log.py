@@ -15,6 +15,7 @@ import os
 import re
 import uuid
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pyarrow as pa
@@ -93,7 +94,7 @@ def write_rrd(path: str | os.PathLike, flights: dict[str, FlightLog], *, scenari
             valid = [log for log in logs.values() if len(log.t)]
             t_range = (min((float(log.t[0]) for log in valid), default=0.0),
                        max((float(log.t[-1]) for log in valid), default=1.0))
-            rec.send_blueprint(_blueprint(list(logs), t_range, valid[0].pos[0] if valid else np.zeros(3)))
+            rec.send_blueprint(_blueprint(logs, t_range, valid[0].pos[-1] if valid else np.zeros(3)))
             _log_scenario(rec, scenario_text, params)
             first = next(iter(logs.values()))
             rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -101,7 +102,7 @@ def write_rrd(path: str | os.PathLike, flights: dict[str, FlightLog], *, scenari
                                                       colors=REF_COLOUR, labels="reference", show_labels=False),
                     static=True)
             for i, (name, log) in enumerate(logs.items()):
-                _log_flight(rec, name, log, FLIGHT_COLOURS[i % len(FLIGHT_COLOURS)], len(logs))
+                _log_flight(rec, name, log, FLIGHT_COLOURS[i % len(FLIGHT_COLOURS)], len(logs), i)
             rec.flush()
         rec.disconnect()
         os.replace(tmp, path)
@@ -113,7 +114,8 @@ def write_rrd(path: str | os.PathLike, flights: dict[str, FlightLog], *, scenari
         raise
 
 
-def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colour, n_flights: int) -> None:
+def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colour, n_flights: int,
+                index: int = 0) -> None:
     """All entities of one flight under /{name}/.
 
     Each scalar series is sent as soon as it is computed, so that Rerun's file writer thread (it compresses every
@@ -126,8 +128,8 @@ def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colo
     ns = _nanoseconds(t)  # once for the whole flight; every series and index column takes from it
     offsets = np.arange(len(t) + 1, dtype=np.int32)
     hue = lambda k, n: _component_colour(colour, k, n, 1)  # noqa: E731
-    pale = _mix(colour, (255, 255, 255), 0.5)
-    _log_drone(rec, name, log, colour, ns)
+    ref = REF_COLOUR if n_flights == 1 else _mix(colour, REF_COLOUR, 0.75)  # a reference never looks like a flight
+    _log_drone(rec, name, log, colour, ns, None if n_flights == 1 else (index + 0.5) / n_flights)
 
     def send(path: str, y: np.ndarray, label: str, c: Colour, width: float, *, visible: bool = True) -> None:
         _send_series(rec, path, ns, offsets, y, _line_style(label, c, width, visible, "MinMax"))
@@ -145,7 +147,7 @@ def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colo
     att_err = _wrap180(euler - euler_ref)
     for k, ang in enumerate(ANGLES):
         send(f"{name}/attitude/{ang}", euler[k], f"{name} {ang} [deg]", colour, 1.5)
-        send(f"{name}/attitude_ref/{ang}", euler_ref[k], f"{name} {ang} ref [deg]", pale, 1.0)
+        send(f"{name}/attitude_ref/{ang}", euler_ref[k], f"{name} {ang} ref [deg]", ref, 1.0)
         send(f"{name}/attitude_measured/{ang}", euler_meas[k], f"{name} {ang} meas [deg]",
              _mix(colour, (0, 0, 0), 0.35), 1.0)
         send(f"{name}/attitude_error/{ang}", att_err[k], f"{name} e_{ang} [deg]",
@@ -208,8 +210,10 @@ def _wrap180(d: np.ndarray) -> np.ndarray:
     return d
 
 
-def _log_drone(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colour, ns: np.ndarray) -> None:
-    """Animated pose and static quadrotor geometry, path flown."""
+def _log_drone(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colour, ns: np.ndarray,
+               label_at: float | None = None) -> None:
+    """Animated pose and static quadrotor geometry, path flown. With `label_at` (several flights overlaid, which
+    start at one point) the flight's name is shown at that fraction of its flown path instead of on the drone."""
     base = f"{name}/world/drone"
     idx = _stride_indices(len(log.t), MAX_TRANSFORM_ROWS)
     quat = np.asarray(log.quat[idx], dtype=np.float64)
@@ -226,7 +230,7 @@ def _log_drone(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colou
     arm = arm if arm > 1e-6 else 0.15
     hub = max(0.2 * arm, 0.02)
     rec.log(f"{base}/body", rr.Boxes3D(half_sizes=[hub, hub, 0.4 * hub], colors=colour, fill_mode="solid",
-                                       labels=name, show_labels=True), static=True)
+                                       labels=name, show_labels=label_at is None), static=True)
     rec.log(f"{base}/arms", rr.LineStrips3D([[[0.0, 0.0, 0.0], p] for p in rotors], radii=0.006,
                                             colors=(160, 160, 160)), static=True)
     spin = [SPIN_COLOURS.get(int(np.sign(s)), (200, 200, 200)) + (170,) for s in log.rotor_spin[:len(rotors)]]
@@ -236,6 +240,11 @@ def _log_drone(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colou
             static=True)
     rec.log(f"{base}/heading", rr.Arrows3D(vectors=[[1.3 * arm, 0.0, 0.0]], colors=(255, 230, 80), radii=0.006),
             static=True)
+    if label_at is not None:
+        pts = _thin(log.pos, MAX_PATH_POINTS)
+        if len(pts):
+            rec.log(f"{name}/world/label", rr.Points3D([pts[min(int(label_at * len(pts)), len(pts) - 1)]], radii=0.02,
+                                                       colors=colour, labels=name, show_labels=True), static=True)
     rec.log(f"{name}/world/path_flown", rr.LineStrips3D([_thin(log.pos, MAX_PATH_POINTS)], radii=0.006, colors=colour,
                                                         labels=f"{name} path", show_labels=False), static=True)
 
@@ -436,40 +445,142 @@ def _component_colour(flight: Colour, k: int, n: int, n_flights: int) -> Colour:
     return _mix(flight, (255, 255, 255), 0.8 * w) if w > 0 else _mix(flight, (0, 0, 0), -0.8 * w)
 
 
-def _blueprint(names: Sequence[str], t_range: tuple[float, float], start: np.ndarray) -> rrb.Blueprint:
-    """3D world and scenario on the left; flights overlaid in the tracking tab, one actuation tab per flight."""
+TAKEOFF_SKIP = 5.0  # s: the y ranges of the plots are set by the data after this (at most a quarter of the flight)
+LEGEND_MARGIN = 0.25  # the time axes run this share of the flight past its end: the legends sit there, on no data
+PLOTS_HEIGHT, LEGEND_ROW = 700.0, 24.0  # points for a tab's plots at 1400x800, and for one legend entry
+
+
+def _legend_fits(entries: int, plots_in_tab: int) -> bool:
+    """Whether a legend of `entries` lines fits the height of one of `plots_in_tab` stacked plots at 1400x800 (less
+    a title and the time labels); else it is hidden (hovering a line names it)."""
+    return 0 < entries <= int((PLOTS_HEIGHT / plots_in_tab - 50.0) // LEGEND_ROW)
+
+
+@dataclass
+class _Plot:
+    """One time-series view: its entity paths, the plotted values (time s, value) that set its y range, and the
+    number of series its legend lists."""
+
+    title: str
+    paths: list[str]
+    curves: list[tuple[np.ndarray, np.ndarray]]
+    entries: int
+
+
+def _after_takeoff(t: np.ndarray, t_range: tuple[float, float]) -> np.ndarray:
+    skip = min(TAKEOFF_SKIP, 0.25 * (t_range[1] - t_range[0]))
+    return t >= t_range[0] + skip
+
+
+def _y_range(plot: _Plot, t_range: tuple[float, float]) -> tuple[float, float] | None:
+    """The 0.1-99.9 % quantiles of what the plot shows after take-off, padded by 8 %: neither the take-off transient,
+    a crash's divergence nor a one-sample spike sets the scale (double-click in the viewer shows everything)."""
+    vals = [y[_after_takeoff(t, t_range)] for t, y in plot.curves]
+    vals = np.concatenate(vals) if vals else np.zeros(0)
+    vals = vals[np.isfinite(vals)]
+    if not vals.size:
+        return None
+    lo, hi = (float(v) for v in np.quantile(vals, [0.001, 0.999]))
+    span = max(hi - lo, 1e-3, 0.05 * max(abs(lo), abs(hi)))
+    mid = 0.5 * (lo + hi)
+    lo, hi = min(lo, mid - 0.5 * span), max(hi, mid + 0.5 * span)
+    return lo - 0.08 * span, hi + 0.08 * span
+
+
+def _thin_curve(t: np.ndarray, y: np.ndarray, points: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+    k = max(1, len(t) // points)
+    return np.asarray(t[::k], dtype=np.float64), np.asarray(y[::k], dtype=np.float64)
+
+
+def _tabs(logs: dict[str, FlightLog]) -> list[tuple[str, list[_Plot]]]:
+    """The plot tabs, each a column of plots over the same time axis: position and attitude (flights overlaid),
+    then the actuation of each flight."""
+    names = list(logs)
+    first = names[0]
+    single = len(names) == 1
+    deg = np.rad2deg
+
+    def cv(log: FlightLog, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return _thin_curve(log.t, y)
+
+    def onset(n: str, what: str = "position_error") -> list[str]:  # one marker a plot: the flights share the onset
+        return [f"{n}/{what}/fault_onset"] if logs[n].fault_onset is not None else []
+
+    err = {n: log.pos - log.pos_ref for n, log in logs.items()}
+    norm = {n: np.linalg.norm(e, axis=1) for n, e in err.items()}
+    position = [_Plot(f"position {ax} [m]", [*(f"{n}/position/{ax}" for n in names), f"{first}/position_ref/{ax}"],
+                      [cv(log, log.pos[:, k]) for log in logs.values()] + [cv(logs[first], logs[first].pos_ref[:, k])],
+                      len(names) + 1) for k, ax in enumerate(AXES)]
+    error = _Plot("position error norm [m]", [*(f"{n}/position_error/norm" for n in names), *onset(first)],
+                  [cv(logs[n], norm[n]) for n in names], len(names) + len(onset(first)))
+    if single:
+        position.append(error)
+    if single:  # each angle with its reference (grey), and the errors
+        log = logs[first]
+        attitude = [_Plot(f"{ang} [deg]", [f"{first}/attitude/{ang}", f"{first}/attitude_ref/{ang}"],
+                          [cv(log, deg(log.euler[:, k])), cv(log, deg(log.euler_ref[:, k]))], 2)
+                    for k, ang in enumerate(ANGLES)]
+        att_err = deg((log.euler - log.euler_ref + np.pi) % (2 * np.pi) - np.pi)
+        attitude.append(_Plot("attitude error [deg]", [f"{first}/attitude_error/**"],
+                              [cv(log, att_err[:, k]) for k in range(3)], 3 + len(onset(first))))
+    else:  # the flights overlaid; each flight's own reference and errors are in its actuation tab
+        attitude = [_Plot(f"{ang} [deg]", [f"{n}/attitude/{ang}" for n in names],
+                          [cv(log, deg(log.euler[:, k])) for log in logs.values()], len(names))
+                    for k, ang in enumerate(ANGLES)]
+    tabs = [("position", position), ("attitude", attitude)]
+    if not single:  # a legend of 4 flights and the reference needs a third of the height at 1400x800
+        tabs.insert(1, ("position error", [error]))
+    for n, log in logs.items():
+        rotors = log.omega_act.shape[1]
+        plots = [
+            _Plot(f"{n} thrust [N]  (pale: commanded)", [f"{n}/wrench/act/T", f"{n}/wrench/cmd/T"],
+                  [cv(log, log.wrench_act[:, 0]), cv(log, log.wrench_cmd[:, 0])], 2),
+            _Plot(f"{n} rotor speeds [rad/s]  (pale: commanded)", [f"{n}/rotors/**"],
+                  [cv(log, log.omega_act[:, i]) for i in range(rotors)] +
+                  [cv(log, log.omega_cmd[:, i]) for i in range(rotors)], 2 * rotors),
+            _Plot(f"{n} moments [N m]  (pale: commanded)",
+                  [f"{n}/wrench/{k}/{m}" for m in ("Mx", "My", "Mz") for k in ("act", "cmd")],
+                  [cv(log, getattr(log, f"wrench_{k}")[:, j]) for j in (1, 2, 3) for k in ("act", "cmd")], 6),
+        ]
+        if not single:
+            att_err = deg((log.euler - log.euler_ref + np.pi) % (2 * np.pi) - np.pi)
+            plots.append(_Plot(f"{n} attitude error [deg]", [f"{n}/attitude_error/**"],
+                               [cv(log, att_err[:, k]) for k in range(3)], 3 + len(onset(n))))
+        plots.append(_Plot(f"{n} controller internals", [f"{n}/controller/**"],
+                           [cv(log, log.telemetry[:, k]) for k in range(len(log.telemetry_names))],
+                           len(log.telemetry_names)))
+        tabs.append((f"{n} actuation" if not single else "actuation", plots))
+    return tabs
+
+
+def _blueprint(logs: dict[str, FlightLog], t_range: tuple[float, float], end: np.ndarray) -> rrb.Blueprint:
+    """On the left the 3D world, the status lanes of every flight, and the chase view, scenario, parameters and
+    events; on the right, tabs of plots stacked over one time axis (wide enough for its labels to read in 10 s
+    steps).
+
+    A plot's y range comes from its data after take-off; its time axis runs a quarter of the flight past the end,
+    where its legend sits on no data; the viewer opens following the data: time cursor at the end of the flight,
+    drones where they ended."""
+    names = list(logs)
+    t0, t1 = t_range
     axis = rrb.TimeAxis(link="Independent", view_range=rr.TimeRange(
-        start=rr.TimeRangeBoundary.absolute(seconds=t_range[0]), end=rr.TimeRangeBoundary.absolute(seconds=t_range[1])))
+        start=rr.TimeRangeBoundary.absolute(seconds=t0),
+        end=rr.TimeRangeBoundary.absolute(seconds=t1 + LEGEND_MARGIN * (t1 - t0))))
+    status_axis = rrb.TimeAxis(link="Independent", view_range=rr.TimeRange(
+        start=rr.TimeRangeBoundary.absolute(seconds=t0), end=rr.TimeRangeBoundary.absolute(seconds=t1)))
 
-    def plot(title: str, paths: list[str]) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(name=title, origin="/", contents=[f"+ /{p}" for p in paths], axis_x=axis)
+    def view(p: _Plot, plots_in_tab: int) -> rrb.TimeSeriesView:
+        y = _y_range(p, t_range)
+        shown = _legend_fits(p.entries, plots_in_tab)
+        return rrb.TimeSeriesView(name=p.title, origin="/", contents=[f"+ /{q}" for q in p.paths], axis_x=axis,
+                                  axis_y=rrb.ScalarAxis(range=y) if y is not None else None,
+                                  plot_legend=rrb.PlotLegend(corner="RightTop", visible=shown))
 
-    def each(*parts: str, flights: Sequence[str] = names) -> list[str]:
-        return [f"{n}/{p}" for n in flights for p in parts]
-
-    tracking = rrb.Grid(
-        *(plot(f"position {ax} [m]", [*each(f"position/{ax}"), f"{names[0]}/position_ref/{ax}"]) for ax in AXES),
-        *(plot(f"{ang} [deg]", each(f"attitude/{ang}", f"attitude_ref/{ang}")) for ang in ANGLES),
-        plot("position error norm [m]", each("position_error/norm", "position_error/fault_onset")),
-        plot("attitude error [deg]", each("attitude_error/**")),
-        plot("thrust [N]", each("wrench/act/T", "wrench/cmd/T")),
-        grid_columns=3, name="tracking",
-    )
-    actuation = [
-        rrb.Grid(
-            plot(f"{n} rotor speeds [rad/s]", each("rotors/**", flights=[n])),
-            plot(f"{n} moments [N m]", each(*(f"wrench/{k}/{m}" for m in ("Mx", "My", "Mz") for k in ("act", "cmd")),
-                                            flights=[n])),
-            plot(f"{n} position error [m]", each("position_error/**", flights=[n])),
-            plot(f"{n} controller internals", each("controller/**", flights=[n])),
-            grid_columns=2, name=f"{n} actuation" if len(names) > 1 else "actuation",
-        )
-        for n in names
-    ]
+    plots = rrb.Tabs(*(rrb.Vertical(*(view(p, len(tab)) for p in tab), name=name) for name, tab in _tabs(logs)))
     scene = ["+ /world/**", *(f"+ /{n}/world/**" for n in names)]
     world = rrb.Spatial3DView(name="world", origin="/", contents=scene)
     chase = rrb.Spatial3DView(name=f"chase {names[0]}", origin="/", contents=scene, eye_controls=rrb.EyeControls3D(
-        kind="Orbital", position=np.asarray(start, dtype=float) + [-0.6, -0.6, 0.35], look_target=start,
+        kind="Orbital", position=np.asarray(end, dtype=float) + [-0.6, -0.6, 0.35], look_target=end,
         eye_up=[0.0, 0.0, 1.0], tracking_entity=f"/{names[0]}/world/drone"))
     docs = rrb.Tabs(
         chase,
@@ -477,15 +588,24 @@ def _blueprint(names: Sequence[str], t_range: tuple[float, float], start: np.nda
         rrb.TextDocumentView(name="parameters", origin="/scenario/params"),
         rrb.TextLogView(name="events", origin="/", contents=[f"+ /{n}/events" for n in names]),
     )
-    status = rrb.StateTimelineView(name="status", origin="/", contents=[f"+ /{n}/status/**" for n in names],
-                                   time_view=axis)
+    if len(names) == 1:
+        lanes = 2
+        status = rrb.StateTimelineView(name="status", origin="/", contents=[f"+ /{names[0]}/status/**"],
+                                       time_view=status_axis)
+    else:  # one phase lane per flight; the saturation lanes in a tab of their own
+        lanes = len(names)
+        status = rrb.Tabs(
+            rrb.StateTimelineView(name="phase", origin="/", contents=[f"+ /{n}/status/phase" for n in names],
+                                  time_view=status_axis),
+            rrb.StateTimelineView(name="saturation", origin="/",
+                                  contents=[f"+ /{n}/status/saturation" for n in names], time_view=status_axis))
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(world, docs, row_shares=[3, 2]),
-            rrb.Vertical(rrb.Tabs(tracking, *actuation), status, row_shares=[10, 1 + 0.5 * len(names)]),
+            rrb.Vertical(world, status, docs, row_shares=[3, 0.25 + 0.45 * lanes, 2]),
+            plots,
             column_shares=[2, 3],
         ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="paused"),
+        rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="following"),
     )
