@@ -558,6 +558,31 @@ class _Chart:
     limits: list[tuple[float, float] | None]  # y limits per panel; x, y, z limits of the 3-D path
     fault: float | None = None
     three_d: bool = False
+    notes: list[str] = field(default_factory=list)  # per panel, a line written on it ("" for none)
+
+
+COINCIDE = 0.005  # share of a panel's y span under which two flights' lines are drawn and named as one over another
+
+
+def _coinciding(lines: list[tuple[tuple, dict]], kinds: list[str], span: float, unit: str = "") -> tuple[list, str]:
+    """Lines of flights that another flight's line, drawn later, would hide (within COINCIDE of the panel's span at
+    every sample) are drawn again on top, dashed, and the panel says so."""
+    series = {k: (a, kw) for (a, kw), k in zip(lines, kinds) if k}
+    pairs, extra = [], []
+    names = [k for k in kinds if k]
+    for i, early in enumerate(names):
+        for late in names[i + 1:]:
+            (ta, ya), (tb, yb) = series[early][0], series[late][0]
+            if len(ya) == len(yb) and len(ya) and np.array_equal(ta, tb):
+                d = np.abs(np.asarray(ya, float) - np.asarray(yb, float))
+                if np.all(np.isfinite(d)) and d.max() <= COINCIDE * span:
+                    pairs.append((early, late, float(d.max())))
+                    break
+    for early, late, _ in pairs:
+        args, kw = series[early]
+        extra.append((args, {**kw, "ls": (0, (4, 3)), "label": None, "zorder": 3}))
+    note = "; ".join(f"{e} (dashed) lies under {lt} (max difference {d:.2g}{unit})" for e, lt, d in pairs)
+    return lines + extra, note
 
 
 _FIGURES = (
@@ -609,27 +634,35 @@ def _charts(c: Comparison, out_dir: Path, prefix: str) -> Iterator[_Chart]:
     for fname, what, ylabels, heading in _FIGURES:
         drawn = {f.kind: series(f, what) for f in flights}
         refs = {f.kind: _envelope(f.log.t, np.degrees(f.log.euler_ref)) for f in flights} if what == "att" else {}
-        panels, limits = [], []
+        panels, limits, notes = [], [], []
         for i in range(len(ylabels)):
-            lines, limit_data = [], []
+            lines, limit_data, kinds = [], [], []
             if what == "pos":
                 lines.append(((ref_env[0], ref_env[1][:, i]), dict(color="black", lw=1.0, ls="--", label="reference")))
                 limit_data.append(ref.pos_ref[:, i])
+                kinds.append("")
             for f in flights:
                 t, y = drawn[f.kind]
                 lines.append(((t, y[:, i]), dict(color=colour[f.kind], lw=1.0, label=label(f))))
+                kinds.append(f.kind)
                 if what == "att":
                     rt, ry = refs[f.kind]
                     lines.append(((rt, ry[:, i]), dict(color=colour[f.kind], lw=0.7, ls=":")))
+                    kinds.append("")
                 if f.crashed and len(t):
                     lines.append((([t[-1]], [y[-1, i]]), dict(marker="x", color=colour[f.kind], ms=8, mew=2)))
+                    kinds.append("")
                 if f in kept:
                     sel = t >= (settle if what in ("pos_err", "att_err") else 0.0)
                     limit_data.append(y[sel, i])
+            lim = _limits(limit_data)
+            unit = ylabels[i].partition("[")[2].rstrip("]")
+            lines, note = _coinciding(lines, kinds, (lim[1] - lim[0]) if lim else 0.0, f" {unit}" if unit else "")
             panels.append(lines)
-            limits.append(_limits(limit_data))
+            limits.append(lim)
+            notes.append(note)
         title = f"{heading}: {c.scenario.name}" + ("  (dotted: each controller's reference)" if what == "att" else "")
-        yield _Chart(path(fname), title, ylabels, panels, limits, fault)
+        yield _Chart(path(fname), title, ylabels, panels, limits, fault, notes=notes)
 
     stride = max(1, len(ref.t) // 3000)  # a 3-D line needs no more points than a PNG can show
     lines = [((ref.pos_ref[::stride, 0], ref.pos_ref[::stride, 1], ref.pos_ref[::stride, 2]),
@@ -680,6 +713,9 @@ def _draw(chart: _Chart) -> bool:
                 ax.axvline(chart.fault, color="#ff9900", ls="--", lw=1.2, label="fault onset" if i == 0 else None)
             ax.set_ylabel(chart.labels[i])
             ax.grid(True, alpha=0.3)
+            if i < len(chart.notes) and chart.notes[i]:
+                ax.text(0.01, 0.03, chart.notes[i], transform=ax.transAxes, fontsize=7.5, va="bottom",
+                        bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.7", alpha=0.85))
         axes[-1].set_xlabel("t [s]")
         axes[0].set_title(chart.title, fontsize=10)
         axes[0].legend(fontsize=8, ncol=3, loc="best")

@@ -261,3 +261,19 @@ def test_report_verdicts_follow_the_numbers():
     assert report.verdict([report.Claim("a", False, "")]) == "not reproduced"
     assert report.verdict([report.Claim("a", True, ""), report.Claim("b", False, "")]) == "partly reproduced"
     assert report.verdict([report.Claim("a", True, "")] + [report.Claim("b", False, "")] * 2) == "not reproduced"
+
+
+def test_a_hidden_line_is_drawn_dashed_on_top_and_named() -> None:
+    """Two flights within COINCIDE of the span (proposed and tsmc share the z law): the earlier one, which the later
+    would hide, is drawn again dashed on top and the panel says so; lines apart are left as they are."""
+    from qsmc.compare import _coinciding
+
+    t = np.linspace(0.0, 10.0, 200)
+    a, b, c = np.sin(t), np.sin(t) + 1e-4, np.cos(t)
+    lines = [((t, a), dict(color="b", label="proposed")), ((t, b), dict(color="o", label="tsmc")),
+             ((t, c), dict(color="g", label="btsmc"))]
+    out, note = _coinciding(lines, ["proposed", "tsmc", "btsmc"], 2.0, " m")
+    assert len(out) == 4 and out[-1][0][1] is a and out[-1][1]["ls"] != "-" and out[-1][1]["label"] is None
+    assert note == "proposed (dashed) lies under tsmc (max difference 0.0001 m)"
+    out, note = _coinciding(lines[::2], ["proposed", "btsmc"], 2.0)
+    assert len(out) == 2 and note == ""
