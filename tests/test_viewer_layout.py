@@ -1,6 +1,6 @@
 """The viewer's blueprint and styles, read back from the .rrd: y ranges after take-off, legends where no data is,
 references unlike their flights, the view opening at the end, compare labels apart and every flight's status.
-(What these look like: screenshots in docs/, made with the recipe in docs/viewer.md.)"""
+(What these look like: docs/viewer.md and its screenshots.)"""
 
 from __future__ import annotations
 
