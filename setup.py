@@ -10,6 +10,20 @@ import os
 import sys
 
 from setuptools import Extension, setup
+from setuptools.command.build_py import build_py
+
+
+class BuildPy(build_py):
+    """Ship the one MJCF source, models/*.xml, inside the package as qsmc/models/ (no second copy in git)."""
+
+    def run(self) -> None:
+        super().run()
+        here = os.path.dirname(os.path.abspath(__file__))
+        dest = os.path.join(self.build_lib, "qsmc", "models")
+        os.makedirs(dest, exist_ok=True)
+        for name in sorted(os.listdir(os.path.join(here, "models"))):
+            if name.endswith(".xml"):
+                self.copy_file(os.path.join(here, "models", name), os.path.join(dest, name))
 
 
 def mujoco_include() -> list[str]:
@@ -26,7 +40,8 @@ flags = [] if sys.platform == "win32" else [
     *(f"-fno-builtin-{f}" for f in ("pow", "sin", "cos", "atan", "atan2", "asin", "nearbyint")),
 ]
 ext = [Extension("qsmc._kernel", ["qsmc/_kernel.c"], include_dirs=include, extra_compile_args=flags,
+                 depends=["qsmc/_kernel_layout.h"],  # generated from qsmc's declarations: python -m qsmc.kernel
                  optional=True)] if include else []
 if not include:
     print("qsmc: MuJoCo's headers not found: the compiled loop is not built", file=sys.stderr)
-setup(ext_modules=ext)
+setup(ext_modules=ext, cmdclass={"build_py": BuildPy})

@@ -1,39 +1,40 @@
 """The compiled closed loop: `sim.simulate`'s loop in C (qsmc/_kernel.c), bit for bit the same flight.
 
-`sim.simulate` uses it when the extension is built, matches the MuJoCo it runs with, and knows every
-part of the flight: qsmc's own controllers, trajectories and profiles (exact types, so a subclass of
-a shipped controller takes the Python loop). Everything else flies in the Python loop, which stays
-the reference; tests/test_kernel.py flies both and compares every logged value. QSMC_LOOP=python in
-the environment forces the Python loop.
+`sim.simulate` uses it when the extension is built, matches the MuJoCo it runs with and the layout
+declared here, and knows every part of the flight exactly: by exact type and with no field it does
+not encode (`ENCODED`), for the faults, disturbance, allocator, noise, vehicle, profiles,
+trajectory, shaping, controller and axis laws. Everything else flies in the Python loop, which
+stays the reference and says why (FlightLog.loop_note); tests/test_kernel.py flies both and
+compares every logged value. QSMC_LOOP=python in the environment forces the Python loop.
 
-The encoding below is the only contract with the C side: scalar parameters by name
-(`_kernel.PARAM_NAMES`), and one table of doubles holding the profile programs, the yaw steps, the
-waypoints, the inverse allocation matrix, the axis laws (parameters and states, in the orders of
-`_LAWS`) and the telemetry picks.
+The encoding below is the only contract with the C side: the scalar parameter block (`PARAMS`),
+and one table of doubles holding the profile programs, the yaw steps, the waypoints, the inverse
+allocation matrix, the axis laws (parameters and states in the orders each law class declares)
+and the telemetry picks. `layout_header()` writes every index and code the C side uses into
+qsmc/_kernel_layout.h (`python -m qsmc.kernel --write-header`; docs/loop.md).
 """
 
 from __future__ import annotations
 
-import copy
 import ctypes
+import functools
+import hashlib
+import importlib
 import os
+import pkgutil
 from pathlib import Path
 from typing import Callable
 
 import mujoco
 import numpy as np
 
-from . import trajectories
-from .controllers.aibs import AIBS, ABFNITSMAxis, AIBSAxis
-from .controllers.btsmc import BTSMC, BTSMCAxis
+from . import controllers, trajectories
+from .controllers.cascade import Cascade
 from .controllers.command_filter import CommandFilter
-from .controllers.proposed import Proposed
 from .controllers.reference import AttitudeReference
-from .controllers.stabatsmc import STABATSMCAxis
-from .controllers.statsmc import STATSMCAxis
-from .controllers.tsmc import TSMCAxis
-from .controllers.tsmc_baseline import TSMC
-from .plant import Constant, Profile, Sine, Sum, Window
+from .flightlog import ROW_LAYOUT, ROW_WIDTH, ExitStatus, NumericError
+from .model import Allocator, VehicleParams
+from .plant import AttitudeNoise, Constant, Disturbance, Profile, RotorFaults, Sine, Sum, Window
 
 try:
     from . import _kernel
@@ -43,34 +44,43 @@ except ImportError:  # not built (no C compiler at install time): the Python loo
 else:
     _IMPORT_ERROR = None
 
-# law id in _kernel.c, parameter attributes, state attributes (the C side reads them in this order)
-_LAWS: dict[type, tuple[int, tuple[str, ...], tuple[str, ...]]] = {
-    TSMCAxis: (0, ("a_over_b", "beta", "k", "eta", "phi"), ("s",)),
-    STATSMCAxis: (1, ("a_over_b", "beta", "K", "eta", "phi", "nu_max"), ("s", "nu")),
-    STABATSMCAxis: (2, ("a_over_b", "inv_beta", "K", "K1", "boundary", "a", "mu", "beta0", "delta0", "eta_max",
-                        "nu_max", "J"), ("eta", "integral", "s", "nu")),
-    BTSMCAxis: (3, ("a_over_b", "inv_beta", "K1", "k", "eta", "phi"), ("integral", "s")),
-    AIBSAxis: (4, ("c1", "c2", "lam", "gamma", "sigma", "d_max", "phi"), ("chi", "d_hat", "z2")),
-    ABFNITSMAxis: (5, ("c1", "k1", "k2", "gam", "k3", "gamma_rho", "sigma", "rho_max", "phi", "J"),
-                   ("integral", "rho", "s")),
+# What the compiled loop knows, by exact type, and every field of it that it reads or knows it may ignore. An
+# instance with a field not listed (a subclass, or a class that has grown one) flies in the Python loop, which says
+# why; tests/test_kernel.py's tripwires compare these lists with the classes' own declared fields.
+ENCODED: dict[type, tuple[str, ...]] = {
+    RotorFaults: ("onset", "delta", "omega_max"),
+    Disturbance: ("force", "torque"),
+    AttitudeNoise: ("samples", "profile", "start"),
+    Allocator: ("mc", "minv", "hi", "t_max"),  # mc: only for Controller.applied's wrench, which Cascade ignores
+    # c_f is the loop's drag; the rest is in the MuJoCo model (both loops fly the same model) or the controller
+    VehicleParams: ("mass", "inertia", "arm_length", "c_t", "c_m", "c_f", "omega_max", "gravity"),
+    Constant: ("value",), Sine: ("amplitude", "omega", "phase", "offset"), Window: ("start", "end", "value"),
+    Sum: ("terms",),
+    trajectories.Hexagon: ("speed", "altitude", "yaw"), trajectories.Spiral: ("radius", "omega", "climb_rate", "yaw"),
+    trajectories.Waypoints: ("times", "points"), trajectories.YawSteps: ("times", "values"),
+    AttitudeReference: ("m", "g", "tan_tilt", "min_lift", "f_roll", "f_pitch", "f_yaw"),
+    CommandFilter: ("wn2", "two_zeta_wn", "x", "v", "a"),
 }
-# the axis laws each controller class runs: (position x, y, z), (attitude roll, pitch, yaw)
-_CONTROLLERS: dict[type, tuple[tuple[type, ...], tuple[type, ...]]] = {
-    Proposed: ((STATSMCAxis, STATSMCAxis, TSMCAxis), (STABATSMCAxis,) * 3),
-    TSMC: ((TSMCAxis,) * 3, (TSMCAxis,) * 3),
-    BTSMC: ((BTSMCAxis,) * 3, (BTSMCAxis,) * 3),
-    AIBS: ((AIBSAxis,) * 3, (ABFNITSMAxis,) * 3),
-}
-_SLOTS = ("px", "py", "pz", "ax", "ay", "az")
-_P_CONST, _P_SINE, _P_WINDOW, _P_SUM = 0.0, 1.0, 2.0, 3.0
-# the crash codes of _kernel.c as sim's crash kinds; C_FATAL (6) raises mujoco.FatalError instead
-_CRASHES = {1: "nonfinite", 2: "numeric", 3: "mujoco", 4: "floor", 5: "tilt"}
-_FATAL = 6
-_LOGGED_AFTER_STEP = ("mujoco", "floor", "tilt")  # found after mj_step: that step's row is in the log
-# the error codes of _kernel.c: the exception the Python loop raises at the same point
-_ERRORS = {1: "OverflowError: (34, 'Numerical result out of range')", 2: "ValueError: math domain error",
-           3: "OverflowError: cannot convert float infinity to integer",
-           4: "ValueError: cannot convert float NaN to integer", 5: "ZeroDivisionError: float division by zero"}
+# A Cascade controller's own fields besides its axis laws (Cascade.AXES), and sim.Setup's fields
+CASCADE_FIELDS = ("jx", "jy", "jz", "gx", "gy", "gz", "shaper", "hold_pos", "hold_att", "euler_ref", "telemetry")
+SETUP_FIELDS = ("model", "nominal", "plant", "allocator", "controller", "trajectory", "faults", "disturbance", "noise",
+                "duration", "control_every",
+                "initial")  # applied to MjData by sim before either loop flies; its take-off rule comes as `takeoff`
+_SLOTS = Cascade.AXES
+
+# The C side's layout, generated from these declarations into qsmc/_kernel_layout.h (layout_header()):
+PARAMS = (  # the scalar parameter block, by name (offsets point into the table of doubles)
+    "n_steps", "every", "dt_ctrl", "takeoff", "cos_crash", "c_f", "body", "has_force", "has_torque",
+    "traj_kind", "traj_a", "traj_b", "traj_c", "yaw_n", "yaw_off", "wp_n", "wp_off",
+    "mass", "gravity", "tan_tilt", "min_lift", "wn2", "two_zeta_wn", "yaw0", "jx", "jy", "jz", "gx", "gy", "gz",
+    "hi", "t_max", "minv_off", "onset", "omega_max", "fault0", "fault1", "fault2", "fault3",
+    "force0", "force1", "force2", "torque0", "torque1", "torque2", "noisy", "noise_start", "noise0", "noise1", "noise2",
+    "axes_off", "tel_n", "tel_off",
+)
+PROFILE_OPS = {Constant: 0, Sine: 1, Window: 2, Sum: 3}  # profile() in _kernel.c: the prefix program's ops
+TRAJECTORIES = {trajectories.Hexagon: 0, trajectories.Spiral: 1, trajectories.Waypoints: 2}
+FATAL = 100  # advance()'s code for a mju_error inside mj_step: raised as mujoco.FatalError, as the bindings do
+HEADER = Path(__file__).with_name("_kernel_layout.h")
 
 
 class Unsupported(Exception):
@@ -86,7 +96,60 @@ def unavailable() -> str | None:
     if _kernel.MJ_VERSION_HEADER != mujoco.mj_version():
         return (f"the compiled loop was built against MuJoCo {_kernel.MJ_VERSION_HEADER}, "
                 f"this is {mujoco.mj_version()}; reinstall qsmc")
+    if getattr(_kernel, "LAYOUT", None) != layout_digest():
+        return ("the compiled loop was built from another layout than qsmc's declarations: "
+                "run `python -m qsmc.kernel --write-header`, then rebuild (pip install -e .)")
     return None
+
+
+def _c_name(law: type) -> str:
+    return law.__name__.removesuffix("Axis").upper()
+
+
+def _define(name: str, value: object) -> str:
+    return f"#define {name} {value}"
+
+
+def layout_header() -> str:
+    """The text of qsmc/_kernel_layout.h: the C side's names for qsmc's declared layout (see docs/loop.md)."""
+    laws = compiled_laws()
+    out = ["/* Generated by `python -m qsmc.kernel --write-header` from qsmc's declarations: do not edit.",
+           " * tests/test_kernel.py checks that it is fresh; docs/loop.md says where each part comes from. */",
+           "#ifndef QSMC_KERNEL_LAYOUT_H", "#define QSMC_KERNEL_LAYOUT_H", "",
+           "/* the scalar parameter block, in order (kernel.PARAMS) */", "#define QSMC_PARAMS(X) \\"]
+    for i in range(0, len(PARAMS), 8):
+        end = " \\" if i + 8 < len(PARAMS) else ""
+        out.append("  " + " ".join(f"X({n})" for n in PARAMS[i:i + 8]) + end)
+    out += ["", "/* the columns of a log row (flightlog.ROW_LAYOUT); the controller's telemetry follows */"]
+    col = 0
+    for name, width in ROW_LAYOUT:
+        out.append(_define(f"COL_{name.upper()}", col) + (f" /* {width} values */" if width > 1 else ""))
+        col += width
+    out += [_define("COL_TELEMETRY", ROW_WIDTH), "",
+            "/* how a flight ends (flightlog.ExitStatus); KERNEL_FATAL: mju_error inside mj_step */"]
+    out += [_define(f"EXIT_{e.name}", e.value) for e in ExitStatus] + [_define("KERNEL_FATAL", FATAL), ""]
+    out += ["/* numerical failures in the control loop, by kind (flightlog.NumericError) */", _define("ERR_NONE", 0)]
+    out += [_define(f"ERR_{e.name}", e.value) for e in NumericError] + [""]
+    out += ["/* profile programs (plant.Profile) and trajectory kinds */"]
+    out += [_define(f"PROFILE_{c.__name__.upper()}", v) for c, v in PROFILE_OPS.items()]
+    out += [_define(f"TRAJ_{c.__name__.upper()}", v) for c, v in TRAJECTORIES.items()] + [""]
+    out += ["/* axis laws: LAW_X is the class's LAW_ID; X_P_name and X_S_name index its PARAMS and STATE */",
+            _define("AXIS_P", max(len(law.PARAMS) for law in laws)),
+            _define("AXIS_S", max(len(law.STATE) for law in laws))]
+    for law in laws:
+        c = _c_name(law)
+        out += [f"/* {law.__module__}.{law.__qualname__} */", _define(f"LAW_{c}", law.LAW_ID)]
+        out += [_define(f"{c}_P_{n}", i) for i, n in enumerate(law.PARAMS)]
+        out += [_define(f"{c}_S_{n}", i) for i, n in enumerate(law.STATE)]
+    body = "\n".join(out) + "\n"
+    digest = hashlib.sha256(body.encode()).hexdigest()[:16]
+    return body + f'\n/* checked at import against the declarations (kernel.unavailable) */\n' \
+                  f'#define QSMC_LAYOUT "{digest}"\n\n#endif\n'
+
+
+@functools.lru_cache(maxsize=1)
+def layout_digest() -> str:
+    return layout_header().rsplit('QSMC_LAYOUT "', 1)[1].split('"', 1)[0]
 
 
 def _mujoco_addresses() -> tuple[int, int]:
@@ -100,22 +163,83 @@ def _mujoco_addresses() -> tuple[int, int]:
             ctypes.addressof(ctypes.c_void_p.in_dll(lib, "mju_user_error")))
 
 
+def fields_of(obj: object) -> set[str]:
+    """The attributes an instance holds: its __dict__ and the __slots__ of its classes that are set."""
+    names = set(getattr(obj, "__dict__", ()))
+    for c in type(obj).__mro__:
+        slots = getattr(c, "__slots__", ())
+        names.update(n for n in ((slots,) if isinstance(slots, str) else slots) if hasattr(obj, n))
+    return names
+
+
+def _check(obj: object, what: str, known: tuple[str, ...] | None = None) -> None:
+    """Raise Unsupported unless `obj` is of a type the compiled loop knows exactly, with no field it does not know."""
+    kind = type(obj)
+    if known is None:
+        known = ENCODED.get(kind)
+        if known is None:
+            raise Unsupported(f"{what} {kind.__name__}")
+    extra = fields_of(obj) - set(known)
+    if extra:
+        raise Unsupported(f"{what} {kind.__name__} has {', '.join(sorted(extra))}, "
+                          "which the compiled loop does not know")
+
+
+def law_of(axis: object) -> type:
+    """The class of an axis law the compiled loop knows (one that declares LAW_ID itself), or Unsupported."""
+    kind = type(axis)
+    if "LAW_ID" not in vars(kind):
+        raise Unsupported(f"axis law {kind.__name__}")
+    _check(axis, "axis law", kind.PARAMS + kind.STATE)
+    return kind
+
+
+def compiled_controller(kind: type) -> bool:
+    """A controller class the compiled loop flies: one of qsmc's own Cascades that declares its LAWS and TELEMETRY
+    itself, with Cascade's update, applied and record (its position/attitude hooks only adapt the laws' signatures:
+    _kernel.c's position_law and attitude_law mirror them per law)."""
+    return (issubclass(kind, Cascade) and "LAWS" in vars(kind) and len(kind.LAWS) == len(Cascade.AXES)
+            and "TELEMETRY" in vars(kind) and kind.record is Cascade.record and kind.update is Cascade.update
+            and kind.applied is Cascade.applied and kind.__module__.startswith(controllers.__name__ + "."))
+
+
+def compiled_controllers() -> list[type]:
+    """Every controller class the compiled loop flies (importing every module of qsmc.controllers)."""
+    for mod in pkgutil.iter_modules(controllers.__path__):
+        importlib.import_module(f"{controllers.__name__}.{mod.name}")
+    found, todo = [], [Cascade]
+    while todo:
+        for sub in todo.pop().__subclasses__():
+            todo.append(sub)
+            if compiled_controller(sub) and sub not in found:
+                found.append(sub)
+    return sorted(found, key=lambda c: (c.__module__, c.__name__))
+
+
+def compiled_laws() -> list[type]:
+    """Every axis law class the compiled controllers run, by LAW_ID."""
+    laws = {law for c in compiled_controllers() for law in c.LAWS}
+    return sorted(laws, key=lambda law: law.LAW_ID)
+
+
 def _program(p: Profile) -> list[float]:
     """A profile as the C side's prefix program (see profile() in _kernel.c)."""
+    _check(p, "profile")
     kind = type(p)
+    op = float(PROFILE_OPS[kind])
     if kind is Constant:
-        return [_P_CONST, p.value]
+        return [op, p.value]
     if kind is Sine:
-        return [_P_SINE, p.amplitude, p.omega, p.phase, p.offset]
+        return [op, p.amplitude, p.omega, p.phase, p.offset]
     if kind is Window:
         child = _program(p.value)
-        return [_P_WINDOW, p.start, p.end, float(len(child)), *child]
+        return [op, p.start, p.end, float(len(child)), *child]
     if kind is Sum:
-        out = [_P_SUM, float(len(p.terms))]
+        out = [op, float(len(p.terms))]
         for term in p.terms:
             out += _program(term)
         return out
-    raise Unsupported(f"profile {kind.__name__}")
+    raise AssertionError(kind)  # ENCODED lists only the four
 
 
 class _Table:
@@ -130,34 +254,30 @@ class _Table:
 
 
 def _telemetry_picks(ctrl) -> list[tuple[int, int]]:
-    """(slot, state index) of each telemetry value, found by running ctrl.record() on marked states."""
-    probe = copy.deepcopy(ctrl)
-    marks: dict[float, tuple[int, int]] = {}
-    for slot, attr in enumerate(_SLOTS):
-        axis = getattr(probe, attr)
-        for i, name in enumerate(_LAWS[type(axis)][2]):
-            mark = 1e300 * (1.0 + 0.001 * (8 * slot + i))
-            setattr(axis, name, mark)
-            marks[mark] = (slot, i)
-    probe.record()
-    picks = [marks.get(v) for v in probe.telemetry]
-    if None in picks or len(picks) != len(ctrl.telemetry_names):
-        raise Unsupported(f"telemetry of {type(ctrl).__name__}")
-    return picks  # type: ignore[return-value]
+    """(slot, state index) of each telemetry value, from the controller class's TELEMETRY ({name: "axis.state"})."""
+    kind, picks = type(ctrl), []
+    for path in kind.TELEMETRY.values():
+        slot, _, state = path.partition(".")
+        if slot not in _SLOTS or state not in kind.LAWS[_SLOTS.index(slot)].STATE:
+            raise Unsupported(f"telemetry {path!r} of {kind.__name__}")
+        picks.append((_SLOTS.index(slot), kind.LAWS[_SLOTS.index(slot)].STATE.index(state)))
+    return picks
 
 
 def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
             cos_crash: float) -> tuple[dict[str, float], _Table, np.ndarray | None]:
     ctrl, traj, tab = s.controller, s.trajectory, _Table()
-    laws = _CONTROLLERS.get(type(ctrl))
-    if laws is None:
+    _check(s, "setup", SETUP_FIELDS)
+    if not compiled_controller(type(ctrl)):
         raise Unsupported(f"controller {type(ctrl).__name__}")
-    if tuple(type(getattr(ctrl, a)) for a in _SLOTS) != laws[0] + laws[1]:
+    _check(ctrl, "controller", CASCADE_FIELDS + _SLOTS)
+    if tuple(law_of(getattr(ctrl, a)) for a in _SLOTS) != type(ctrl).LAWS:
         raise Unsupported("axis laws")
     sh = ctrl.shaper
     filters = (sh.f_roll, sh.f_pitch, sh.f_yaw)
-    if type(sh) is not AttitudeReference or any(type(f) is not CommandFilter for f in filters):
-        raise Unsupported("reference shaping")
+    _check(sh, "reference shaping")
+    for f in filters:
+        _check(f, "command filter")
     if len({(f.wn2, f.two_zeta_wn) for f in filters}) != 1 or any(f.v or f.a for f in filters) \
             or filters[0].x or filters[1].x:
         raise Unsupported("command filter state")
@@ -165,33 +285,48 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
         raise Unsupported("a controller that has flown already")
 
     p: dict[str, float] = {}
-    if type(traj) is trajectories.Hexagon:
-        p.update(traj_kind=0.0, traj_a=traj.speed, traj_b=traj.altitude, traj_c=0.0)
-    elif type(traj) is trajectories.Spiral:
-        p.update(traj_kind=1.0, traj_a=traj.radius, traj_b=traj.omega, traj_c=traj.climb_rate)
-    elif type(traj) is trajectories.Waypoints:
-        p.update(traj_kind=2.0, traj_a=0.0, traj_b=0.0, traj_c=0.0)
-    else:
+    if type(traj) not in TRAJECTORIES:
         raise Unsupported(f"trajectory {type(traj).__name__}")
+    _check(traj, "trajectory")
+    p["traj_kind"] = float(TRAJECTORIES[type(traj)])
+    if type(traj) is trajectories.Hexagon:
+        p.update(traj_a=traj.speed, traj_b=traj.altitude, traj_c=0.0)
+    elif type(traj) is trajectories.Spiral:
+        p.update(traj_a=traj.radius, traj_b=traj.omega, traj_c=traj.climb_rate)
+    else:
+        p.update(traj_a=0.0, traj_b=0.0, traj_c=0.0)
     if type(traj) is trajectories.Waypoints:
         p.update(yaw_n=0.0, yaw_off=0.0, wp_n=float(len(traj.points)),
                  wp_off=tab.add([v for pt in traj.points for v in pt]))
     else:
         if type(traj.yaw) is not trajectories.YawSteps:
             raise Unsupported("yaw reference")
+        _check(traj.yaw, "yaw reference")
         p.update(yaw_n=float(len(traj.yaw.times)), yaw_off=tab.add(traj.yaw.times + traj.yaw.values),
                  wp_n=0.0, wp_off=0.0)
 
-    dist, faults, noise = s.disturbance, s.faults, s.noise
+    dist, faults, noise, alloc = s.disturbance, s.faults, s.noise, s.allocator
+    _check(dist, "disturbance")
+    _check(faults, "faults")
+    _check(alloc, "allocator")
+    _check(s.plant, "vehicle")
+    if noise is not None:
+        _check(noise, "noise")
+    n_steps = int(round(s.duration / model.opt.timestep))
+    n_samples = (n_steps - 1) // s.control_every + 1  # the noise rows the flight reads
+    if len(faults.delta) != 4 or len(dist.force) != 3 or len(dist.torque) != 3 \
+            or [len(row) for row in alloc.minv] != [4] * 4 \
+            or noise is not None and (len(noise.profile) != 3 or len(noise.samples) < n_samples):
+        raise Unsupported("the sizes of faults, disturbance, allocator or noise")
     has_torque, has_force = dist.has_torque, dist.has_force
     f = filters[0]
     p.update(
-        n_steps=float(int(round(s.duration / model.opt.timestep))), every=float(s.control_every),
+        n_steps=float(n_steps), every=float(s.control_every),
         dt_ctrl=model.opt.timestep * s.control_every, takeoff=takeoff, cos_crash=cos_crash,
         c_f=s.plant.c_f, body=float(body), has_force=float(has_force), has_torque=float(has_torque),
         mass=sh.m, gravity=sh.g, tan_tilt=sh.tan_tilt, min_lift=sh.min_lift, wn2=f.wn2, two_zeta_wn=f.two_zeta_wn,
         yaw0=filters[2].x, jx=ctrl.jx, jy=ctrl.jy, jz=ctrl.jz, gx=ctrl.gx, gy=ctrl.gy, gz=ctrl.gz,
-        hi=s.allocator.hi, t_max=s.allocator.t_max, minv_off=tab.add([v for row in s.allocator.minv for v in row]),
+        hi=alloc.hi, t_max=alloc.t_max, minv_off=tab.add([v for row in alloc.minv for v in row]),
         onset=faults.onset, omega_max=faults.omega_max,
         noisy=float(noise is not None), noise_start=noise.start if noise is not None else 0.0,
     )
@@ -207,10 +342,10 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
     axes: list[float] = []
     for attr in _SLOTS:
         axis = getattr(ctrl, attr)
-        law, pnames, snames = _LAWS[type(axis)]
-        params = [getattr(axis, n) for n in pnames]
-        states = [getattr(axis, n) for n in snames]
-        axes += [float(law)] + params + [0.0] * (_kernel.AXIS_P - len(params)) \
+        law = type(axis)
+        params = [getattr(axis, n) for n in law.PARAMS]
+        states = [getattr(axis, n) for n in law.STATE]
+        axes += [float(law.LAW_ID)] + params + [0.0] * (_kernel.AXIS_P - len(params)) \
             + states + [0.0] * (_kernel.AXIS_S - len(states))
     p["axes_off"] = tab.add(axes)
     picks = _telemetry_picks(ctrl)
@@ -228,7 +363,8 @@ def simulate(s, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_
     """
     model = s.model
     params, tab, samples = _encode(s, model, body, takeoff, cos_crash)
-    block = np.array([params[name] for name in _kernel.PARAM_NAMES], dtype=float)
+    assert set(params) == set(PARAMS), set(params) ^ set(PARAMS)
+    block = np.array([params[name] for name in PARAMS], dtype=float)
     table = np.array(tab.values if tab.values else [0.0], dtype=float)
     n_steps = int(params["n_steps"])
     rows = np.empty((n_steps, width), dtype=float)
@@ -247,8 +383,19 @@ def simulate(s, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_
     del samples, table, block  # kept alive until here: the kernel reads them through raw pointers
     if not code:
         return rows, None
-    if code == _FATAL:  # as mujoco.mj_step raises it in the Python loop
+    if code == FATAL:  # as mujoco.mj_step raises it in the Python loop
         raise mujoco.FatalError(fatal)
-    kind = _CRASHES[code]
-    n = k + 1 if kind in _LOGGED_AFTER_STEP else k
-    return rows[:n], (t, kind, _ERRORS[err] if kind == "numeric" else "")
+    status = ExitStatus(code)
+    n = k + 1 if status.after_step else k
+    return rows[:n], (t, status, NumericError(err).text if status is ExitStatus.NUMERIC else "")
+
+
+if __name__ == "__main__":
+    import sys
+
+    if sys.argv[1:] == ["--write-header"]:
+        HEADER.write_text(layout_header())
+        print(f"wrote {HEADER}; now rebuild the extension: pip install -e .")
+    else:
+        print("usage: python -m qsmc.kernel --write-header", file=sys.stderr)
+        sys.exit(2)

@@ -166,6 +166,15 @@ def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colo
         send(f"{name}/wrench/act/{w}", wrench_act[k], f"{name} {w} [{unit}]", c, 1.5)
         send(f"{name}/wrench/cmd/{w}", wrench_cmd[k], f"{name} {w} cmd [{unit}]", _mix(c, (255, 255, 255), 0.5), 1.0)
 
+    dist_force, dist_torque, drag = _rows(log.dist_force), _rows(log.dist_torque), _rows(log.drag_force)
+    for k, ax in enumerate(AXES):  # what the loop applied besides the rotors; a series 0 throughout is left out
+        c, pale_k = hue(k, 3), _mix(hue(k, 3), (255, 255, 255), 0.5)
+        for path, y, label, c_k, width in ((f"force/{ax}", dist_force[k], f"F_{ax} [N]", c, 1.5),
+                                           (f"drag/{ax}", drag[k], f"drag {ax} [N]", pale_k, 1.0),
+                                           (f"torque/{ax}", dist_torque[k], f"M_{ax} body [N m]", c, 1.5)):
+            if np.any(y != 0.0):
+                send(f"{name}/disturbance/{path}", y, f"{name} {label}", c_k, width)
+
     telemetry = _rows(log.telemetry)
     for k, tel in enumerate(log.telemetry_names):
         send(f"{name}/controller/{rr.escape_entity_path_part(tel)}", telemetry[k], f"{name} {tel}",
@@ -550,6 +559,16 @@ def _tabs(logs: dict[str, FlightLog]) -> list[tuple[str, list[_Plot]]]:
                            [cv(log, log.telemetry[:, k]) for k in range(len(log.telemetry_names))],
                            len(log.telemetry_names)))
         tabs.append((f"{n} actuation" if not single else "actuation", plots))
+    log = logs[first]  # the scenario's disturbance is the same in every flight (the drag is each flight's own)
+    forces = [(f"{first}/disturbance/{kind}/{ax}", getattr(log, field)[:, k])
+              for kind, field in (("force", "dist_force"), ("drag", "drag_force")) for k, ax in enumerate(AXES)]
+    torques = [(f"{first}/disturbance/torque/{ax}", log.dist_torque[:, k]) for k, ax in enumerate(AXES)]
+    disturbance = [_Plot(title, [p for p, _ in kept], [cv(log, y) for _, y in kept], len(kept))
+                   for title, series in ((f"{first} disturbance and drag force, world [N]", forces),
+                                         (f"{first} disturbance torque, body [N m]", torques))
+                   if (kept := [(p, y) for p, y in series if np.any(y != 0.0)])]  # as logged: 0 throughout is not
+    if disturbance:
+        tabs.append(("disturbance", disturbance))
     return tabs
 
 

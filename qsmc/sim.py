@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from . import controllers, trajectories
-from .flightlog import FlightLog
+from .flightlog import BOOL_FIELDS, ROW_LAYOUT, ROW_WIDTH, ExitStatus, FlightLog, NumericError
 from .model import BODY, ROTOR_SPIN, Allocator, VehicleParams, allocation_matrix, build_model, rotor_positions
 from .plant import AttitudeNoise, Disturbance, RotorFaults, profile_from_config
 from .scenario import Scenario, ScenarioError
@@ -46,6 +46,44 @@ class Setup:
     noise: AttitudeNoise | None
     duration: float
     control_every: int
+    initial: InitialState = None  # type: ignore[assignment]  # at rest at the origin when None
+
+    def __post_init__(self) -> None:
+        if self.initial is None:
+            self.initial = InitialState()
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """The state at t = 0 (scenario key `initial`): world position and velocity, ZYX attitude, body rates."""
+
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m/s
+    attitude: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad: roll, pitch, yaw
+    rates: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad/s: p, q, r
+
+    @property
+    def airborne(self) -> bool:
+        """Above the take-off height at t = 0: floor contact from then on is a crash."""
+        return self.position[2] > TAKEOFF_HEIGHT
+
+    def apply(self, data: mujoco.MjData) -> None:
+        """Set the free joint's qpos/qvel (MuJoCo: linear velocity in the world frame, angular in the body frame)."""
+        if self == InitialState():
+            return  # MjData's own initial state, untouched (the pinned flights start from it)
+        data.qpos[:3] = self.position
+        data.qpos[3:7] = euler_to_quat(*self.attitude)
+        data.qvel[:3] = self.velocity
+        data.qvel[3:6] = self.rates
+
+
+def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z) body-to-world of ZYX Euler angles; inverse of `quat_to_euler`."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
 def setup(scenario: Scenario, controller: controllers.Controller | None = None) -> Setup:
@@ -78,7 +116,9 @@ def setup(scenario: Scenario, controller: controllers.Controller | None = None) 
     noise = AttitudeNoise(tuple(a["mean"] for a in axes), tuple(a["variance"] for a in axes),
                           tuple(profile_from_config(a["profile"]) for a in axes), nz["start"],
                           n_steps // every + 1, cfg["seed"]) if noisy else None
-    return Setup(model, nominal, plant, allocator, ctrl, traj, faults, dist, noise, cfg["duration"], every)
+    ini = cfg["initial"]
+    initial = InitialState(ini["position"], ini["velocity"], ini["attitude"], ini["rates"])
+    return Setup(model, nominal, plant, allocator, ctrl, traj, faults, dist, noise, cfg["duration"], every, initial)
 
 
 # MuJoCo warnings after which it has reset the state (auto-reset): the flight cannot go on.
@@ -97,18 +137,16 @@ def _mujoco_warnings() -> Iterator[list[str]]:
         mujoco.set_mju_user_warning(previous)
 
 
-CRASH_REASONS = {"nonfinite": "non-finite state (simulation diverged)", "floor": "hit the floor",
-                 "tilt": "tilt over 80 degrees"}
-Crash = tuple[float, str, str]  # (t of the last good state, kind, detail): what either loop reports
+Crash = tuple[float, ExitStatus, str]  # (t of the last good state, how, detail): what either loop reports
 
 
-def _crash_reason(kind: str, detail: str, mj_messages: list[str]) -> str:
-    if kind == "numeric":
-        return f"numerical failure in the control loop: {detail}"
-    if kind == "mujoco":
+def _crash_reason(status: ExitStatus, detail: str, mj_messages: list[str]) -> str:
+    if status is ExitStatus.NUMERIC:  # detail: a NumericError's text (or a user's own exception, Python loop only)
+        return f"{status.reason}: {detail}"
+    if status is ExitStatus.MUJOCO:
         what = _short(mj_messages[-1]) if mj_messages else "bad qpos, qvel or qacc"
-        return f"MuJoCo found the simulation unstable: {what}"
-    return CRASH_REASONS[kind]
+        return f"{status.reason}: {what}"
+    return status.reason
 
 
 def _short(mj_message: str) -> str:
@@ -141,6 +179,8 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
         raise ValueError(f"loop must be one of {LOOPS}, not {loop!r}")
     model = s.model
     data = mujoco.MjData(model)
+    s.initial.apply(data)
+    takeoff = -math.inf if s.initial.airborne else TAKEOFF_HEIGHT  # airborne from the first step
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BODY)
     width = ROW_WIDTH + len(s.controller.telemetry_names)
     with _mujoco_warnings() as mj_messages:
@@ -148,13 +188,13 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
         flown = None
         if why is None:
             try:
-                flown = kernel.simulate(s, data, body, width, TAKEOFF_HEIGHT, math.cos(MAX_TILT_CRASH), progress)
+                flown = kernel.simulate(s, data, body, width, takeoff, math.cos(MAX_TILT_CRASH), progress)
             except kernel.Unsupported as e:  # raised before the first step
                 why = str(e)
         if flown is None:
             if loop == "compiled":
                 raise kernel.Unsupported(why)
-            flown = _python_loop(s, data, body, progress)
+            flown = _python_loop(s, data, body, progress, takeoff)
     rows, crash = flown
     crash_time = crash_reason = None
     if crash is not None:
@@ -167,8 +207,8 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     return log
 
 
-def _python_loop(s: Setup, data: mujoco.MjData, body: int,
-                 progress: Callable[[float], None] | None) -> tuple[np.ndarray, Crash | None]:
+def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[float], None] | None,
+                 takeoff: float = TAKEOFF_HEIGHT) -> tuple[np.ndarray, Crash | None]:
     """The closed loop in Python: the reference for `kernel` (qsmc/_kernel.c mirrors it line by line)."""
     model = s.model
     ctrl, alloc, traj, faults, dist, noise = s.controller, s.allocator, s.trajectory, s.faults, s.disturbance, s.noise
@@ -181,7 +221,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
     cos_crash = math.cos(MAX_TILT_CRASH)
     w_qpos, w_qvel, w_qacc = (data.warning[w] for w in _UNSTABLE)  # MuJoCo resets the state after these
     has_torque, has_force = dist.has_torque, dist.has_force
-    fx = fy = fz = tx = ty = tz = 0.0
+    fx = fy = fz = tx = ty = tz = mx = my = mz = 0.0  # disturbance force (world), torque (world; body: m*)
     z0 = data.qpos[2]
     airborne = False
     crash: Crash | None = None
@@ -200,9 +240,9 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
         x, y, z, qw, qx, qy, qz = data.qpos.tolist()
         vx, vy, vz, p, q, r = data.qvel.tolist()
         if not math.isfinite(x + y + z + qw + qx + qy + qz + vx + vy + vz + p + q + r):
-            crash = (t, "nonfinite", "")
+            crash = (t, ExitStatus.NONFINITE, "")
             break
-        if not airborne and z > z0 + TAKEOFF_HEIGHT:
+        if not airborne and z > z0 + takeoff:
             airborne = True
         try:
             roll, pitch, yaw = quat_to_euler(qw, qx, qy, qz)
@@ -223,28 +263,30 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
             u_act = [w * w for w in omega]
             data.ctrl[:] = u_act
             if has_force:
-                fx, fy, fz, tx, ty, tz = dist(t)
-                if has_torque:  # body-frame torque to world frame
-                    tx, ty, tz = _rotate(qw, qx, qy, qz, tx, ty, tz)
-            xfrc[:] = (fx - c_f * vx, fy - c_f * vy, fz - c_f * vz, tx, ty, tz)
+                fx, fy, fz, mx, my, mz = dist(t)
+                tx, ty, tz = _rotate(qw, qx, qy, qz, mx, my, mz) if has_torque else (mx, my, mz)  # body to world
+            drag = (-c_f * vx, -c_f * vy, -c_f * vz)  # eq. 7
+            xfrc[:] = (fx + drag[0], fy + drag[1], fz + drag[2], tx, ty, tz)
         except (ArithmeticError, ValueError) as e:  # overflow, math domain error: the loop diverged
-            crash = (t, "numeric", f"{type(e).__name__}: {e}")
+            kind = NumericError.of(e)
+            crash = (t, ExitStatus.NUMERIC, kind.text if kind is not None else f"{type(e).__name__}: {e}")
             break
 
         log_row((t, x, y, z, vx, vy, vz, qw, qx, qy, qz, roll, pitch, yaw, *meas_eul, ref[0], ref[1], ref[2],
-                 *ctrl.euler_ref, *omega_cmd, *omega, *cmd, sat, *ctrl.telemetry))
+                 *ctrl.euler_ref, *omega_cmd, *omega, *cmd, sat, fx, fy, fz, mx, my, mz, *drag,
+                 *ctrl.telemetry))  # flightlog.ROW_LAYOUT
 
         step(model, data)
 
         # Each crash is dated t, the time of the last logged row: the state that failed.
         if w_qacc.number or w_qvel.number or w_qpos.number:  # MuJoCo has already reset data: log nothing more
-            crash = (t, "mujoco", "")
+            crash = (t, ExitStatus.MUJOCO, "")
             break
         if airborne and data.ncon > 0:  # mj_step found the contacts at the state of time t
-            crash = (t, "floor", "")
+            crash = (t, ExitStatus.FLOOR, "")
             break
         if 1.0 - 2.0 * (qx * qx + qy * qy) < cos_crash:
-            crash = (t, "tilt", "")
+            crash = (t, ExitStatus.TILT, "")
             break
         if progress is not None and k % progress_every == 0:
             progress(t)
@@ -260,23 +302,18 @@ def _rotate(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: fl
     return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz, vz + w * tz + x * ty - y * tx)
 
 
-ROW_WIDTH = 36  # floats per logged step before the controller's telemetry; see the log_row call
-
-
 def _to_log(a: np.ndarray, ctrl: controllers.Controller, s: Setup, crash_time: float | None,
             crash_reason: str | None, model: mujoco.MjModel) -> FlightLog:
-    k = len(ctrl.telemetry_names)
-    cols = iter(range(a.shape[1]))
-    take = lambda n: a[:, [next(cols) for _ in range(n)]]  # noqa: E731 (copies: metrics are faster on them)
-    t = take(1)[:, 0]
-    fields = dict(pos=take(3), vel=take(3), quat=take(4), euler=take(3), euler_meas=take(3), pos_ref=take(3),
-                  euler_ref=take(3), omega_cmd=take(4), omega_act=take(4), wrench_cmd=take(4))
-    saturated = take(1)[:, 0].astype(bool)
-    telemetry = take(k)
+    fields, col = {}, 0
+    for name, width in ROW_LAYOUT:  # copies, not views: metrics are faster on them
+        v = (a[:, col] if width == 1 else a[:, col:col + width]).copy()
+        fields[name] = v.astype(bool) if name in BOOL_FIELDS else v
+        col += width
+    telemetry = a[:, col:col + len(ctrl.telemetry_names)].copy()
     wrench_act = (fields["omega_act"] ** 2) @ allocation_matrix(model).T  # what the actual rotor speeds produce
     return FlightLog(
-        t=t, **fields, wrench_act=wrench_act, saturated=saturated, telemetry=telemetry,
-        telemetry_names=tuple(ctrl.telemetry_names), n=len(t),
+        **fields, wrench_act=wrench_act, telemetry=telemetry,
+        telemetry_names=tuple(ctrl.telemetry_names), n=len(a),
         fault_onset=s.faults.onset if any(getattr(d, "terms", ()) for d in s.faults.delta) else None,
         crash_time=crash_time, crash_reason=crash_reason, controller=ctrl.name,
         rotor_positions=rotor_positions(model), rotor_spin=ROTOR_SPIN,

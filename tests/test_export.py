@@ -50,6 +50,9 @@ def _expected(log: FlightLog) -> dict[str, np.ndarray]:
         for j, (p, unit) in enumerate((("T", "N"), ("Mx", "N_m"), ("My", "N_m"), ("Mz", "N_m"))):
             out[f"{field}_{p}_{unit}"] = getattr(log, field)[:n, j]
     out["saturated"] = log.saturated[:n]
+    for field, unit in (("dist_force", "N"), ("dist_torque", "N_m"), ("drag_force", "N")):
+        for j, p in enumerate(xyz):
+            out[f"{field}_{p}_{unit}"] = getattr(log, field)[:n, j]
     for j, name in enumerate(log.telemetry_names):
         out[f"ctrl_{name}"] = log.telemetry[:n, j]
     return out

@@ -34,15 +34,49 @@ noise. Thrust and attitude references: eq. 39 with limits and the command filter
 
 from __future__ import annotations
 
-from ..model import VehicleParams
+from ..vehicle import VehicleParams
 from .base import sat, sig
 from .cascade import Cascade
+from .reference import SHAPING
+from .registry import Entry, Gain, block, register
+
+
+def aibs_gains(c1: float, c2: float, lam: float):
+    """Gains of the adaptive integral backstepping position law (AIBS, reconstruction of [J24])."""
+    return block(
+        c1=Gain(c1, "1/s", ge=0.0, search=(c1 / 10.0, c1 * 10.0), log=True),
+        c2=Gain(c2, "1/s", ge=0.0, search=(c2 / 10.0, c2 * 10.0), log=True),
+        lam=Gain(lam, "1/s^2", "integral gain", ge=0.0, search=(lam / 10.0, lam * 10.0), log=True),
+        gamma=Gain(2.0, "1/s", "adaptation rate of the bound D_hat", ge=0.0, search=(0.2, 20.0), log=True),
+        sigma=Gain(0.5, "m/s", "sigma-leakage of D_hat", ge=0.0),
+        D0=Gain(0.0, "m/s^2", ge=0.0), D_max=Gain(5.0, "m/s^2", ge=0.0),
+        boundary=Gain(0.05, "m/s", ge=0.0, search=(0.005, 0.5), log=True),
+    )
+
+
+POSITION_XY = aibs_gains(4.0, 8.0, 4.0)
+POSITION_Z = aibs_gains(8.0, 4.0, 16.0)
+ATTITUDE = block(  # ABFNITSM (reconstruction of [J24])
+    c1=Gain(20.0, "1/s", "backstepping gain, z2 = de + c1 e", ge=0.0, search=(2.0, 200.0), log=True),
+    k1=Gain(10.0, "1/s", "linear term of the integral surface", ge=0.0, search=(1.0, 100.0), log=True),
+    k2=Gain(5.0, "", "fractional term of the integral surface", ge=0.0, search=(0.5, 50.0), log=True),
+    gamma_exp=Gain(0.7, "", "exponent of the fractional term", gt=0.0, lt=1.0),
+    k3=Gain(10.0, "1/s", "linear reaching gain on s", ge=0.0, search=(1.0, 100.0), log=True),
+    rho0=Gain(0.0, "rad/s^2", ge=0.0),
+    gamma_rho=Gain(50.0, "", "adaptation rate of rho", ge=0.0, search=(5.0, 500.0), log=True),
+    sigma=Gain(0.5, "rad/s", "sigma-leakage of rho", ge=0.0),
+    rho_max=Gain(50.0, "rad/s^2", ge=0.0),
+    boundary=Gain(0.05, "rad/s", ge=0.0, search=(0.005, 0.5), log=True),
+)
 
 
 class AIBSAxis:
     """Adaptive integral backstepping for one position axis; returns the commanded acceleration."""
 
-    __slots__ = ("c1", "c2", "lam", "gamma", "sigma", "d_max", "phi", "chi", "d_hat", "z2")
+    LAW_ID = 4  # its number in qsmc/_kernel.c (the compiled loop)
+    PARAMS = ("c1", "c2", "lam", "gamma", "sigma", "d_max", "phi")  # gains, fixed in flight
+    STATE = ("chi", "d_hat", "z2")  # what step() changes
+    __slots__ = PARAMS + STATE
 
     def __init__(self, c1: float, c2: float, lam: float, gamma: float, sigma: float, D0: float, D_max: float,
                  boundary: float) -> None:
@@ -69,8 +103,10 @@ class AIBSAxis:
 class ABFNITSMAxis:
     """Adaptive backstepping fast non-singular integral TSM for one attitude axis; returns J·u."""
 
-    __slots__ = ("c1", "k1", "k2", "gam", "k3", "gamma_rho", "sigma", "rho_max", "phi", "J", "integral",
-                 "rho", "s")
+    LAW_ID = 5  # its number in qsmc/_kernel.c (the compiled loop)
+    PARAMS = ("c1", "k1", "k2", "gam", "k3", "gamma_rho", "sigma", "rho_max", "phi", "J")  # gains, fixed in flight
+    STATE = ("integral", "rho", "s")  # what step() changes
+    __slots__ = PARAMS + STATE
 
     def __init__(self, c1: float, k1: float, k2: float, gamma_exp: float, k3: float, rho0: float, gamma_rho: float,
                  sigma: float, rho_max: float, boundary: float, J: float) -> None:
@@ -100,8 +136,10 @@ class AIBS(Cascade):
     """AIBS position loop and ABFNITSM attitude loop (reconstruction of [J24])."""
 
     name = "aibs"
-    telemetry_names = ("z2_x", "z2_y", "z2_z", "D_hat_x", "D_hat_y", "D_hat_z", "s_roll", "s_pitch", "s_yaw",
-                       "rho_roll", "rho_pitch", "rho_yaw")
+    LAWS = (AIBSAxis,) * 3 + (ABFNITSMAxis,) * 3  # Cascade.AXES
+    TELEMETRY = {"z2_x": "px.z2", "z2_y": "py.z2", "z2_z": "pz.z2", "D_hat_x": "px.d_hat", "D_hat_y": "py.d_hat",
+                 "D_hat_z": "pz.d_hat", "s_roll": "ax.s", "s_pitch": "ay.s", "s_yaw": "az.s", "rho_roll": "ax.rho",
+                 "rho_pitch": "ay.rho", "rho_yaw": "az.rho"}
 
     def __init__(self, vehicle: VehicleParams, xy: dict, z: dict, attitude: dict, shaping: dict,
                  yaw0: float = 0.0) -> None:
@@ -111,9 +149,12 @@ class AIBS(Cascade):
         self.ay = ABFNITSMAxis(J=self.jy, **attitude)
         self.az = ABFNITSMAxis(J=self.jz, **attitude)
 
-    def record(self) -> None:
-        tl = self.telemetry
-        tl[0], tl[1], tl[2] = self.px.z2, self.py.z2, self.pz.z2
-        tl[3], tl[4], tl[5] = self.px.d_hat, self.py.d_hat, self.pz.d_hat
-        tl[6], tl[7], tl[8] = self.ax.s, self.ay.s, self.az.s
-        tl[9], tl[10], tl[11] = self.ax.rho, self.ay.rho, self.az.rho
+
+ENTRY = register(Entry(
+    name="aibs", title="AIBS-ABFNITSMC (reconstruction of Jiao et al. 2024)",
+    factory=lambda v, g, yaw0=0.0: AIBS(v, g["position_xy"], g["position_z"], g["attitude"], g["shaping"], yaw0),
+    gains={"position_xy": POSITION_XY, "position_z": POSITION_Z, "attitude": ATTITUDE, "shaping": SHAPING},
+    flags=frozenset({"baseline", "reconstruction"}),
+    doc="AIBS-ABFNITSMC of Jiao et al., Drones 2024, 8, 67: a RECONSTRUCTION from its published structure "
+        "(the full text was not available), see docs/baselines.md",
+))

@@ -20,13 +20,36 @@ Gains: qsmc's, chosen for Case 0 (no fault); see docs/baselines.md.
 
 from __future__ import annotations
 
-from ..model import VehicleParams
+from ..vehicle import VehicleParams
 from .base import sat, sig
 from .cascade import Cascade
+from .reference import SHAPING
+from .registry import Entry, Gain, block, register
+
+
+def btsm(K1: float, k: float, eta: float, beta: float, unit: str):
+    """Gains of the backstepping integral-TSM law: s = z2 + (1/beta) int sig(z2)^(A/B)."""
+    return block(
+        A=Gain(7, integer=True, gt=0), B=Gain(5, integer=True, gt=0),
+        beta=Gain(beta, gt=0.0, search=(beta / 10.0, beta * 10.0), log=True),
+        K1=Gain(K1, "1/s", "backstepping gain, z2 = de + K1 e", ge=0.0, search=(K1 / 10.0, K1 * 10.0), log=True),
+        k=Gain(k, "1/s", "linear reaching gain on s", ge=0.0, search=(k / 10.0, k * 10.0), log=True),
+        eta=Gain(eta, f"{unit}/s^2", "switching gain", ge=0.0, search=(eta / 10.0, eta * 10.0), log=True),
+        boundary=Gain(0.0, f"{unit}/s", "0 = sgn", ge=0.0),
+    )
+
+
+# qsmc's, chosen on Case 0 only (scripts/tune_baselines.py, docs/baselines.md)
+POSITION_XY = btsm(4.0, 2.0, 0.5, 0.5, "m")
+POSITION_Z = btsm(4.0, 2.0, 1.0, 0.5, "m")
+ATTITUDE = btsm(20.0, 10.0, 2.0, 0.05, "rad")
 
 
 class BTSMCAxis:
-    __slots__ = ("a_over_b", "inv_beta", "K1", "k", "eta", "phi", "integral", "s")
+    LAW_ID = 3  # its number in qsmc/_kernel.c (the compiled loop)
+    PARAMS = ("a_over_b", "inv_beta", "K1", "k", "eta", "phi")  # gains, fixed in flight
+    STATE = ("integral", "s")  # what step() changes
+    __slots__ = PARAMS + STATE
 
     def __init__(self, A: int, B: int, beta: float, K1: float, k: float, eta: float, boundary: float) -> None:
         self.a_over_b = A / B
@@ -52,7 +75,8 @@ class BTSMC(Cascade):
     """Backstepping terminal sliding mode on x, y, z and on roll, pitch, yaw."""
 
     name = "btsmc"
-    telemetry_names = ("s_x", "s_y", "s_z", "s_roll", "s_pitch", "s_yaw")
+    LAWS = (BTSMCAxis,) * 6  # Cascade.AXES
+    TELEMETRY = {"s_x": "px.s", "s_y": "py.s", "s_z": "pz.s", "s_roll": "ax.s", "s_pitch": "ay.s", "s_yaw": "az.s"}
 
     def __init__(self, vehicle: VehicleParams, xy: dict, z: dict, attitude: dict, shaping: dict,
                  yaw0: float = 0.0) -> None:
@@ -67,7 +91,11 @@ class BTSMC(Cascade):
                 self.jy * (self.ay.step(e_pitch, de_pitch, dd_pitch, dt, hold) - f_pitch),
                 self.jz * (self.az.step(e_yaw, de_yaw, dd_yaw, dt, hold) - f_yaw))
 
-    def record(self) -> None:
-        tl = self.telemetry
-        tl[0], tl[1], tl[2] = self.px.s, self.py.s, self.pz.s
-        tl[3], tl[4], tl[5] = self.ax.s, self.ay.s, self.az.s
+
+ENTRY = register(Entry(
+    name="btsmc", title="BTSMC (backstepping TSM)",
+    factory=lambda v, g, yaw0=0.0: BTSMC(v, g["position_xy"], g["position_z"], g["attitude"], g["shaping"], yaw0),
+    gains={"position_xy": POSITION_XY, "position_z": POSITION_Z, "attitude": ATTITUDE, "shaping": SHAPING},
+    flags=frozenset({"baseline"}), integral_surface=frozenset({"position_xy", "position_z", "attitude"}),
+    doc="backstepping terminal sliding mode in both loops",
+))
