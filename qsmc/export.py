@@ -14,10 +14,8 @@ Two sources, two kinds of table:
 
 from __future__ import annotations
 
-import contextlib
 import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -66,31 +64,22 @@ def format_of(path: str | os.PathLike, fmt: str | None = None) -> str:
 
 
 def write_table(table: pa.Table, path: str | os.PathLike, fmt: str | None = None) -> Path:
-    """Write `table` as Parquet or CSV, atomically: to a temporary file beside `path`, then renamed onto it.
+    """Write `table` as Parquet or CSV through `output.atomic`: a temporary file beside `path`, fsynced, then
+    renamed onto it. On any failure (a full disk raises `output.OutputError`, an interrupt) nothing is left under
+    `path` (an older file stays as it was) and no temporary file is left behind."""
+    from . import output
 
-    On any failure (a full disk, an interrupt) nothing is left under `path` (an older file stays as it was) and no
-    temporary file is left behind."""
     path = Path(path)
     fmt = format_of(path, fmt)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
-    os.close(fd)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; a written file gets the usual permissions
+    with output.atomic(path) as f:
         if fmt == "parquet":
             import pyarrow.parquet as pq
 
-            pq.write_table(table, tmp)
+            pq.write_table(table, f)
         else:
             import pyarrow.csv as pacsv
 
-            pacsv.write_csv(table, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.remove(tmp)
-        raise
+            pacsv.write_csv(table, f)
     return path
 
 

@@ -139,7 +139,7 @@ def _rrd(log: FlightLog, path: Path, max_rows: int | None = None, monkeypatch=No
 
 
 def test_rrd_export_gives_the_plotted_series(log: FlightLog, tmp_path: Path) -> None:
-    """Below MAX_SERIES_ROWS the .rrd holds every sample: the export equals the log (as stored, float32 today)."""
+    """Below MAX_SERIES_ROWS the .rrd holds every sample: the export equals the log (as stored)."""
     table = export.rrd_table(_rrd(log, tmp_path / "f.rrd"))
     n = log.n
     np.testing.assert_allclose(table["t_s"].to_numpy(), log.t[:n], rtol=0, atol=1e-9)
@@ -159,8 +159,8 @@ def test_rrd_export_of_an_enveloped_series_keeps_its_extremes(log: FlightLog, tm
     col = table["rotors_omega_act_1_rad_per_s"].to_numpy()
     kept = col[np.isfinite(col)]
     assert 500 <= len(kept) <= 504 < log.n
-    want = log.omega_act[:log.n, 0].astype(np.float32)
-    assert kept.min() == want.min() and kept.max() == want.max()
+    want = log.omega_act[:log.n, 0]
+    np.testing.assert_allclose([kept.min(), kept.max()], [want.min(), want.max()], rtol=2e-7)  # float32 or 64
     assert table.num_rows > len(kept)  # the series are enveloped separately: NaN where one has no sample
 
 
@@ -213,7 +213,7 @@ def test_failed_write_leaves_nothing_and_keeps_the_old_file(tmp_path: Path, log:
     out.write_bytes(b"old")
 
     def half_then_fail(table, where, **kw):
-        Path(where).write_bytes(b"PAR1 half")
+        where.write(b"PAR1 half")
         raise KeyboardInterrupt
 
     monkeypatch.setattr(pq, "write_table", half_then_fail)
@@ -222,7 +222,7 @@ def test_failed_write_leaves_nothing_and_keeps_the_old_file(tmp_path: Path, log:
     assert out.read_bytes() == b"old" and [p.name for p in tmp_path.iterdir()] == ["f.parquet"]
 
 
-def test_full_disk_is_bad_input_and_leaves_nothing(tmp_path: Path, capsys, log: FlightLog) -> None:
+def test_full_disk_is_an_output_error_and_leaves_nothing(tmp_path: Path, capsys, log: FlightLog) -> None:
     """A real full tmpfs (skipped where mounting one is not permitted)."""
     mnt = tmp_path / "small"
     mnt.mkdir()
@@ -230,7 +230,8 @@ def test_full_disk_is_bad_input_and_leaves_nothing(tmp_path: Path, capsys, log: 
         pytest.skip("cannot mount a tmpfs here")
     try:
         code, _, err = _main(["export", str(_rrd(log, tmp_path / "f.rrd")), "--out", str(mnt / "f.csv")], capsys)
-        assert code == 2 and "cannot write" in err and "No space left" in err and err.count("\n") == 1
+        assert code == cli.EXIT_OUTPUT == 3 and "cannot write" in err and "No space left" in err
+        assert err.count("\n") == 1
         assert list(mnt.iterdir()) == []
     finally:
         subprocess.run(["umount", str(mnt)], check=True)
