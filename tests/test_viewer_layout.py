@@ -21,12 +21,22 @@ def log() -> FlightLog:
     return sim.run(scn.load(HEX, ["duration=8", "faults.onset=6"]), None).log
 
 
+def _first(col):
+    """The first value of an Arrow column; times as integer nanoseconds (without pandas, pyarrow refuses to
+    turn a nanosecond timestamp into a datetime unless it happens to fall on a whole microsecond)."""
+    import pyarrow as pa
+
+    if pa.types.is_timestamp(col.type) or pa.types.is_duration(col.type):
+        col = col.cast(pa.int64())
+    return col.to_pylist()[0]
+
+
 def _blueprint_rows(path: Path) -> list[tuple[str, bool, dict]]:
     reader = rr.chunk.RrdReader(path)
     rows = []
     for c in reader.stream(store=reader.blueprints()[0]):
         b = c.to_record_batch()
-        rows.append((c.entity_path, c.is_static, {n: b.column(n).to_pylist()[0] for n in b.schema.names}))
+        rows.append((c.entity_path, c.is_static, {n: _first(b.column(n)) for n in b.schema.names}))
     return rows
 
 
@@ -36,7 +46,7 @@ def _styles(path: Path) -> dict[str, dict]:
         b = c.to_record_batch()
         if c.is_static and ("SeriesLines:colors" in b.schema.names or "Points3D:positions" in b.schema.names
                             or "Boxes3D:show_labels" in b.schema.names):
-            out.setdefault(c.entity_path, {}).update({n: b.column(n).to_pylist()[0] for n in b.schema.names})
+            out.setdefault(c.entity_path, {}).update({n: _first(b.column(n)) for n in b.schema.names})
     return out
 
 
