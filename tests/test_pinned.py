@@ -31,32 +31,101 @@ SERIES = ("t", "pos", "vel", "quat", "euler", "euler_meas", "pos_ref", "euler_re
           "wrench_cmd", "saturated", "telemetry")
 
 
+BLOCK = 256  # rows per block digest: a mismatch names the series and the first block of rows that differs
+HEADLINE = ("rmse_pos", "max_pos_error", "rmse_att", "max_tilt", "peak_omega_cmd", "rmse_pos@40")
+PORTABLE_RTOL = 1e-6  # headline metrics elsewhere (another libm, MuJoCo build, CPU): close, not bit-equal
+
+
+def environment() -> dict:
+    """What a bit-for-bit pin depends on: MuJoCo, NumPy, the CPU architecture, the C library, Python."""
+    import platform
+
+    import mujoco
+    import numpy as np
+
+    libc = " ".join(platform.libc_ver()) or platform.system()
+    return {"mujoco": mujoco.__version__, "numpy": np.__version__, "machine": platform.machine(),
+            "libc": libc, "python": ".".join(platform.python_version_tuple()[:2])}
+
+
+_FLOWN: dict = {}
+
+
+def flown(case: str, loop: str) -> dict:
+    """The fingerprint of one pinned case, flown once per test session and loop."""
+    if (case, loop) not in _FLOWN:
+        _FLOWN[case, loop] = fingerprint(*CASES[case], loop=loop)
+    return _FLOWN[case, loop]
+
+
 def fingerprint(path: str, overrides: list[str], kind: str, loop: str = "python") -> dict:
     log = sim.simulate(sim.setup(flight_scenario(scenario.load(ROOT / path, overrides), kind)), loop=loop)
     values = {name: metrics.metric(log, name).hex() for name in scenario.METRICS}
     values.update({f"{name}@40": metrics.metric(log, name, after=40.0).hex()
                    for name in ("rmse_pos", "max_pos_error", "rmse_att", "chattering_index")})
     digest = hashlib.sha256()
+    blocks = {}
     for name in SERIES:
-        digest.update(getattr(log, name)[: log.n].tobytes())
-    return {"n": log.n, "metrics": values, "series_sha256": digest.hexdigest()}
+        a = getattr(log, name)[: log.n]
+        digest.update(a.tobytes())
+        blocks[name] = [hashlib.sha256(a[i:i + BLOCK].tobytes()).hexdigest()[:12] for i in range(0, log.n, BLOCK)]
+    return {"n": log.n, "metrics": values, "series_sha256": digest.hexdigest(), "blocks": blocks}
+
+
+def _pins() -> dict:
+    return json.loads(PINNED.read_text())
+
+
+def _first_difference(got: dict, expected: dict) -> str:
+    for name in SERIES:
+        for i, (a, b) in enumerate(zip(got["blocks"][name], expected["blocks"][name])):
+            if a != b:
+                lo = i * BLOCK
+                return f"{name}, first in rows {lo}..{min(lo + BLOCK, got['n']) - 1} (t = {lo / 1000:g} s at 1 kHz)"
+    return "none of the pinned series (the row count differs)" if got["n"] != expected["n"] else "unknown"
 
 
 @pytest.mark.parametrize("loop", ["compiled", "python"])
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_flight_is_bit_identical_to_the_pinned_one(case, loop):
+    pins = _pins()
+    here = environment()
+    if here != pins["environment"]:
+        diff = ", ".join(f"{k} {pins['environment'].get(k)}" for k in here if here[k] != pins["environment"].get(k))
+        mine = ", ".join(f"{k} {here[k]}" for k in here if here[k] != pins["environment"].get(k))
+        pytest.skip(f"pinned on {diff}, this is {mine}: bit-for-bit pins hold on the pinned environment only "
+                    "(test_headline_metrics_are_portable runs here)")
     if loop == "compiled" and kernel.unavailable() is not None:
         pytest.skip(kernel.unavailable())
-    expected = json.loads(PINNED.read_text())[case]
-    got = fingerprint(*CASES[case], loop=loop)
-    assert got["n"] == expected["n"]
+    expected = pins["flights"][case]
+    got = flown(case, loop)
     changed = {k: (float.fromhex(v), float.fromhex(expected["metrics"][k]))
                for k, v in got["metrics"].items() if v != expected["metrics"][k]}
+    if got["series_sha256"] != expected["series_sha256"] or got["n"] != expected["n"]:
+        pytest.fail(f"a logged series changed: {_first_difference(got, expected)}; "
+                    f"rows {got['n']} (pinned {expected['n']}); metrics changed (new, pinned): {changed}")
     assert not changed, f"metrics changed (new, pinned): {changed}"
-    assert got["series_sha256"] == expected["series_sha256"], "a logged series changed"
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_headline_metrics_are_portable(case):
+    """Anywhere (another MuJoCo build, libm or CPU): the headline metrics agree with the pins closely."""
+    expected = _pins()["flights"][case]
+    got = flown(case, "compiled" if kernel.unavailable() is None else "python")
+    assert abs(got["n"] - expected["n"]) <= 1
+    for name in HEADLINE:
+        want, have = float.fromhex(expected["metrics"][name]), float.fromhex(got["metrics"][name])
+        assert have == pytest.approx(want, rel=PORTABLE_RTOL, abs=1e-12, nan_ok=True), name  # nan: empty window
+
+
+def test_a_mismatch_names_the_series_and_rows():
+    expected = {"n": 600, "blocks": {name: ["a", "b", "c"] for name in SERIES}}
+    got = {"n": 600, "blocks": {**expected["blocks"], "vel": ["a", "b", "x"]}}
+    assert _first_difference(got, expected) == "vel, first in rows 512..599 (t = 0.512 s at 1 kHz)"
 
 
 if __name__ == "__main__" and sys.argv[1:] == ["--update"]:
     PINNED.parent.mkdir(exist_ok=True)
-    PINNED.write_text(json.dumps({c: fingerprint(*a) for c, a in sorted(CASES.items())}, indent=1) + "\n")
+    flights = {c: fingerprint(*a) for c, a in sorted(CASES.items())}
+    PINNED.write_text(json.dumps({"environment": environment(), "flights": flights}, indent=1) + "\n")
     print(f"wrote {PINNED}")
