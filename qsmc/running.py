@@ -135,18 +135,20 @@ class RunningMetrics:
     """
 
     def __init__(self, windows: Iterable[Window], fault_onset: float | None,
-                 band: float = metrics.RECOVERY_BAND) -> None:
+                 settings: metrics.Settings | None = None) -> None:
         self._windows: dict[Window, _WindowSums] = {}
         for w in [(None, None), *windows]:
             if w not in self._windows:
                 self._windows[w] = _WindowSums(*w)
-        self.fault_onset, self.band = fault_onset, band
+        self.settings = settings or metrics.default_settings()
+        self.fault_onset, self.band = fault_onset, self.settings.recovery_band
         self.n = 0
         self._dt_counts: dict[float, int] = {}  # the time steps between rows, for the median of control_effort
         self._t_prev: float | None = None
-        self._last_bad = -1  # the last row after the onset whose error is at least `band`
+        self._last_bad = -1  # the last row after the onset whose error is not below `band`
         self._t_after_bad = math.nan  # t of the row after it
         self._post = False  # a row at or after the onset was seen
+        self._t_post = math.nan  # t of the first such row
         self.crash_time: float | None = None
         self.finished = False
 
@@ -164,12 +166,13 @@ class RunningMetrics:
             post = t >= self.fault_onset
             if self._last_bad == self.n - 1 and self._last_bad >= 0:  # the row after the previous chunk's last
                 self._t_after_bad = float(t[0])
-            bad = np.nonzero(post & (c.norm >= self.band))[0]
+            bad = np.nonzero(post & ~(c.norm < self.band))[0]
             if bad.size:
                 last = int(bad[-1])
                 self._last_bad = self.n + last
                 self._t_after_bad = float(t[last + 1]) if last + 1 < len(t) else math.nan
-            self._post = self._post or bool(post.any())
+            if not self._post and post.any():
+                self._post, self._t_post = True, float(t[np.argmax(post)])
         self._t_prev = float(t[-1])
         self.n += len(t)
 
@@ -192,17 +195,29 @@ class RunningMetrics:
                 wanted.pop(0)
         return found[0] if found[0] == found[1] else (found[0] + found[1]) / 2.0
 
-    def recovery_time(self) -> float:
-        """metrics.recovery_time of the flight."""
+    def recovery(self) -> metrics.Recovery:
+        """metrics.recovery of the flight (its band and hold from the settings)."""
+        band, hold = self.band, self.settings.recovery_hold
         if self.fault_onset is None:
-            return math.nan
-        if not self._post or self.crash_time is not None:
-            return math.inf
-        if self._last_bad < 0:
-            return 0.0
-        if self._last_bad == self.n - 1:
-            return math.inf
-        return float(self._t_after_bad - self.fault_onset)
+            return metrics.Recovery(math.nan, "no fault", "")
+        if self.crash_time is not None:
+            return metrics.Recovery(math.inf, "crashed", f"at t = {self.crash_time:.3f} s")
+        if not self._post:
+            return metrics.Recovery(math.inf, "not recovered", "the flight ends before the fault")
+        bad = self._last_bad >= 0
+        if bad and self._last_bad == self.n - 1:
+            return metrics.Recovery(math.inf, "not recovered", f"‖e_p‖ ≥ {band:g} m at the end")
+        end = float(self._t_prev)
+        start = self._t_after_bad if bad else self._t_post
+        if end - start < hold:
+            return metrics.Recovery(math.inf, "not recovered", f"‖e_p‖ < {band:g} m only for the last "
+                                    f"{end - start:.2f} s, less than the {hold:g} s hold")
+        return metrics.Recovery(start - self.fault_onset if bad else 0.0, "recovered",
+                                f"‖e_p‖ < {band:g} m from then to the end, {end - start:.1f} s" if bad else
+                                f"‖e_p‖ < {band:g} m throughout, {end - start:.1f} s")
+
+    def recovery_time(self) -> float:
+        return self.recovery().time
 
     def metric(self, name: str, after: float | None = None, before: float | None = None) -> float:
         if name == "crash_time":
@@ -243,10 +258,8 @@ class RunningMetrics:
         raise KeyError(name)
 
 
-def windows_of(fault_onset: float | None, assertions: Iterable[dict]) -> list[Window]:
-    """The windows a run evaluates, known before it flies: the summary's and the assertions'."""
-    out: list[Window] = [(None, None)]
-    if fault_onset is not None:
-        out += [(None, fault_onset), (fault_onset, None)]
+def windows_of(settings: metrics.Settings, assertions: Iterable[dict]) -> list[Window]:
+    """The windows a run evaluates, known before it flies: the summary's (`metrics.spans`) and the assertions'."""
+    out: list[Window] = [(w.after, w.before) for w in metrics.spans(settings).values()]
     out += [(a["after"], a["before"]) for a in assertions if a["metric"] != "crashed"]
     return out

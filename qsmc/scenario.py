@@ -50,7 +50,7 @@ ASSERTION = Map({
     "below": Num(None, nullable=True, doc="pass if value < below"),
     "above": Num(None, nullable=True, doc="pass if value > above"),
     "equals": Bool(None, doc="for 'crashed': pass if crashed == equals"),
-    "controller": Str("proposed", doc="which controller the assertion is about (qsmc compare)"),
+    "controller": Str(None, nullable=True, doc="check only when this kind flies; default (or any): whatever flies"),
 })
 
 # --------------------------------------------------------------------------- controllers (from the registry)
@@ -98,7 +98,8 @@ class _ControllerBlock(Tagged):
     """`controller:`: `kind` selects a registered controller, whose gain blocks are the other keys."""
 
     def __init__(self, default_kind: str, doc: str = "") -> None:
-        super().__init__({}, default_kind, doc)
+        super().__init__({}, default_kind, doc, refused={"waypoints": {  # hexagon and spiral have yaw_steps
+            "yaw_steps": "not used by waypoints, which set their own yaw: give each waypoint a yaw (rad) instead"}})
 
     @property
     def kinds(self) -> dict[str, dict[str, Spec]]:
@@ -128,30 +129,42 @@ PAPER_CONTROLLERS = registry.builtin_names()  # what qsmc compare flies by defau
 ASSERTION.fields["controller"] = _Kind(ASSERTION.fields["controller"].default, ("any",),
                                        ASSERTION.fields["controller"].doc)  # unknown names fail at load time
 
-COMPARE_ASSERTION = Map({  # qsmc compare: `controller`'s value is lower (higher) than each listed one's
-    "metric": Str(choices=METRICS, doc="metric name, see docs/scenarios.md"),
+COMPARE_ASSERTION = Map({  # qsmc compare: a claim about `controller`'s flight, or a comparison with others'
+    "metric": Str(choices=METRICS + ("crashed",), doc="metric name, see docs/scenarios.md"),
     "after": Num(None, nullable=True, ge=0.0, unit="s", doc="evaluate on t >= after"),
     "before": Num(None, nullable=True, ge=0.0, unit="s", doc="evaluate on t < before"),
     "controller": _Kind("proposed", doc="the controller the assertion is about"),
     "less_than": ListOf(_Kind(), default=(), doc="pass if its value < each of these'"),
     "greater_than": ListOf(_Kind(), default=(), doc="pass if its value > each of these'"),
+    "below": Num(None, nullable=True, doc="a claim on its own flight: pass if its value < below"),
+    "above": Num(None, nullable=True, doc="a claim on its own flight: pass if its value > above"),
+    "equals": Bool(None, doc="for 'crashed': pass if it crashed == equals"),
 }, default_ok=False)
+
+_MOVED = "moved to metrics.{} (one setting for qsmc run, its assertions and qsmc compare)"
+METRICS_SECTION = Map({  # how the metrics are defined, for qsmc run, the assertions and qsmc compare alike
+    "settle": Num(10.0, ge=0.0, unit="s", doc="end of the take-off: the tracking and pre-fault windows start here"),
+    "recovery": Map({
+        "band": Num(0.1, gt=0.0, unit="m", doc="recovered: ‖e_p‖ stays below this after the fault ..."),
+        "hold": Num(5.0, ge=0.0, unit="s", doc="... until the end, for at least this long (else: not recovered)"),
+    }),
+    "lost_band": Num(1.0, gt=0.0, unit="m", doc="'lost control' when ‖e_p‖ first exceeds this after settle"),
+})
 
 COMPARE = Map({  # qsmc compare (docs/baselines.md)
     "controllers": ListOf(_Kind(), default=PAPER_CONTROLLERS, min_len=1,
                           doc="the controllers qsmc compare flies (--controllers overrides)"),
     "gains": _GainsByKind(doc="gains of the kinds other than controller.kind (which uses the controller block)"),
-    "settle": Num(10.0, ge=0.0, unit="s", doc="the pre-fault window and the attitude RMSE start here"),
-    "recovery_band": Num(0.1, gt=0.0, unit="m", doc="recovery: |e_p| stays below this after the fault"),
-    "lost_band": Num(1.0, gt=0.0, unit="m", doc="'lost control' when |e_p| first exceeds this after settle"),
     "assertions": ListOf(COMPARE_ASSERTION, default=()),
-})
+}, refused={"settle": _MOVED.format("settle"), "recovery_band": _MOVED.format("recovery.band"),
+            "lost_band": _MOVED.format("lost_band")})
 
 class _TrajectoryBlock(Tagged):
     """`trajectory:`: `kind` selects a registered trajectory kind, whose keys are the other keys."""
 
     def __init__(self, default_kind: str, doc: str = "") -> None:
-        super().__init__({}, default_kind, doc)
+        super().__init__({}, default_kind, doc, refused={"waypoints": {  # hexagon and spiral have yaw_steps
+            "yaw_steps": "not used by waypoints, which set their own yaw: give each waypoint a yaw (rad) instead"}})
 
     @property
     def kinds(self) -> dict[str, dict[str, Spec]]:
@@ -212,6 +225,7 @@ SCHEMA = Map({
     "controller": _ControllerBlock("proposed",
                          doc="proposed = STATSMC-STABATSMC; tsmc, btsmc, aibs = the baselines (docs/baselines.md)"),
     "assertions": ListOf(ASSERTION, default=[]),
+    "metrics": METRICS_SECTION,
     "compare": COMPARE,
     "output": Map({
         "rrd": Str(None, nullable=True, doc="default runs/<name>.rrd"),
@@ -347,6 +361,8 @@ def _apply_set(root: MappingNode, item: str) -> None:
         if sub is None:
             if isinstance(part, int):
                 raise ScenarioError(f"{label}: {path}: is {spec.what}, not a list, so it has no item [{part}]")
+            if isinstance(spec, Map) and part in spec.refused:
+                raise ScenarioError(f"{label}: {_join(path, part)}: {spec.refused[part]}")
             if isinstance(spec, Map):
                 keys = list(spec.fields)
             elif isinstance(spec, Tagged):
@@ -517,8 +533,9 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
                       "(Jxx + Jyy >= Jzz and permutations); no rigid body has it")
         hover = math.sqrt(mass * v["gravity"] / (4.0 * v["c_t"]))
         if v["omega_max"] <= hover:
+            shown = f"{hover:.0f}" if hover < 1e9 else f"{hover:.3g}"
             raise err(["vehicle", "omega_max"], f"omega_max = {v['omega_max']:g} rad/s is below the {label} "
-                      f"hover speed {hover:.0f} rad/s: the drone cannot lift itself")
+                      f"hover speed {shown} rad/s: the drone cannot lift itself")
     sim = cfg["sim"]
     if sim["control_rate_hz"] is not None:
         ratio = 1.0 / (sim["control_rate_hz"] * sim["timestep"])
@@ -528,6 +545,9 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
         if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
             raise err(["sim", "control_rate_hz"], f"the physics rate {1 / sim['timestep']:g} Hz must be a "
                       "whole multiple of control_rate_hz")
+    if cfg["duration"] < sim["timestep"]:
+        raise err(["duration"], f"duration = {cfg['duration']:g} s is shorter than one timestep "
+                  f"({sim['timestep']:g} s): nothing would be flown")
     steps = cfg["duration"] / sim["timestep"]
     if steps > MAX_FLIGHT_STEPS:
         raise err(["duration"], f"duration / timestep = {steps:.3g} steps; at most {MAX_FLIGHT_STEPS:.3g}")
@@ -577,29 +597,42 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
         raise err(["compare", "gains", ctl["kind"]], f"{ctl['kind']} is this scenario's controller.kind: "
                   "its gains are the controller block; remove them here")
     for i, a in enumerate(cmp["assertions"]):
-        if not a["less_than"] and not a["greater_than"]:
-            raise err(["compare", "assertions", i], "a comparison needs less_than or greater_than "
-                      "(a list of controllers)")
+        where = ["compare", "assertions", i]
+        comparison = bool(a["less_than"] or a["greater_than"])
+        claim = a["below"] is not None or a["above"] is not None or a["equals"] is not None
+        if comparison == claim:
+            raise err(where, "a compare assertion needs either less_than / greater_than (a list of controllers) "
+                      f"or a bound on {a['controller']}'s own flight (below / above, or equals for crashed)"
+                      if not comparison else "give either less_than / greater_than or below / above / equals, not both")
+        if claim:
+            _check_bounds(a, where, err)
+        elif a["metric"] == "crashed":
+            raise err(where, "'crashed' is not compared between controllers; compare crash_time, or give equals")
         if a["controller"] in a["less_than"] or a["controller"] in a["greater_than"]:
             raise err(["compare", "assertions", i], f"{a['controller']} is compared with itself")
         if a["after"] is not None and a["before"] is not None and a["before"] <= a["after"]:
             raise err(["compare", "assertions", i, "before"], f"the window is empty: before = {a['before']:g} s "
                       f"is not after after = {a['after']:g} s")
     for i, a in enumerate(cfg["assertions"]):
-        if a["metric"] == "crashed":
-            if a["equals"] is None:
-                raise err(["assertions", i], "a 'crashed' assertion needs equals: true or false")
-            for key in ("below", "above", "after", "before"):
-                if a[key] is not None:
-                    raise err(["assertions", i, key], f"a 'crashed' assertion takes only equals, not {key}")
-        else:
-            if a["below"] is None and a["above"] is None:
-                raise err(["assertions", i], f"assertion on {a['metric']} needs 'below' or 'above'")
-            if a["equals"] is not None:
-                raise err(["assertions", i, "equals"], f"equals is only for 'crashed'; give below or above for {a['metric']}")
-        if a["after"] is not None and a["before"] is not None and a["before"] <= a["after"]:
-            raise err(["assertions", i, "before"], f"the window is empty: before = {a['before']:g} s is not after "
-                      f"after = {a['after']:g} s")
+        _check_bounds(a, ["assertions", i], err)
+
+
+def _check_bounds(a: dict, where: list[str | int], err) -> None:
+    """An assertion with a bound (per flight, or a compare claim on one controller's flight)."""
+    if a["metric"] == "crashed":
+        if a["equals"] is None:
+            raise err(where, "a 'crashed' assertion needs equals: true or false")
+        for key in ("below", "above", "after", "before"):
+            if a[key] is not None:
+                raise err(where + [key], f"a 'crashed' assertion takes only equals, not {key}")
+    else:
+        if a["below"] is None and a["above"] is None:
+            raise err(where, f"assertion on {a['metric']} needs 'below' or 'above'")
+        if a["equals"] is not None:
+            raise err(where + ["equals"], f"equals is only for 'crashed'; give below or above for {a['metric']}")
+    if a["after"] is not None and a["before"] is not None and a["before"] <= a["after"]:
+        raise err(where + ["before"], f"the window is empty: before = {a['before']:g} s is not after "
+                  f"after = {a['after']:g} s")
 
 
 def reference_table() -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import importlib
 import math
 import threading
@@ -171,14 +172,16 @@ LOOPS = ("auto", "compiled", "python")
 LOG_MEMORY = 1 << 30  # bytes: a flight whose log needs more is not kept in memory (QSMC_LOG_MEMORY_MB overrides)
 
 
-def log_fits_in_memory(n_steps: int, width: int) -> bool:
-    """Whether a flight of n_steps rows of `width` doubles keeps its whole log in memory (keep="auto"): the rows
-    and the FlightLog's copies of them must fit in LOG_MEMORY and in half the memory available."""
+def log_fits_in_memory(n_steps: int, telemetry: int) -> bool:
+    """Whether a flight of n_steps steps, with `telemetry` values per row, keeps its whole log in memory
+    (keep="auto"): its rows and the FlightLog made of them (`flightlog.bytes_per_step`) must fit in LOG_MEMORY
+    (QSMC_LOG_MEMORY_MB) and in half the memory available."""
     import os
 
+    from .flightlog import bytes_per_step
     from .scenario import available_memory
 
-    need = 2 * n_steps * width * 8
+    need = n_steps * bytes_per_step(telemetry)
     limit = int(float(os.environ.get("QSMC_LOG_MEMORY_MB", LOG_MEMORY / 2**20)) * 2**20)
     free = available_memory()
     return need <= limit and (free is None or need <= free // 2)
@@ -215,7 +218,7 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     width = ROW_WIDTH + len(s.controller.telemetry_names)
     n_steps = int(round(s.duration / model.opt.timestep))
     if keep == "auto":
-        keep = "memory" if log_fits_in_memory(n_steps, width) else "file"
+        keep = "memory" if log_fits_in_memory(n_steps, len(s.controller.telemetry_names)) else "file"
     if keep == "file":
         why = logstore.spill_check(n_steps, width, spill_dir)
         if why is not None:
@@ -410,12 +413,27 @@ class RunResult:
     rrd_path: str | None
     wall_time: float  # s, simulation only (with the .rrd streamed meanwhile)
     plant: VehicleParams
+
+    skipped: list = dataclasses.field(default_factory=list)  # the scenario's assertions for other controllers
     metrics: object = None  # where the metrics come from: running.RunningMetrics for a log not kept, else None
     rrd_error: BaseException | None = None  # why the .rrd could not be written (run(defer_rrd_error=True))
 
     @property
+    def applied(self) -> int:
+        """How many of the scenario's assertions applied to this flight (were checked)."""
+        return len(self.assertions)
+
+    @property
+    def status(self) -> str:
+        """"passed", "failed", or "unchecked" when no assertion applied (nothing was checked)."""
+        if not self.assertions:
+            return "unchecked"
+        return "passed" if all(a.passed for a in self.assertions) else "failed"
+
+    @property
     def passed(self) -> bool:
-        return all(a.passed for a in self.assertions)
+        """True only if at least one assertion applied and every one held: zero checks is not a pass."""
+        return self.status == "passed"
 
 
 def flat_params(cfg: dict, prefix: str = "") -> dict[str, object]:
@@ -453,13 +471,15 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
         # runs without the GIL), not before or after them
         threading.Thread(target=importlib.import_module, args=("qsmc.rerun_log",), daemon=True).start()
     s = setup(scenario, controller)
-    asserted = [a for a in scenario.cfg["assertions"] if a["controller"] in (s.controller.name, "any")]
-    width = ROW_WIDTH + len(s.controller.telemetry_names)
+    cfg = scenario.cfg
+    settings = metrics.Settings.of(cfg)
+    asserted = [a for a in cfg["assertions"] if metrics.applies(a, s.controller.name)]  # the rest: other kinds' (skipped)
     n_steps = int(round(s.duration / s.model.opt.timestep))
     if keep == "auto":
-        keep = "memory" if log_fits_in_memory(n_steps, width) else "none"
+        keep = "memory" if log_fits_in_memory(n_steps, len(s.controller.telemetry_names)) else "none"
     onset = fault_onset(s)
-    acc = running.RunningMetrics(running.windows_of(onset, asserted), onset) if keep != "memory" else None
+    acc = running.RunningMetrics(running.windows_of(settings, asserted), onset, settings) \
+        if keep != "memory" else None
     stream = _RrdStream(scenario, s, rrd_path, n_steps, keep) if rrd_path is not None else None
     sinks = [f for f in (acc.add if acc else None, stream.add if stream else None) if f is not None]
 
@@ -478,7 +498,9 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
     wall = time.perf_counter() - t0
     if acc is not None:
         acc.finish(log.crash_time)
-    result = RunResult(scenario, log, metrics.check_assertions(log, asserted, acc), None, wall, s.plant, acc)
+    results = metrics.check_assertions(log, asserted, settings, acc)
+    result = RunResult(scenario, log, results, None, wall, s.plant,
+                       [a for a in cfg["assertions"] if not metrics.applies(a, log.controller)], acc)
     if stream is not None:
         try:
             if keep == "memory" and log.n < n_steps:  # ended early: decimate by the rows it has, not the planned
@@ -578,6 +600,7 @@ def write_rrd(result: RunResult, rrd_path: str) -> None:
     from . import rerun_log
 
     sc, log = result.scenario, result.log
-    rerun_log.write_rrd(rrd_path, {log.controller: log.decimated(_log_every(sc))}, scenario_name=sc.name,
-                        scenario_text=sc.text, params=_rrd_params(sc, result.plant, log.controller))
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's huge values go in as ±inf
+        rerun_log.write_rrd(rrd_path, {log.controller: log.decimated(_log_every(sc))}, scenario_name=sc.name,
+                            scenario_text=sc.text, params=_rrd_params(sc, result.plant, log.controller))
     result.rrd_path = rrd_path

@@ -71,8 +71,10 @@ def test_a_run_that_keeps_no_rows_gives_the_batch_metrics_and_a_valid_rrd(crash,
     assert [(a.text, a.passed) for a in long.assertions] == [(a.text, a.passed) for a in batch.assertions]
     for a, b in zip(long.assertions, batch.assertions):
         assert a.value == b.value or abs(a.value - b.value) <= 1e-12 * abs(b.value), a.text
-    s_long, s_batch = metrics.summarize(long.log, long.metrics), metrics.summarize(batch.log)
+    st = metrics.Settings.of(sc.cfg)
+    s_long, s_batch = metrics.summarize(long.log, st, long.metrics), metrics.summarize(batch.log, st)
     assert s_long.rows == s_batch.rows and s_long.peak_omega_cmd == s_batch.peak_omega_cmd
+    assert s_long.recovery == s_batch.recovery
     size = (tmp_path / "long.rrd").stat().st_size
     assert size < 1.5 * (tmp_path / "batch.rrd").stat().st_size
     assert sorted(p.name for p in tmp_path.iterdir()) == ["batch.rrd", "long.rrd"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -56,25 +57,32 @@ def test_running_metrics_agree_with_the_batch_ones(flights, kind, chunk):
     assert not bad
 
 
-def test_recovery_time_when_the_error_leaves_the_band_at_a_chunk_edge():
+def test_recovery_when_the_error_leaves_the_band_at_a_chunk_edge():
     log = synthetic_log(20_000, extra=0)
     for band in (0.5, 3.0, 5.0, 100.0):
-        batch = metrics.recovery_time(log, band)
-        for chunk in (1, 7, 1000, 20_000):
-            r = running.RunningMetrics([], log.fault_onset, band)
-            for k in range(0, log.n, chunk):
-                r.add(log.rows(k, k + chunk))
-            r.finish(None)
-            assert r.recovery_time() == batch, (band, chunk)
+        for hold in (0.0, 1.0, 100.0):
+            st = dataclasses.replace(metrics.default_settings(), recovery_band=band, recovery_hold=hold)
+            batch = metrics.recovery(log, st)
+            for chunk in (1, 7, 1000, 20_000):
+                r = running.RunningMetrics([], log.fault_onset, st)
+                for k in range(0, log.n, chunk):
+                    r.add(log.rows(k, k + chunk))
+                r.finish(None)
+                assert r.recovery() == batch, (band, hold, chunk)
 
 
 def test_summary_and_assertions_from_running_metrics(flights):
     log = flights["proposed"]
     sc = scenario.load(ROOT / "scenarios/hexagon_fault.yaml", ["duration=44"])
-    asserts = [a for a in sc.cfg["assertions"] if a["controller"] in ("proposed", "any")]
-    r = running_of(log, 1234, running.windows_of(log.fault_onset, asserts))
-    assert metrics.summarize(log, r).rows == metrics.summarize(log).rows
-    got, want = metrics.check_assertions(log, asserts, r), metrics.check_assertions(log, asserts)
+    asserts = [a for a in sc.cfg["assertions"] if metrics.applies(a, "proposed")]
+    st = metrics.Settings.of(sc.cfg)
+    r = running.RunningMetrics(running.windows_of(st, asserts), log.fault_onset, st)
+    for k in range(0, log.n, 1234):
+        r.add(log.rows(k, k + 1234))
+    r.finish(log.crash_time)
+    assert metrics.summarize(log, st, r).rows == metrics.summarize(log, st).rows
+    assert metrics.summarize(log, st, r).recovery == metrics.summarize(log, st).recovery
+    got, want = metrics.check_assertions(log, asserts, st, r), metrics.check_assertions(log, asserts, st)
     assert [(a.text, a.passed) for a in got] == [(a.text, a.passed) for a in want]
     assert all(agree(a.value, b.value) for a, b in zip(got, want))
 
