@@ -226,7 +226,9 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     consume = None
     if on_chunk is not None:
         decode = _decoder(s, model, copy=not chunk_views)
-        consume = lambda rows, k0: on_chunk(decode(rows))  # noqa: E731
+        def consume(rows: np.ndarray, k0: int) -> None:
+            with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's values are ±inf, as in the batch
+                on_chunk(decode(rows))
     out = logstore.Rows(n_steps, width, keep=keep, chunk=chunk or logstore.CHUNK_ROWS, consume=consume,
                         threaded=True, spill_dir=spill_dir)
     with _mujoco_warnings() as mj_messages:
@@ -507,7 +509,8 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
                 stream.abort()
                 write_rrd(result, rrd_path)
             else:
-                stream.close(log)
+                with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's huge values go in as ±inf
+                    stream.close(log)
                 result.rrd_path = rrd_path
         except Exception as e:  # noqa: BLE001 (an output failure: the flight and its metrics are good)
             if not defer_rrd_error:

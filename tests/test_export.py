@@ -14,7 +14,7 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import pytest
 
-from qsmc import cli, export, rerun_log, scenario as scn, sim
+from qsmc import cli, decimate, export, rerun_log, scenario as scn, sim
 from qsmc.flightlog import COLUMNS, DERIVED, FlightLog
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -133,7 +133,7 @@ def _umask() -> int:
 
 def _rrd(log: FlightLog, path: Path, max_rows: int | None = None, monkeypatch=None) -> Path:
     if max_rows is not None:
-        monkeypatch.setattr(rerun_log, "MAX_SERIES_ROWS", max_rows)
+        monkeypatch.setattr(decimate, "MAX_SERIES_ROWS", max_rows)  # the budgets live in qsmc/decimate.py
     rerun_log.write_rrd(path, {"proposed": log}, scenario_name="t", scenario_text="name: t\n", params={})
     return path
 
