@@ -1,4 +1,4 @@
-"""Command line: ``qsmc run SCENARIO``. Exit status 0 = assertions hold, 1 = one failed, 2 = bad input."""
+"""Command line: ``qsmc run SCENARIO`` (and compare, sweep). Exit status 0 = assertions hold, 1 = one failed, 2 = bad input."""
 
 from __future__ import annotations
 
@@ -61,6 +61,24 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--jobs", type=int, metavar="N", help="parallel processes (default: min(4, CPUs))")
     c.add_argument("--no-rrd", action="store_true", help="do not write compare.rrd")
     c.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
+
+    w = sub.add_parser("sweep", help="fly a campaign: grids and random draws over any scenario key",
+                       description="Fly every flight of a sweep file (docs/sweeps.md) without .rrd files, resuming "
+                                   "from the output directory's journal; write the rows (Parquet, CSV), a summary, "
+                                   "envelope figures and an .rrd of the worst flights. Exit 0 if every assertion "
+                                   "holds, 1 if one fails or a flight raised, 2 on bad input (nothing flown).")
+    w.add_argument("sweep", help="sweep YAML file, e.g. sweeps/fault_envelope.yaml")
+    w.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="override a value of the base scenario for every flight, e.g. --set duration=5 (repeatable)")
+    w.add_argument("--out", metavar="DIR", help="output directory (default: runs/<sweep name>/)")
+    w.add_argument("--jobs", type=int, metavar="N", help="worker processes (local) or CPUs of a new Ray instance "
+                                                         "(default: the CPU count)")
+    w.add_argument("--engine", choices=("local", "ray"), default="local", help="local process pool (default) or Ray")
+    w.add_argument("--address", help="Ray cluster address (e.g. auto, 10.0.0.1:6379); default: start Ray here")
+    w.add_argument("--dry-run", action="store_true", help="check the file, print the flight count and a time estimate")
+    w.add_argument("--retry-errors", action="store_true", help="fly again the flights whose rows are errors")
+    w.add_argument("--no-rrd", action="store_true", help="do not fly the worst flights again into .rrd files")
+    w.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
     return p
 
 
@@ -269,6 +287,10 @@ def main(argv: list[str] | None = None) -> int:
                 from .scenario import ScenarioError, one_line
 
                 try:
+                    if args.command == "sweep":
+                        from .campaign import cmd_sweep
+
+                        return cmd_sweep(args)
                     return {"run": cmd_run, "compare": cmd_compare}[args.command](args)
                 except (ScenarioError, BadInput) as e:
                     print(f"qsmc: {one_line(str(e))}", file=sys.stderr)

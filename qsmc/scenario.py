@@ -758,14 +758,19 @@ def _retag(node: Node, label: str) -> None:
 def load(path: str | Path, overrides: list[str] = ()) -> Scenario:
     """Read, check and complete a scenario file; raises ScenarioError with a one-line message."""
     path = Path(path)
+    return loads(read_text(path), str(path), overrides, path)
+
+
+def read_text(path: Path, what: str = "scenario") -> str:
+    """The text of a small UTF-8 YAML file (a `what` file); every problem is a one-line ScenarioError."""
     file = str(path)
-    too_big = f"{file}: the file is larger than {MAX_FILE_BYTES // 1000} kB; a scenario is a small YAML file"
+    too_big = f"{file}: the file is larger than {MAX_FILE_BYTES // 1000} kB; a {what} is a small YAML file"
     try:
         st = path.stat()  # follows symlinks: a link to a directory is a directory
         if stat.S_ISDIR(st.st_mode):
-            raise ScenarioError(f"{file}: is a directory, expected a scenario .yaml file")
+            raise ScenarioError(f"{file}: is a directory, expected a {what} .yaml file")
         if not stat.S_ISREG(st.st_mode):  # a FIFO would block, /dev/zero would never end
-            raise ScenarioError(f"{file}: is not a regular file (a device, pipe or socket); expected a scenario .yaml file")
+            raise ScenarioError(f"{file}: is not a regular file (a device, pipe or socket); expected a {what} .yaml file")
         if st.st_size > MAX_FILE_BYTES:
             raise ScenarioError(too_big)
         with open(path, "rb") as f:
@@ -786,13 +791,26 @@ def load(path: str | Path, overrides: list[str] = ()) -> Scenario:
         col = e.start - (raw.rfind(b"\n", 0, e.start) + 1) + 1
         raise ScenarioError(f"{file}:{line}:{col}: the file is not valid UTF-8 text (byte 0x{raw[e.start]:02x}); "
                             "save it as UTF-8") from None
-    return loads(text, file, overrides, path)
+    return text
 
 
 def loads(text: str, file: str = "<scenario>", overrides: list[str] = (), path: Path | None = None) -> Scenario:
+    return resolve(compose(text, file), text, file, overrides, path)
+
+
+def compose(text: str, file: str = "<scenario>") -> MappingNode:
+    """The YAML tree of a scenario's text, checked for what a scenario may contain (not yet for the schema)."""
     if not text.strip():
         raise ScenarioError(f"{file}: the file is empty; expected a mapping of scenario keys")
-    root = _compose(text, file)
+    return _compose(text, file)
+
+
+def resolve(root: MappingNode, text: str, file: str = "<scenario>", overrides: list[str] = (),
+            path: Path | None = None) -> Scenario:
+    """The scenario of a composed tree (`compose`) with `overrides` applied; `root` itself is not changed,
+    so one composed file serves many resolutions (qsmc sweep)."""
+    if overrides:
+        root = _copy_tree(root)
     for item in overrides:
         _apply_set(root, item)
     ctx = _Ctx(file, root.start_mark.line + 1)
@@ -802,6 +820,17 @@ def loads(text: str, file: str = "<scenario>", overrides: list[str] = (), path: 
     cfg["name"] = name
     _check_semantics(cfg, root, file)
     return Scenario(path=path, name=name, text=text, cfg=cfg)
+
+
+def _copy_tree(node: Node) -> Node:
+    """A copy of the mappings and lists of a composed tree (what `_apply_set` changes); scalars are shared."""
+    if isinstance(node, MappingNode):
+        return MappingNode(node.tag, [(k, _copy_tree(v)) for k, v in node.value], node.start_mark, node.end_mark,
+                           node.flow_style)
+    if isinstance(node, SequenceNode):
+        return SequenceNode(node.tag, [_copy_tree(v) for v in node.value], node.start_mark, node.end_mark,
+                            node.flow_style)
+    return node
 
 
 def _node_at(root: Node, parts: list[str | int]) -> Node:

@@ -1,0 +1,279 @@
+"""``qsmc sweep``: check a sweep file, fly what its journal does not hold yet, and write what the rows say.
+
+Output directory (default ``runs/<sweep name>/``):
+
+- ``rows.jsonl``    the journal: one line per finished flight, kept across runs (resuming reads it)
+- ``rows.parquet``, ``rows.csv``   one row per flight of the sweep, in sweep order
+- ``summary.md``, ``summary.csv``  per controller and axis value (results.py)
+- ``envelope_*.png``               envelope figures (with matplotlib)
+- ``worst_<controller>.rrd``       the k worst flights of each controller, flown again from their rows
+
+Everything but the journal is written at the end, each file atomically; an interrupted run writes none
+of them and leaves the journal whole. Exit 0: every assertion holds; 1: an assertion failed or a
+flight raised; 2: bad input (nothing flown); 130: interrupted.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+from . import sweep as sweep_mod
+from .journal import Journal, JournalBusy, atomic_write
+from .journal import read as read_journal
+
+
+def _probe_rate(flights: list, seconds: float = 2.0) -> dict[str, float]:
+    """Wall seconds per simulated second of each controller: one short flight of each, in this process."""
+    import copy
+    import dataclasses
+
+    from . import engines
+
+    rate: dict[str, float] = {}
+    for f in flights:
+        if f.controller in rate:
+            continue
+        sc = f.spec.scenario
+        cfg = copy.deepcopy(sc.cfg)
+        cfg["duration"] = min(seconds, cfg["duration"])
+        row = engines.fly(engines.FlightSpec(dataclasses.replace(sc, cfg=cfg), ""))
+        rate[f.controller] = row["wall_time"] / cfg["duration"]
+    return rate
+
+
+def _estimate(flights: list, rows: dict, processes: int) -> tuple[float, str]:
+    done = [f for f in flights if f.spec.key in rows and rows[f.spec.key].get("wall_time")]
+    if done:
+        sim_s = sum(f.spec.scenario.cfg["duration"] for f in done)
+        per = {None: sum(rows[f.spec.key]["wall_time"] for f in done) / sim_s}
+        how = f"from the wall time of {len(done)} finished flights"
+    else:
+        per = _probe_rate(flights)
+        how = "from a 2 s probe flight of each controller in this process"
+    todo = [f for f in flights if f.spec.key not in rows]
+    cpu = sum(f.spec.scenario.cfg["duration"] * per.get(f.controller, per.get(None, 0.0)) for f in todo)
+    return cpu / processes, how
+
+
+def _fmt_time(s: float) -> str:
+    s = int(round(s))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+
+
+class _Progress:
+    def __init__(self, total: int, stream=sys.stderr) -> None:
+        self.total, self.stream = total, stream
+        self.tty = stream.isatty()
+        self.done = self.errors = 0
+        self.t0 = time.monotonic()
+        self.next_pct = 10
+
+    def update(self, row: dict) -> None:
+        self.done += 1
+        self.errors += bool(row["error"])
+        el = time.monotonic() - self.t0
+        eta = el / self.done * (self.total - self.done)
+        text = (f"  flown {self.done}/{self.total}  {self.done / el if el else 0:.1f} flights/s  "
+                f"eta {_fmt_time(eta)}" + (f"  errors {self.errors}" if self.errors else ""))
+        if self.tty:
+            self.stream.write("\r" + text.ljust(70))
+            self.stream.flush()
+        elif 100 * self.done >= self.next_pct * self.total:
+            print(text.strip(), file=self.stream, flush=True)
+            while 100 * self.done >= self.next_pct * self.total:
+                self.next_pct += 10
+
+    def end(self) -> None:
+        if self.tty and self.done:
+            self.stream.write("\r" + " " * 72 + "\r")
+            self.stream.flush()
+
+
+def cmd_sweep(args) -> int:
+    from .cli import EXIT_INTERRUPTED, EXIT_OK, BadInput, _compare_dir
+
+    if args.jobs is not None and args.jobs < 1:
+        raise BadInput(f"--jobs {args.jobs}: must be at least 1")
+    if args.address is not None and args.engine != "ray":
+        raise BadInput("--address is for --engine ray")
+    sw = sweep_mod.load(args.sweep, args.overrides)
+    flights = sw.flights()
+    sw.resolve(flights)  # every flight's scenario checked before anything flies
+    out = Path(args.out) if args.out else Path("runs") / sw.name
+    journal_path = out / "rows.jsonl"
+    keys = list(dict.fromkeys(f.spec.key for f in flights))
+    if args.dry_run:
+        rows = read_journal(journal_path)
+        if args.retry_errors:
+            rows = {k: r for k, r in rows.items() if not r["error"]}
+        from . import engines
+
+        processes = args.jobs or (engines.default_jobs() if args.engine == "local" else 1)
+        secs, how = _estimate(flights, rows, processes)
+        todo = sum(1 for k in keys if k not in rows)
+        dup = len(flights) - len(keys)
+        print(f"{sw.name}: {len(flights)} flights ({len(sw.controllers)} controllers × {len(sw.seeds)} seeds × "
+              f"{len(flights) // max(1, len(sw.controllers) * len(sw.seeds))} axis points)"
+              + (f", {dup} of them the same flight as another" if dup else ""))
+        print(f"  {len(keys) - todo} already in {journal_path}, {todo} to fly")
+        print(f"  estimate: {_fmt_time(secs)} on {processes} {'CPU' if args.engine == 'ray' else 'process'}"
+              f"{'es' if processes != 1 and args.engine != 'ray' else 's' if processes != 1 else ''} "
+              f"({how}; crashed flights end early, a loaded machine is slower)")
+        return EXIT_OK
+    out = _compare_dir(str(out), sw.name)
+    journal = Journal(journal_path)
+    try:
+        journal.open()
+    except JournalBusy as e:
+        raise BadInput(str(e)) from None
+    except OSError as e:
+        raise BadInput(f"{journal_path}: cannot open the journal: {e.strerror or e}") from None
+    try:
+        return _fly_and_report(args, sw, flights, keys, journal, out)
+    except KeyboardInterrupt:
+        done = sum(1 for k in keys if k in journal.rows)
+        print(f"\nqsmc sweep: interrupted; {done} of {len(keys)} flights have rows in {journal_path}; "
+              "run the same command again to fly the rest", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        journal.close()
+
+
+def _fly_and_report(args, sw, flights, keys, journal, out: Path) -> int:
+    from . import engines, results
+    from .cli import EXIT_FAILED, EXIT_OK, BadInput
+
+    rows = journal.rows
+    spec_of = {f.spec.key: f.spec for f in flights}
+    todo = [spec_of[k] for k in keys if k not in rows or (args.retry_errors and rows[k]["error"])]
+    try:
+        engine = engines.make(args.engine, args.jobs, args.address)
+    except RuntimeError as e:
+        raise BadInput(str(e)) from None
+    except Exception as e:  # noqa: BLE001 - e.g. Ray cannot reach the address
+        raise BadInput(f"--engine {args.engine}: {type(e).__name__}: {str(e).strip().splitlines()[0]}") from None
+    print(f"{sw.name}: {len(flights)} flights, {len(keys) - len(todo)} already flown, {len(todo)} to fly on "
+          f"{engines.describe(engine)}", file=sys.stderr)
+    progress = _Progress(len(todo))
+    t0 = time.perf_counter()
+    try:
+        for spec, row in engine.run(todo):
+            try:
+                journal.append(spec.key, row)
+            except OSError as e:
+                raise BadInput(f"{journal.path}: cannot write the journal: {e.strerror or e}; the rows before "
+                               "this one are kept") from None
+            progress.update(row)
+    finally:
+        progress.end()
+        engine.close()
+    wall = time.perf_counter() - t0
+    if todo:
+        rss = max(engine.worker_rss.values(), default=math.nan)
+        print(f"flew {len(todo)} flights in {wall:.1f} s ({len(todo) / wall:.2f} flights/s; peak worker RSS "
+              f"{rss:.0f} MB)", file=sys.stderr)
+    table = results.table(sw, flights, rows)
+    written = []
+
+    def write(name: str, data: bytes) -> None:
+        try:
+            atomic_write(out / name, data)
+        except OSError as e:
+            raise BadInput(f"{out / name}: cannot write: {e.strerror or e} (the journal holds every row)") from None
+        written.append(out / name)
+
+    write("rows.parquet", results.rows_parquet(sw, table))
+    write("rows.csv", results.rows_csv(sw, table))
+    gs = results.groups(sw, table)
+    md = results.summary_markdown(sw, gs, len(table), len(flights))
+    verdicts = results.check(sw, table)
+    if verdicts:
+        md += "\n## Assertions\n\n" + "\n".join(f"- {'PASS' if v.passed else 'FAIL'} {v.text}" for v in verdicts) + "\n"
+    write("summary.md", md.encode())
+    write("summary.csv", results.summary_csv(sw, gs))
+    if not args.no_figures:
+        figs = sw.cfg["figures"] if sw.cfg["figures"] is not None else results.default_figures(sw)
+        for spec in figs:
+            png = results.draw(sw, table, spec)
+            if png is None:
+                print("qsmc sweep: matplotlib is not installed (pip install 'qsmc[plots]'); skipping the figures")
+                break
+            write(results.figure_name(spec), png)
+    worst_lines = []
+    if not args.no_rrd and sw.cfg["worst"]["k"] > 0:
+        worst_lines = _write_worst(sw, flights, table, out, written)
+    _print_report(sw, gs, verdicts, table, worst_lines)
+    for p in written:
+        print(f"wrote {p}")
+    errors = [r for r in table if r["error"]]
+    failed = [v for v in verdicts if not v.passed]
+    for v in failed:
+        print(f"assertion failed: {v.text}", file=sys.stderr)
+    if errors:
+        print(f"qsmc sweep: {len(errors)} flights raised an error (the error column of rows.csv); first: "
+              f"flight {errors[0]['index']}: {errors[0]['error']}", file=sys.stderr)
+    return EXIT_FAILED if failed or errors else EXIT_OK
+
+
+def _print_report(sw, gs, verdicts, table, worst_lines) -> None:
+    from . import results
+
+    print(f"\n{sw.name}: {len(table)} flights")
+    print(f"  {'controller':<10} {'flights':>7} {'success':>8} {'95 % CI':>13} {'crashed':>8} {'lost':>6} {'errors':>6}")
+    for g in gs:
+        if g.axis == "all":
+            lo, hi = results.wilson(g.count("success"), g.n)
+            print(f"  {g.controller:<10} {g.n:>7} {g.stat('success_rate'):>8.3f} {lo:>6.3f}–{hi:<6.3f} "
+                  f"{g.count('crashed'):>8} {g.count('lost'):>6} {g.errors:>6}")
+    for line in worst_lines:
+        print(line)
+    if verdicts:
+        print("assertions:")
+        for v in verdicts:
+            print(f"  {'PASS' if v.passed else 'FAIL'}  {v.text}")
+
+
+def _write_worst(sw, flights, table, out: Path, written: list) -> list[str]:
+    """Fly the k worst flights of each controller again (deterministic: the same scenario and seed), check
+    that they give their rows again, and write them to worst_<controller>.rrd."""
+    from . import engines, results, rerun_log, sim
+
+    k, by = sw.cfg["worst"]["k"], sw.cfg["worst"]["by"]
+    lines = [f"worst {k} flights per controller (crashes first, then lost control, then largest {by}), flown again:"]
+    for kind in sw.controllers:
+        picked = results.worst(table, kind, k, by)
+        if not picked:
+            continue
+        logs, params = {}, {}
+        for rank, r in enumerate(picked, 1):
+            spec = flights[r["index"]].spec
+            s = sim.setup(spec.scenario)
+            log = sim.simulate(s)
+            again = engines.measure(log, spec.scenario.cfg)
+            same = all(repr(again[c]) == repr(r[c]) for c in again)
+            name = f"{kind}_{rank}_flight{r['index']}"
+            every = max(1, round(1.0 / (spec.scenario.cfg["output"]["log_rate_hz"] * s.model.opt.timestep)))
+            logs[name] = log.decimated(every)
+            params[f"{name}.flight"] = f"{r['index']}: {sweep_mod.describe(flights[r['index']].point)}, seed {r['seed']}"
+            params[f"{name}.state"] = results.worst_text(r)
+            params[f"{name}.overrides"] = " ".join(f"--set {o}" for o in flights[r["index"]].overrides)
+            lines.append(f"  {kind} #{rank}: flight {r['index']} ({sweep_mod.describe(flights[r['index']].point)}, "
+                         f"seed {r['seed']}): {results.worst_text(r)}, {by} = {r[by]:.4g}"
+                         + ("" if same else "  [NOT the same row when flown again]"))
+            if not same:
+                print(f"qsmc sweep: flight {r['index']} gave a different row when flown again (was the qsmc "
+                      "build changed since it was flown? run with a fresh --out)", file=sys.stderr)
+        path = out / f"worst_{kind}.rrd"
+        try:
+            rerun_log.write_rrd(path, logs, scenario_name=f"{sw.name}_worst_{kind}", scenario_text=sw.text,
+                                params=params)
+        except OSError as e:
+            from .cli import BadInput
+
+            raise BadInput(f"{path}: cannot write the .rrd: {e.strerror or e}") from None
+        written.append(path)
+    return lines
+

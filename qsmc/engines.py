@@ -1,0 +1,402 @@
+"""Engines: fly many flights and yield one row of numbers per flight as each one finishes.
+
+Two engines with one interface: `LocalEngine` (a pool of worker processes on this machine, the default)
+and `RayEngine` (tasks on a Ray cluster, the optional ``cluster`` extra). Both fly each flight with
+`fly`, so the same flights give the same rows on either (all but ``wall_time``). `qsmc sweep` is built on
+them, and so can anything else that needs many flights (e.g. tuning)::
+
+    from qsmc import engines, scenario
+    sc = scenario.load("scenarios/hexagon_fault.yaml", ["duration=20"])
+    specs = [engines.FlightSpec.of(sc, kind) for kind in ("proposed", "tsmc")]
+    with engines.make("local", jobs=2) as engine:      # or engines.make("ray", address="auto")
+        for spec, row in engine.run(specs):             # in the order they finish
+            print(spec.kind, row["success"], row["rmse_post"])
+
+A flight that raises becomes a row with ``error`` set (its metrics NaN); a worker process that dies
+(killed, out of memory) is replaced and its flight flown once more, then recorded as an error.
+Flights run without an .rrd, in the compiled loop where it can fly them, in worker processes that
+live for the whole run (imports are paid once per worker, not per flight).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import math
+import os
+import resource
+import signal
+import socket
+import time
+import traceback
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Iterator
+
+from .scenario import Scenario
+
+ROW_VERSION = 1  # part of every flight key: change it when the numbers in a row change meaning
+# keys of the resolved scenario that do not change a flight or its row (left out of the flight key)
+_NOT_FLOWN = ("name", "description", "output", "assertions")
+_NOT_FLOWN_COMPARE = ("controllers", "assertions", "gains")  # gains: flight_scenario moved them to `controller`
+
+
+def metric_names() -> tuple[str, ...]:
+    """The metrics in every row: the `qsmc compare` table's (compare.table_row) plus the largest tilt."""
+    from . import compare
+
+    return compare.COLUMNS + compare.EXTRA + ("max_tilt",)
+
+
+RESULT_FIELDS = ("success", "crashed", "lost", "crash_kind", "crash_reason", "loop", "error")  # + metrics, wall_time
+
+
+def flight_key(cfg: dict) -> str:
+    """A hash of everything in a resolved flight scenario that changes its row."""
+    flown = {k: v for k, v in cfg.items() if k not in _NOT_FLOWN}
+    flown["compare"] = {k: v for k, v in cfg["compare"].items() if k not in _NOT_FLOWN_COMPARE}
+    text = json.dumps([ROW_VERSION, flown], sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+@dataclass(frozen=True)
+class FlightSpec:
+    """One flight: a resolved scenario whose ``controller`` block is the one flown, and its key."""
+
+    scenario: Scenario
+    key: str
+
+    @property
+    def kind(self) -> str:
+        return self.scenario.cfg["controller"]["kind"]
+
+    @classmethod
+    def of(cls, sc: Scenario, kind: str | None = None) -> "FlightSpec":
+        """The flight of `kind` (default: the scenario's own controller) on `sc`, with the gains
+        `qsmc compare` gives it (compare.flight_scenario)."""
+        from .compare import flight_scenario
+
+        fsc = flight_scenario(sc, kind) if kind is not None and kind != sc.cfg["controller"]["kind"] else sc
+        return cls(fsc, flight_key(fsc.cfg))
+
+
+def fly(spec: FlightSpec) -> dict:
+    """Fly one flight without an .rrd and reduce it to its row; an exception becomes the row's ``error``."""
+    t0 = time.perf_counter()
+    try:
+        from . import sim
+
+        row = measure(sim.simulate(sim.setup(spec.scenario)), spec.scenario.cfg)
+    except Exception as e:  # noqa: BLE001 - the sweep goes on; the row says what happened
+        row = error_row(f"{type(e).__name__}: {e} ({_where(e)})")
+    row["wall_time"] = time.perf_counter() - t0
+    return row
+
+
+def measure(log, cfg: dict) -> dict:
+    """The row of a flown log (without wall_time): success, crash, the metrics of `metric_names`."""
+    from . import compare, metrics
+
+    windows = metrics.Windows(log)
+    table, _ = compare.table_row(log, cfg, windows)
+    row = {"crashed": log.crash_time is not None, "lost": not math.isinf(table["lost_time"]),
+           "crash_kind": log.crash_kind, "crash_reason": log.crash_reason, "loop": log.loop, "error": None}
+    row["success"] = not row["crashed"] and not row["lost"]
+    row.update({k: float(table[k]) for k in compare.COLUMNS + compare.EXTRA})
+    row["max_tilt"] = windows.metric("max_tilt")
+    return row
+
+
+def error_row(message: str) -> dict:
+    from .scenario import one_line
+
+    row = {"success": False, "crashed": False, "lost": False, "crash_kind": None, "crash_reason": None,
+           "loop": None, "error": one_line(message)}
+    row.update({k: math.nan for k in metric_names()})
+    return row
+
+
+def _where(e: BaseException) -> str:
+    frame = traceback.extract_tb(e.__traceback__)[-1] if e.__traceback__ else None
+    return f"{Path(frame.filename).name}:{frame.lineno}" if frame else "?"
+
+
+def _rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+
+
+def code_digest() -> str:
+    """A hash of qsmc's sources and the MuJoCo version: two processes with equal digests fly alike."""
+    import mujoco
+
+    h = hashlib.sha256(mujoco.__version__.encode())
+    root = Path(__file__).resolve().parent
+    for p in sorted(root.rglob("*")):
+        if p.suffix in (".py", ".c", ".xml") and p.is_file():
+            h.update(str(p.relative_to(root)).encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+class Engine:
+    """What every engine offers: `run` (flights in, (spec, row) out as they finish), `close`, and
+    `worker_rss` (peak resident memory per worker in MB, as reported with each row)."""
+
+    name = "engine"
+    processes = 1
+
+    def __init__(self) -> None:
+        self.worker_rss: dict[str, float] = {}
+
+    def run(self, specs: Iterable[FlightSpec]) -> Iterator[tuple[FlightSpec, dict]]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> "Engine":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def make(name: str = "local", jobs: int | None = None, address: str | None = None) -> Engine:
+    """The engine called `name`: "local" (`jobs` processes) or "ray" (`address` of a cluster, or a new
+    local Ray instance with `jobs` CPUs)."""
+    if name == "local":
+        return LocalEngine(jobs)
+    if name == "ray":
+        return RayEngine(address, jobs)
+    raise ValueError(f"unknown engine {name!r}; expected local or ray")
+
+
+def default_jobs() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+# --------------------------------------------------------------------------- local process pool
+def _serve(conn, parent: int) -> None:
+    """A worker: fly each spec it is sent, answer (row, peak RSS); stop on None or when the parent is gone."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it ends the workers
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    while True:
+        while not conn.poll(1.0):
+            if os.getppid() != parent:  # the parent died (SIGKILL): do not linger
+                return
+        try:
+            spec = conn.recv()
+        except EOFError:
+            return
+        if spec is None:
+            return
+        row = fly(spec)
+        conn.send((row, _rss_mb()))
+
+
+class LocalEngine(Engine):
+    """Worker processes on this machine, each flying one flight at a time and living for the whole run.
+
+    Workers are forked where that is safe (they start with this process's imports; see
+    compare._start_method), else spawned. Rows come back through a pipe (a few hundred bytes each).
+    """
+
+    name = "local"
+
+    def __init__(self, jobs: int | None = None) -> None:
+        super().__init__()
+        self.processes = jobs or default_jobs()
+        if self.processes < 1:
+            raise ValueError("jobs must be at least 1")
+
+    def run(self, specs: Iterable[FlightSpec]) -> Iterator[tuple[FlightSpec, dict]]:
+        import multiprocessing
+        import warnings
+        from multiprocessing.connection import wait
+
+        from .compare import _start_method
+
+        todo = deque(specs)
+        if not todo:
+            return
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", r"This process .* is multi-threaded", DeprecationWarning)
+            ctx = multiprocessing.get_context(_start_method())
+        workers: dict = {}  # conn -> [process, spec it flies or None]
+        deaths: dict[str, int] = {}  # key -> how many workers died flying it
+
+        def start() -> None:
+            parent_conn, child_conn = ctx.Pipe()
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", r"This process .* is multi-threaded", DeprecationWarning)
+                p = ctx.Process(target=_serve, args=(child_conn, os.getpid()), daemon=True)
+                p.start()
+            child_conn.close()
+            workers[parent_conn] = [p, None]
+
+        def feed(conn) -> None:
+            if todo:
+                spec = todo.popleft()
+                workers[conn][1] = spec
+                conn.send(spec)
+            else:
+                workers[conn][1] = None
+
+        try:
+            for _ in range(min(self.processes, len(todo))):
+                start()
+            for conn in list(workers):
+                feed(conn)
+            while any(w[1] is not None for w in workers.values()):
+                busy = {conn: w for conn, w in workers.items() if w[1] is not None}
+                ready = wait(list(busy) + [w[0].sentinel for w in busy.values()])
+                for conn, (proc, spec) in busy.items():
+                    if conn not in ready and proc.sentinel not in ready:
+                        continue
+                    try:
+                        row, rss = conn.recv() if conn.poll() else (None, None)
+                    except (EOFError, OSError):
+                        row = None
+                    if row is not None:
+                        self.worker_rss[f"{socket.gethostname()}:{proc.pid}"] = rss
+                        feed(conn)
+                        yield spec, row
+                        continue
+                    if proc.is_alive() and proc.sentinel not in ready:
+                        continue
+                    # the worker died while flying `spec`: replace it, fly the flight once more
+                    proc.join()
+                    del workers[conn]
+                    conn.close()
+                    deaths[spec.key] = deaths.get(spec.key, 0) + 1
+                    if deaths[spec.key] < 2:
+                        todo.appendleft(spec)
+                    if todo:
+                        start()
+                        feed(list(workers)[-1])
+                    if deaths[spec.key] >= 2:
+                        yield spec, error_row(f"the worker process died twice flying this flight "
+                                              f"({_exit_text(proc.exitcode)})")
+        finally:
+            for conn, (proc, spec) in workers.items():  # idle workers are told to stop, busy ones ended
+                with contextlib.suppress(OSError, ValueError):
+                    conn.send(None) if spec is None else proc.terminate()
+            for conn, (proc, _) in workers.items():
+                proc.join(timeout=5)
+                if proc.is_alive():
+                    proc.kill()
+                    proc.join()
+                conn.close()
+            workers.clear()
+
+
+def _exit_text(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+# --------------------------------------------------------------------------- Ray
+def _ray_fly(spec: FlightSpec) -> tuple[dict, float, str]:
+    """`fly` as a Ray task: the row, the worker's peak RSS and where it ran."""
+    return fly(spec), _rss_mb(), f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _ray_probe() -> tuple[str, str, str | None]:
+    from . import kernel
+
+    return socket.gethostname(), code_digest(), kernel.unavailable()
+
+
+class RayEngine(Engine):
+    """Ray tasks, one CPU each, on an existing cluster (`address`, e.g. "auto" or "10.0.0.1:6379") or on a
+    Ray instance started here for the run (`address` None, `jobs` CPUs).
+
+    Every node must import the same qsmc (checked before the first flight: a digest of its sources).
+    At most two flights per CPU are in flight at once, so rows stream back and an interrupt loses little.
+    A task whose worker dies is retried once by Ray, then recorded as an error row.
+    """
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None, jobs: int | None = None) -> None:
+        super().__init__()
+        try:
+            import ray
+        except ImportError:
+            raise RuntimeError("the ray engine needs Ray: pip install 'qsmc[cluster]'") from None
+        self._ray = ray
+        self._own = not ray.is_initialized()
+        if self._own:
+            kw = dict(include_dashboard=False, logging_level="WARNING", log_to_driver=True)
+            if address is None:
+                kw["num_cpus"] = jobs or default_jobs()
+            ray.init(address=address, **kw)
+        self._fly = ray.remote(num_cpus=1, max_retries=1)(_ray_fly)
+        self.processes = int(ray.cluster_resources().get("CPU", 1))
+        self.nodes = self._check_nodes()
+
+    def _check_nodes(self) -> list[str]:
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+        ray = self._ray
+        probe = ray.remote(num_cpus=0)(_ray_probe)
+        alive = [n for n in ray.nodes() if n.get("Alive")]
+        refs = [probe.options(scheduling_strategy=NodeAffinitySchedulingStrategy(n["NodeID"], soft=False)).remote()
+                for n in alive]
+        here = code_digest()
+        out = []
+        for n, ref in zip(alive, refs):
+            try:
+                host, digest, why = ray.get(ref, timeout=120)
+            except Exception as e:  # noqa: BLE001
+                raise RuntimeError(f"Ray node {n['NodeManagerAddress']} cannot run qsmc: "
+                                   f"{str(e).strip().splitlines()[-1]} (install qsmc on every node; docs/sweeps.md)") from None
+            if digest != here:
+                raise RuntimeError(f"Ray node {n['NodeManagerAddress']} ({host}) runs a different qsmc or MuJoCo "
+                                   f"(source digest {digest}, here {here}); install the same qsmc on every node")
+            out.append(f"{n['NodeManagerAddress']} ({n.get('Resources', {}).get('CPU', 0):g} CPU"
+                       f"{', Python loop: ' + why if why else ''})")
+        return out
+
+    def run(self, specs: Iterable[FlightSpec]) -> Iterator[tuple[FlightSpec, dict]]:
+        ray = self._ray
+        todo = deque(specs)
+        window = max(2, 2 * self.processes)
+        pending: dict = {}
+        try:
+            while todo or pending:
+                while todo and len(pending) < window:
+                    spec = todo.popleft()
+                    pending[self._fly.remote(spec)] = spec
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    spec = pending.pop(ref)
+                    try:
+                        row, rss, where = ray.get(ref)
+                        self.worker_rss[where] = rss
+                    except Exception as e:  # noqa: BLE001 - a worker that died twice, a node lost
+                        row = error_row(f"Ray task failed: {type(e).__name__}: "
+                                        f"{str(e).strip().splitlines()[0] if str(e).strip() else ''}")
+                    yield spec, row
+        finally:
+            for ref in pending:
+                with contextlib.suppress(Exception):
+                    ray.cancel(ref, force=True)
+
+    def close(self) -> None:
+        if self._own and self._ray.is_initialized():
+            self._ray.shutdown()
+            self._own = False
+
+
+def describe(engine: Engine) -> str:
+    if isinstance(engine, RayEngine):
+        return f"Ray, {engine.processes} CPUs on {len(engine.nodes)} node{'s' if len(engine.nodes) != 1 else ''}"
+    return f"{engine.processes} local process{'es' if engine.processes != 1 else ''}"
+
