@@ -64,9 +64,9 @@ def _fmt_time(s: float) -> str:
 
 
 class _Progress:
-    def __init__(self, total: int, stream=sys.stderr) -> None:
-        self.total, self.stream = total, stream
-        self.tty = stream.isatty()
+    def __init__(self, total: int, stream=None) -> None:
+        self.total, self.stream = total, stream or sys.stderr
+        self.tty = self.stream.isatty()
         self.done = self.errors = 0
         self.t0 = time.monotonic()
         self.next_pct = 10

@@ -149,11 +149,9 @@ class Group:
 
 def _bins(axis, bins: int) -> list[tuple[float, float]] | None:
     vals = [v for v in axis.values if isinstance(v, (int, float)) and not isinstance(v, bool)]
-    if len(vals) != len(axis.values) or len(set(vals)) <= max(bins, 10) and all(isinstance(v, int) for v in vals):
-        return None  # not numeric, or few integers: one group per value
+    if len(vals) != len(axis.values) or len(set(vals)) <= bins:
+        return None  # not numeric, or no more distinct values than bins: one group per value
     lo, hi = min(vals), max(vals)
-    if hi == lo:
-        return None
     w = (hi - lo) / bins
     return [(lo + i * w, lo + (i + 1) * w if i < bins - 1 else hi) for i in range(bins)]
 
@@ -171,7 +169,8 @@ def groups(sw: Sweep, rows: list[dict]) -> list[Group]:
                 for i, (lo, hi) in enumerate(bins):
                     last = i == len(bins) - 1
                     sel = [r for r in rs if lo <= r[a.path] < hi or (last and r[a.path] == hi)]
-                    out.append(Group(kind, a.path, f"[{lo:.4g}, {hi:.4g}{']' if last else ')'}", sel))
+                    if sel:
+                        out.append(Group(kind, a.path, f"[{lo:.4g}, {hi:.4g}{']' if last else ')'}", sel))
             else:
                 for v in dict.fromkeys(yaml_text(x) for x in a.values):
                     out.append(Group(kind, a.path, v, [r for r in rs if yaml_text(r[a.path]) == v]))

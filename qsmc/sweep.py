@@ -104,9 +104,10 @@ class Grid(Spec):
         values = [AnyValue().check(c, _join(path, i), ctx) for i, c in enumerate(node.value)]
         seen = set()
         for v in values:
-            text = yaml_text(v.value)
+            x = v.value
+            text = yaml_text(float(x) if isinstance(x, int) and not isinstance(x, bool) else x)
             if text in seen:
-                raise _fail(v.loc, path, f"the value {text} is listed twice")
+                raise _fail(v.loc, path, f"the value {yaml_text(x)} is listed twice")
             seen.add(text)
         return values
 
