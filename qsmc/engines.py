@@ -75,10 +75,10 @@ class FlightSpec:
     @classmethod
     def of(cls, sc: Scenario, kind: str | None = None) -> "FlightSpec":
         """The flight of `kind` (default: the scenario's own controller) on `sc`, with the gains
-        `qsmc compare` gives it (compare.flight_scenario)."""
-        from .compare import flight_scenario
+        `qsmc compare` gives it (scenario.for_controller)."""
+        from .scenario import for_controller
 
-        fsc = flight_scenario(sc, kind) if kind is not None and kind != sc.cfg["controller"]["kind"] else sc
+        fsc = for_controller(sc, kind) if kind is not None else sc
         return cls(fsc, flight_key(fsc.cfg))
 
 

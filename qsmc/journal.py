@@ -3,7 +3,7 @@
 ``rows.jsonl`` holds one JSON line per finished flight, ``{"key": ..., "row": {...}}``, written with one
 ``write`` and made durable with ``fsync`` before the next flight's row is counted as done. A kill at any
 moment leaves every finished row; at worst the last line is torn, and it is dropped (and cut off) when
-the journal is opened again. One process writes a journal at a time (an exclusive ``flock`` on it).
+the journal is opened again. One process writes a journal at a time (an exclusive lock on it).
 Floats are written by ``repr`` (JSON's own), so a row reads back bit for bit.
 """
 
@@ -59,8 +59,10 @@ class Journal:
     def open(self) -> "Journal":
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o644)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+            # a POSIX record lock, not flock: it belongs to this process alone, so forked workers do not
+            # hold it on after this process is killed, and it goes the moment this process does
+            fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except (BlockingIOError, PermissionError):
             os.close(fd)
             raise JournalBusy(f"{self.path}: another qsmc sweep is writing this output directory") from None
         try:

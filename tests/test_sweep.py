@@ -380,15 +380,20 @@ def test_a_flight_that_raises_is_a_row_with_its_error(tmp_path: Path) -> None:
     assert "2 flights raised an error" in r.stderr
 
 
-def test_two_writers_the_second_is_refused(tmp_path: Path, capsys) -> None:
-    from qsmc import cli
-
+def test_two_writers_the_second_is_refused(reference, tmp_path: Path) -> None:
+    _, ref = reference
+    p = write(tmp_path, SMALL)
     out = tmp_path / "out"
-    out.mkdir()
-    with journal.Journal(out / "rows.jsonl"):  # another sweep holds the directory
-        assert cli.main(["sweep", str(write(tmp_path, SMALL)), "--out", str(out)]) == 2
-    assert "another qsmc sweep is writing this output directory" in capsys.readouterr().err
-    assert list(out.iterdir()) == [out / "rows.jsonl"]
+    first = popen("sweep", str(p), "--out", str(out), "--jobs", "1", "--no-rrd", "--no-figures", cwd=tmp_path)
+    deadline = time.monotonic() + 120
+    while _journal_lines(out / "rows.jsonl") < 1 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    second = qsmc("sweep", str(p), "--out", str(out), cwd=tmp_path)
+    assert second.returncode == 2
+    assert "rows.jsonl: another qsmc sweep is writing this output directory" in second.stderr
+    first.communicate(timeout=300)
+    assert first.returncode == 0
+    assert same(rows_of(out), ref)  # the first one's rows are untouched
 
 
 @pytest.fixture
