@@ -149,18 +149,20 @@ def _fly_and_report(args, sw, flights, keys, journal, out: Path) -> int:
     rows = journal.rows
     spec_of = {f.spec.key: f.spec for f in flights}
     todo = [spec_of[k] for k in keys if k not in rows or (args.retry_errors and rows[k]["error"])]
-    try:
-        engine = engines.make(args.engine, args.jobs, args.address)
-    except RuntimeError as e:
-        raise BadInput(str(e)) from None
-    except Exception as e:  # noqa: BLE001 - e.g. Ray cannot reach the address
-        raise BadInput(f"--engine {args.engine}: {type(e).__name__}: {str(e).strip().splitlines()[0]}") from None
-    print(f"{sw.name}: {len(flights)} flights, {len(keys) - len(todo)} already flown, {len(todo)} to fly on "
-          f"{engines.describe(engine)}", file=sys.stderr)
+    engine = None
+    if todo:
+        try:
+            engine = engines.make(args.engine, args.jobs, args.address)
+        except RuntimeError as e:
+            raise BadInput(str(e)) from None
+        except Exception as e:  # noqa: BLE001 - e.g. Ray cannot reach the address
+            raise BadInput(f"--engine {args.engine}: {type(e).__name__}: {str(e).strip().splitlines()[0]}") from None
+    print(f"{sw.name}: {len(flights)} flights, {len(keys) - len(todo)} already flown, {len(todo)} to fly"
+          + (f" on {engines.describe(engine)}" if engine else ""), file=sys.stderr)
     progress = _Progress(len(todo))
     t0 = time.perf_counter()
     try:
-        for spec, row in engine.run(todo):
+        for spec, row in (engine.run(todo) if engine else ()):
             try:
                 journal.append(spec.key, row)
             except OSError as e:
@@ -169,12 +171,13 @@ def _fly_and_report(args, sw, flights, keys, journal, out: Path) -> int:
             progress.update(row)
     finally:
         progress.end()
-        engine.close()
+        if engine is not None:
+            engine.close()
     wall = time.perf_counter() - t0
     if todo:
         rss = max(engine.worker_rss.values(), default=math.nan)
-        print(f"flew {len(todo)} flights in {wall:.1f} s ({len(todo) / wall:.2f} flights/s; peak worker RSS "
-              f"{rss:.0f} MB)", file=sys.stderr)
+        print(f"flew {len(todo)} flights in {wall:.1f} s ({len(todo) / wall:.2f} flights/s) on "
+              f"{len(engine.worker_rss)} worker processes (peak RSS {rss:.0f} MB)", file=sys.stderr)
     table = results.table(sw, flights, rows)
     written = []
 

@@ -1,0 +1,126 @@
+"""The Ray engine on a real 2-node Ray cluster started here (a head and a second node on 127.0.0.1):
+the same sweep gives the same rows as the local process pool."""
+
+from __future__ import annotations
+
+import os
+import secrets
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("ray", reason="Ray is not installed (pip install 'qsmc[cluster]')")
+
+ROOT = Path(__file__).resolve().parent.parent
+BASE = ROOT / "scenarios" / "hexagon_fault.yaml"
+SWEEP = f"""\
+name: ray_small
+scenario: {BASE}
+controllers: [proposed, aibs]
+set:
+  duration: 2.5
+  compare.settle: 1.0
+  faults.onset: 1.0
+  faults.rotor_speed: [{{rotor: 2, delta: 0.0}}]
+  noise.pitch.variance: 1.0e-4
+seeds: [4, 5]
+grid:
+  faults.rotor_speed[0].delta: [0.0, -650.0]
+random:
+  samples: 2
+  seed: 9
+  draws:
+    disturbance.force.y.sine.amplitude: {{uniform: [0.0, 0.3]}}
+worst: {{k: 0}}
+"""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _ray_bin() -> str:
+    here = Path(sys.executable).parent / "ray"
+    return str(here) if here.exists() else "ray"
+
+
+def _start(args: list[str], env: dict, log: Path) -> subprocess.Popen:
+    """`ray start ... --block` in a session of its own: ending it (SIGTERM) stops the node's processes,
+    and the session's process group catches any left over. Nothing else on the machine is touched
+    (`ray stop` would stop every Ray node of this user, other people's included)."""
+    f = open(log, "w")
+    p = subprocess.Popen([_ray_bin(), "start", *args, "--block"], env=env, stdout=f, stderr=subprocess.STDOUT,
+                         stdin=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if "block forever" in log.read_text(errors="replace"):
+            return p
+        if p.poll() is not None:
+            break
+        time.sleep(0.25)
+    _stop(p)
+    pytest.fail(f"ray start did not come up: {log.read_text(errors='replace')[-2000:]}")
+
+
+def _stop(p: subprocess.Popen) -> None:
+    if p.poll() is None:
+        p.send_signal(signal.SIGTERM)
+        try:
+            p.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            pass
+    try:
+        os.killpg(p.pid, signal.SIGKILL)  # the session we created for this node: whatever is left of it
+    except ProcessLookupError:
+        pass
+    p.wait()
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("ray")
+    port = _free_port()
+    # a token of our own for this cluster only (Ray >= 2.5x turns token authentication on by default)
+    env = dict(os.environ, RAY_AUTH_TOKEN=secrets.token_hex(32), RAY_USAGE_STATS_ENABLED="0",
+               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    common = ["--node-ip-address=127.0.0.1", "--num-cpus=1", "--object-store-memory=100000000"]
+    head = _start(["--head", f"--port={port}", "--include-dashboard=false", *common], env, tmp / "head.log")
+    nodes = [head]
+    try:
+        nodes.append(_start([f"--address=127.0.0.1:{port}", *common], env, tmp / "worker.log"))
+        yield f"127.0.0.1:{port}", env, tmp
+    finally:
+        for p in reversed(nodes):
+            _stop(p)
+
+
+def _rows(out: Path) -> list[dict]:
+    import pyarrow.parquet as pq
+
+    return [{k: repr(v) for k, v in r.items() if k != "wall_time"} for r in pq.read_table(out / "rows.parquet").to_pylist()]
+
+
+def test_ray_two_nodes_give_the_local_rows(cluster) -> None:
+    address, env, tmp = cluster
+    sw = tmp / "s.yaml"
+    sw.write_text(SWEEP)
+    run = lambda *a: subprocess.run([sys.executable, "-m", "qsmc", "sweep", str(sw), "--no-rrd", *a], cwd=tmp,  # noqa: E731
+                                    env=env, capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
+    ray_run = run("--engine", "ray", "--address", address, "--out", str(tmp / "ray"))
+    assert ray_run.returncode == 0, ray_run.stderr[-3000:]
+    assert "on Ray, 2 CPUs on 2 nodes" in ray_run.stderr
+    local = run("--engine", "local", "--jobs", "2", "--out", str(tmp / "local"))
+    assert local.returncode == 0, local.stderr
+    ray_rows, local_rows = _rows(tmp / "ray"), _rows(tmp / "local")
+    assert len(ray_rows) == 16 and ray_rows == local_rows
+    assert any(r["success"] == "False" for r in ray_rows) and any(r["success"] == "True" for r in ray_rows)
+    # resuming on Ray skips what is done
+    again = run("--engine", "ray", "--address", address, "--out", str(tmp / "ray"))
+    assert again.returncode == 0 and "16 already flown, 0 to fly" in again.stderr
