@@ -10,17 +10,25 @@
   (d) comparison: `qsmc compare` with 4 controllers and --jobs 2 (a subprocess; skipped if the
                   command is not available), against the sum of the 4 single runs
 
+  (e) sweep:      `qsmc sweep` of --sweep-flights flights of the scenario (4 controllers × seeds) on 1 and
+                  on 2 local processes, and on a 2-node Ray cluster started here (one CPU per node); each
+                  sweep's flying throughput against cores / (a), its per-flight cost against (a), the peak
+                  RSS of a worker, Ray against the local pool; each sweep sits between two timings of (a)
+                  and is divided by their mean
+
 Prints the median wall time over --repeat runs, the real-time factor, the ratios b/a and c/a,
 the peak RSS of one `qsmc run` and the .rrd size. (a), (b) and (c) run interleaved, one of each per
 round, and b/a, c/a are the medians of the per-round ratios: on a shared machine whose speed drifts
 within seconds, ratios of separately measured medians are not reliable. (d) and its 4 single runs
-are interleaved the same way. Usage: python benchmarks/run.py [--repeat 5]
+are interleaved the same way. Usage: python benchmarks/run.py [--repeat 5] [--sweep-flights 200] [--no-sweep] [--no-ray]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import re
 import resource
 import statistics
 import subprocess
@@ -65,6 +73,9 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--scenario", default=str(SCENARIO))
     ap.add_argument("--no-compare", action="store_true", help="skip (d)")
+    ap.add_argument("--sweep-flights", type=int, default=200, help="flights of (e), a multiple of 4")
+    ap.add_argument("--no-sweep", action="store_true", help="skip (e)")
+    ap.add_argument("--no-ray", action="store_true", help="skip the Ray part of (e)")
     args = ap.parse_args()
 
     tmp = Path(tempfile.mkdtemp(prefix="qsmc-bench-"))
@@ -165,7 +176,116 @@ def main() -> int:
     subprocess.run([sys.executable, "-m", "qsmc", "run", "--help"], env=dict(os.environ, PYTHONPATH=str(ROOT)),
                    capture_output=True, check=True)
     print(f"startup of `qsmc run --help`: {time.perf_counter() - t0:.2f} s")
+    if not args.no_sweep:
+        sweep_bench(args, tmp, floor, duration)
     return 0
+
+
+FLEW = re.compile(r"flew (\d+) flights in ([\d.]+) s .* on (\d+) worker processes \(peak RSS (\d+) MB\)")
+
+
+def sweep_bench(args, tmp: Path, floor, duration: float) -> None:
+    """(e): qsmc sweep on 1 and 2 local processes and on a 2-node Ray cluster."""
+    n = max(4, args.sweep_flights // 4 * 4)
+    spec = tmp / "bench_sweep.yaml"
+    spec.write_text(f"name: bench\nscenario: {Path(args.scenario).resolve()}\n"
+                    f"controllers: [proposed, tsmc, btsmc, aibs]\nseeds: {{start: 0, count: {n // 4}}}\n"
+                    "worst: {k: 0}\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT), RAY_USAGE_STATS_ENABLED="0")
+
+    def sweep(name: str, *extra: str, env=env) -> dict:
+        """One sweep between two timings of (a): flights/s flying, end to end, (a) around it, worker RSS."""
+        a0 = timed(floor)
+        cmd = [sys.executable, "-m", "qsmc", "sweep", str(spec), "--out", str(tmp / f"sweep_{name}"), "--no-rrd",
+               "--no-figures", *extra]
+        t0 = time.perf_counter()
+        r = subprocess.run(cmd, env=env, capture_output=True, text=True)
+        total = time.perf_counter() - t0
+        a1 = timed(floor)
+        m = FLEW.search(r.stderr)
+        if r.returncode not in (0, 1) or not m:
+            raise RuntimeError(f"qsmc sweep {name} failed: {r.stderr[-2000:]}")
+        flights, fly_s, workers, rss = int(m[1]), float(m[2]), int(m[3]), float(m[4])
+        return dict(name=name, flights=flights, fly=fly_s, total=total, a=(a0 + a1) / 2, workers=workers, rss=rss,
+                    load=os.getloadavg()[0])
+
+    runs = [sweep("local1", "--jobs", "1"), sweep("local2", "--jobs", "2")]
+    ray_note = ""
+    if not args.no_ray:
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            ray_note = "Ray not installed (pip install '.[cluster]'): no Ray run"
+        else:
+            with ray_cluster(tmp, env) as (address, renv):
+                runs.append(sweep("local2_again", "--jobs", "2"))  # beside the Ray run, same conditions
+                runs.append(sweep("ray2", "--engine", "ray", "--address", address, env=renv))
+    print(f"\n(e) qsmc sweep of {n} flights of {Path(args.scenario).name} ({duration:g} s each; 4 controllers x "
+          f"{n // 4} seeds), no .rrd; (a) = raw mj_step of one flight, timed before and after each sweep")
+    print(f"{'':26} {'flying [s]':>10} {'flights/s':>9} {'end to end [s]':>14} {'(a) [s]':>8} "
+          f"{'per flight/(a)':>14} {'vs cores/(a)':>12} {'RSS/worker':>10} {'load':>5}")
+    by = {}
+    for r in runs:
+        cores = 1 if r["name"] == "local1" else 2
+        thr = r["flights"] / r["fly"]
+        r["thr"] = thr
+        by[r["name"]] = r
+        print(f"{r['name']:26} {r['fly']:10.1f} {thr:9.2f} {r['total']:14.1f} {r['a']:8.3f} "
+              f"{r['fly'] * cores / r['flights'] / r['a']:14.2f} {thr * r['a'] / cores:12.2f} {r['rss']:8.0f} MB "
+              f"{r['load']:5.1f}")
+    two = by["local2"]
+    print(f"throughput on 2 processes / (cores / (a)) = {two['thr'] * two['a'] / 2:.2f} (target >= 0.8); "
+          f"1 process: {by['local1']['thr'] * by['local1']['a']:.2f}; 2 / 1 process = "
+          f"{two['thr'] / by['local1']['thr']:.2f}")
+    print(f"1000 flights at the 2-process rate: {1000 / two['thr'] / 60:.1f} min (target about 4 min); peak worker "
+          f"RSS {max(r['rss'] for r in runs):.0f} MB (target <= 250 MB)")
+    if "ray2" in by:
+        ref = by["local2_again"]
+        print(f"Ray, 2 nodes x 1 CPU / local pool, 2 processes, run back to back: {by['ray2']['thr'] / ref['thr']:.2f} "
+              f"(target >= 0.85); per (a): {by['ray2']['thr'] * by['ray2']['a'] / (ref['thr'] * ref['a']):.2f}")
+    elif ray_note:
+        print(ray_note)
+
+
+@contextlib.contextmanager
+def ray_cluster(tmp: Path, env: dict):
+    """A head and a second node on 127.0.0.1, one CPU each, each `ray start --block` in its own session and
+    stopped by its pid (never `ray stop`, which would stop other users' Ray nodes on this machine)."""
+    import secrets
+    import signal
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    renv = dict(env, RAY_AUTH_TOKEN=secrets.token_hex(32))
+    ray_bin = str(Path(sys.executable).parent / "ray")
+    common = ["--node-ip-address=127.0.0.1", "--num-cpus=1", "--object-store-memory=100000000", "--block"]
+    procs = []
+
+    def start(args: list[str], log: Path) -> None:
+        f = open(log, "w")
+        p = subprocess.Popen([ray_bin, "start", *args, *common], env=renv, stdout=f, stderr=subprocess.STDOUT,
+                             stdin=subprocess.DEVNULL, start_new_session=True)
+        procs.append(p)
+        deadline = time.monotonic() + 180
+        while "block forever" not in log.read_text(errors="replace"):
+            if p.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"ray start failed: {log.read_text(errors='replace')[-1000:]}")
+            time.sleep(0.25)
+
+    try:
+        start(["--head", f"--port={port}", "--include-dashboard=false"], tmp / "ray_head.log")
+        start([f"--address=127.0.0.1:{port}"], tmp / "ray_node.log")
+        yield f"127.0.0.1:{port}", renv
+    finally:
+        for p in reversed(procs):
+            p.send_signal(signal.SIGTERM)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(timeout=60)
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
 
 
 if __name__ == "__main__":

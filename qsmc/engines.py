@@ -21,6 +21,7 @@ live for the whole run (imports are paid once per worker, not per flight).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import math
@@ -76,10 +77,13 @@ class FlightSpec:
     def of(cls, sc: Scenario, kind: str | None = None) -> "FlightSpec":
         """The flight of `kind` (default: the scenario's own controller) on `sc`, with the gains
         `qsmc compare` gives it (scenario.for_controller)."""
-        from .scenario import for_controller
+        if kind is None or kind == sc.cfg["controller"]["kind"]:
+            return cls(sc, flight_key(sc.cfg))
+        from .scenario import for_controller  # the rule; here without its deep copy of the whole scenario
 
-        fsc = for_controller(sc, kind) if kind is not None else sc
-        return cls(fsc, flight_key(fsc.cfg))
+        gains = {"compare": {"gains": {kind: sc.cfg["compare"]["gains"][kind]}}, "controller": sc.cfg["controller"]}
+        cfg = dict(sc.cfg, controller=for_controller(dataclasses.replace(sc, cfg=gains), kind).cfg["controller"])
+        return cls(dataclasses.replace(sc, cfg=cfg), flight_key(cfg))
 
 
 def fly(spec: FlightSpec) -> dict:

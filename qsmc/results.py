@@ -16,10 +16,9 @@ import io
 import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
-from .sweep import Sweep, describe, yaml_text
+from .sweep import Sweep, yaml_text
 
 Z95 = 1.959963984540054  # the 97.5 % point of the standard normal
 
@@ -372,6 +371,3 @@ def worst_text(r: dict) -> str:
              f"lost control at {r['lost_time']:.2f} s" if r["lost"] else "flew")
     return state
 
-
-__all__ = ["wilson", "quantile", "table", "rows_csv", "rows_parquet", "groups", "summary_markdown",
-           "summary_csv", "check", "draw", "worst", "describe"]

@@ -811,10 +811,7 @@ def resolve(root: MappingNode, text: str, file: str = "<scenario>", overrides: l
             path: Path | None = None) -> Scenario:
     """The scenario of a composed tree (`compose`) with `overrides` applied; `root` itself is not changed,
     so one composed file serves many resolutions (qsmc sweep)."""
-    if overrides:
-        root = _copy_tree(root)
-    for item in overrides:
-        _apply_set(root, item)
+    root = with_overrides(root, overrides)
     ctx = _Ctx(file, root.start_mark.line + 1)
     cfg = SCHEMA.check(root, "", ctx)
     path = path or Path(file)
@@ -822,6 +819,17 @@ def resolve(root: MappingNode, text: str, file: str = "<scenario>", overrides: l
     cfg["name"] = name
     _check_semantics(cfg, root, file)
     return Scenario(path=path, name=name, text=text, cfg=cfg)
+
+
+def with_overrides(root: MappingNode, overrides: list[str]) -> MappingNode:
+    """A copy of the composed tree `root` with ``--set`` `overrides` applied (`root` itself if there are none);
+    the values are checked later, by `resolve`."""
+    if not overrides:
+        return root
+    root = _copy_tree(root)
+    for item in overrides:
+        _apply_set(root, item)
+    return root
 
 
 def _copy_tree(node: Node) -> Node:

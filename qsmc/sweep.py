@@ -25,7 +25,7 @@ from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from . import scenario as scn
 from .controllers import KINDS
-from .scenario import (Bool, ListOf, Loc, Map, Num, ScenarioError, Spec, Str, Vec, _Ctx, _fail, _join, _loc,
+from .scenario import (ListOf, Loc, Map, Num, ScenarioError, Spec, Str, Vec, _Ctx, _fail, _join, _loc,
                        _parse_set, _show)
 
 STATS = ("success_rate", "success_low", "success_high", "failure_rate", "crash_rate", "lost_rate", "median", "p90")
@@ -323,18 +323,25 @@ class Sweep:
         """Check every flight's scenario (raises a one-line ScenarioError at the sweep file) and key it."""
         from . import engines
 
+        base = scn.with_overrides(self.base, self.fixed)  # the fixed overrides once, not per flight
         cache: dict[tuple[str, ...], Any] = {}
+        n = len(self.fixed)
         for f in flights:
-            key = tuple(f.overrides)
+            key = tuple(f.overrides[n:])
             sc = cache.get(key)
             if sc is None:
                 cache.clear()  # flights differing only in the controller come in a row
-                sc = cache[key] = self.scenario(f.overrides, f)
+                sc = cache[key] = self.scenario(f.overrides[n:], f, base)
             f.spec = engines.FlightSpec.of(sc, f.controller)
 
-    def scenario(self, overrides: list[str], flight: Flight | None = None) -> scn.Scenario:
+    def scenario(self, overrides: list[str], flight: Flight | None = None, base: Any = None) -> scn.Scenario:
+        """The base scenario with `overrides` (on `base`, the base already overridden, if given); a problem is a
+        one-line ScenarioError at the sweep file's line that caused it."""
         try:
-            return scn.resolve(self.base, self.base_text, str(self.base_path), overrides, self.base_path)
+            if base is None:
+                base = scn.with_overrides(self.base, overrides)
+                overrides = []
+            return scn.resolve(base, self.base_text, str(self.base_path), overrides, self.base_path)
         except ScenarioError as e:
             msg = str(e)
             for label, (loc, what) in self.labels.items():
