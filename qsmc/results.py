@@ -252,7 +252,9 @@ def check(sw: Sweep, rows: list[dict]) -> list[Verdict]:
             name = a["stat"] + (f"({a['metric']})" if a["metric"] else "")
             bound, op = (a["at_least"], ">=") if a["at_least"] is not None else (a["at_most"], "<=")
             ok = not math.isnan(value) and (value >= bound if op == ">=" else value <= bound)
-            extra = f"; {g.count('success')}/{g.n} succeeded" if a["stat"] not in ("median", "p90") else f"; {g.n} flights"
+            counted = {"crash_rate": ("crashed", g.count("crashed")), "lost_rate": ("lost control", g.count("lost")),
+                       "failure_rate": ("failed", g.n - g.count("success"))}.get(a["stat"], ("succeeded", g.count("success")))
+            extra = f"; {counted[1]}/{g.n} {counted[0]}" if a["stat"] not in ("median", "p90") else f"; {g.n} flights"
             scope = f"[{', '.join(where)}]" if where else ""
             out.append(Verdict(f"{kind}: {name}{scope} = {_fmt(value)} {op} {bound:g}{extra}", ok))
     return out
@@ -310,8 +312,9 @@ def draw(sw: Sweep, rows: list[dict], spec: dict) -> bytes | None:
                     cell = [r for r in by(kind, spec["x"], xv) if yaml_text(r[spec["y"]]) == yv]
                     m[j, i] = Group(kind, "", "", cell).stat(stat)
                     if cell:
-                        ax.text(i, j, f"{m[j, i]:.2f}".lstrip("0") if m[j, i] < 1 else "1", ha="center",
-                                va="center", fontsize=7, color="white" if 0.25 < m[j, i] < 0.75 else "black")
+                        v = m[j, i]
+                        ax.text(i, j, f"{v:.0f}" if v in (0.0, 1.0) else f"{v:.2f}", ha="center", va="center",
+                                fontsize=7, color="black")
             cmap = "RdYlGn" if stat == "success_rate" else "RdYlGn_r"
             im = ax.imshow(m, origin="lower", aspect="auto", vmin=0.0, vmax=1.0, cmap=cmap)
             ax.set_xticks(range(len(xs)), xlabels, rotation=60, fontsize=7)
@@ -348,7 +351,7 @@ def draw(sw: Sweep, rows: list[dict], spec: dict) -> bytes | None:
         ax.set_ylabel(title)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-        ax.set_title(f"{sw.name}: {title} (bars: 95 % Wilson interval), pooled over the other axes and seeds",
+        ax.set_title(f"{sw.name}: {title}\nbars: 95 % Wilson interval; pooled over the other axes and the seeds",
                      fontsize=9)
     buf = io.BytesIO()
     fig.savefig(buf, format="png")

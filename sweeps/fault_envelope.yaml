@@ -8,7 +8,8 @@ description: >-
   Constant rotor-speed drop Δω on rotor 1 (0 to -700 rad/s; hover is about 734 rad/s, omega_max 1200 rad/s)
   at onset 12, 20 or 28 s, on the Case 1 hexagon with the Table 3 disturbance and Table 4 model error, and
   Gaussian roll/pitch measurement noise (std 0.01 rad) drawn from the seed. Flights are 40 s (the paper's
-  are 80 s): every onset leaves at least 12 s after the fault, where a loss of control shows within a few s.
+  are 80 s): every onset leaves at least 12 s after the fault; in the committed run every loss of control
+  showed within 7.7 s of it.
 scenario: ../scenarios/hexagon_fault.yaml
 controllers: [proposed, tsmc, btsmc, aibs]   # each with its qsmc compare gains (docs/baselines.md)
 set:
