@@ -76,6 +76,8 @@ def main() -> int:
     ap.add_argument("--sweep-flights", type=int, default=200, help="flights of (e), a multiple of 4")
     ap.add_argument("--no-sweep", action="store_true", help="skip (e)")
     ap.add_argument("--no-ray", action="store_true", help="skip the Ray part of (e)")
+    ap.add_argument("--only-sweep", action="store_true", help="only (a) and (e)")
+    ap.add_argument("--skip-single", action="store_true", help="(e) without the 1-process sweep")
     args = ap.parse_args()
 
     tmp = Path(tempfile.mkdtemp(prefix="qsmc-bench-"))
@@ -132,6 +134,9 @@ def main() -> int:
         r = sim.run(scenario.load(args.scenario), str(rrd))
         metrics.summarize(r.log)
 
+    if args.only_sweep:
+        sweep_bench(args, tmp, floor, duration)
+        return 0
     no_log()  # warm-up: imports, first compile
     full()
     times = interleaved({"a": floor, "a2": python_floor, "b": no_log, "c": full}, args.repeat)
@@ -209,7 +214,26 @@ def sweep_bench(args, tmp: Path, floor, duration: float) -> None:
         return dict(name=name, flights=flights, fly=fly_s, total=total, a=(a0 + a1) / 2, workers=workers, rss=rss,
                     load=os.getloadavg()[0])
 
-    runs = [sweep("local1", "--jobs", "1"), sweep("local2", "--jobs", "2")]
+    # where one flight's time goes, in this process: set-up, the closed loop, the row (engines.fly's parts)
+    from qsmc import engines
+
+    sc = scenario.load(args.scenario)
+    parts: dict[str, list[float]] = {"a": [], "setup": [], "simulate": [], "row": []}
+    for _ in range(3):
+        parts["a"].append(timed(floor))
+        t0 = time.perf_counter()
+        s = sim.setup(sc)
+        t1 = time.perf_counter()
+        log = sim.simulate(s)
+        t2 = time.perf_counter()
+        engines.measure(log, sc.cfg)
+        t3 = time.perf_counter()
+        parts["setup"].append(t1 - t0)
+        parts["simulate"].append(t2 - t1)
+        parts["row"].append(t3 - t2)
+    share = {k: statistics.median(x / a for x, a in zip(v, parts["a"])) for k, v in parts.items() if k != "a"}
+    runs = [] if args.skip_single else [sweep("local1", "--jobs", "1")]
+    runs.append(sweep("local2", "--jobs", "2"))
     ray_note = ""
     if not args.no_ray:
         try:
@@ -233,10 +257,12 @@ def sweep_bench(args, tmp: Path, floor, duration: float) -> None:
         print(f"{r['name']:26} {r['fly']:10.1f} {thr:9.2f} {r['total']:14.1f} {r['a']:8.3f} "
               f"{r['fly'] * cores / r['flights'] / r['a']:14.2f} {thr * r['a'] / cores:12.2f} {r['rss']:8.0f} MB "
               f"{r['load']:5.1f}")
+    print(f"one flight in this process, in units of (a) (medians of 3): set-up {share['setup']:.2f}, closed loop "
+          f"{share['simulate']:.2f}, row (metrics) {share['row']:.2f}; sum {sum(share.values()):.2f}")
     two = by["local2"]
-    print(f"throughput on 2 processes / (cores / (a)) = {two['thr'] * two['a'] / 2:.2f} (target >= 0.8); "
-          f"1 process: {by['local1']['thr'] * by['local1']['a']:.2f}; 2 / 1 process = "
-          f"{two['thr'] / by['local1']['thr']:.2f}")
+    one = by.get("local1")
+    print(f"throughput on 2 processes / (cores / (a)) = {two['thr'] * two['a'] / 2:.2f} (target >= 0.8)"
+          + (f"; 1 process: {one['thr'] * one['a']:.2f}; 2 / 1 process = {two['thr'] / one['thr']:.2f}" if one else ""))
     print(f"1000 flights at the 2-process rate: {1000 / two['thr'] / 60:.1f} min (target about 4 min); peak worker "
           f"RSS {max(r['rss'] for r in runs):.0f} MB (target <= 250 MB)")
     if "ray2" in by:
@@ -249,7 +275,7 @@ def sweep_bench(args, tmp: Path, floor, duration: float) -> None:
 
 @contextlib.contextmanager
 def ray_cluster(tmp: Path, env: dict):
-    """A head and a second node on 127.0.0.1, one CPU each, each `ray start --block` in its own session and
+    """A head and a second node on 127.0.0.1, one CPU each, each `ray start --block` in its own process group and
     stopped by its pid (never `ray stop`, which would stop other users' Ray nodes on this machine)."""
     import secrets
     import signal
@@ -265,8 +291,10 @@ def ray_cluster(tmp: Path, env: dict):
 
     def start(args: list[str], log: Path) -> None:
         f = open(log, "w")
+        # a process group of its own (stopped by its id), in this session: with the kernel's autogroup
+        # scheduling a new session would get a CPU share of its own, and Ray an unfair edge on a shared machine
         p = subprocess.Popen([ray_bin, "start", *args, *common], env=renv, stdout=f, stderr=subprocess.STDOUT,
-                             stdin=subprocess.DEVNULL, start_new_session=True)
+                             stdin=subprocess.DEVNULL, process_group=0)
         procs.append(p)
         deadline = time.monotonic() + 180
         while "block forever" not in log.read_text(errors="replace"):

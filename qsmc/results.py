@@ -335,10 +335,9 @@ def draw(sw: Sweep, rows: list[dict], spec: dict) -> bytes | None:
             for xv in xs:
                 g = Group(kind, "", "", by(kind, spec["x"], xv))
                 v = g.stat(stat)
-                k, n = g.count("success"), g.n
-                a, b = wilson(k, n) if stat in ("success_rate", "failure_rate") else (v, v)
-                if stat == "failure_rate":
-                    a, b = 1.0 - b, 1.0 - a
+                k = {"success_rate": g.count("success"), "failure_rate": g.n - g.count("success"),
+                     "crash_rate": g.count("crashed"), "lost_rate": g.count("lost")}[stat]
+                a, b = wilson(k, g.n)
                 vals.append(v)
                 lo.append(v - a)
                 hi.append(b - v)

@@ -52,12 +52,12 @@ def _ray_bin() -> str:
 
 
 def _start(args: list[str], env: dict, log: Path) -> subprocess.Popen:
-    """`ray start ... --block` in a session of its own: ending it (SIGTERM) stops the node's processes,
-    and the session's process group catches any left over. Nothing else on the machine is touched
+    """`ray start ... --block` in a process group of its own: ending it (SIGTERM) stops the node's processes,
+    and the process group catches any left over. Nothing else on the machine is touched
     (`ray stop` would stop every Ray node of this user, other people's included)."""
     f = open(log, "w")
     p = subprocess.Popen([_ray_bin(), "start", *args, "--block"], env=env, stdout=f, stderr=subprocess.STDOUT,
-                         stdin=subprocess.DEVNULL, start_new_session=True)
+                         stdin=subprocess.DEVNULL, process_group=0)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         if "block forever" in log.read_text(errors="replace"):
@@ -77,7 +77,7 @@ def _stop(p: subprocess.Popen) -> None:
         except subprocess.TimeoutExpired:
             pass
     try:
-        os.killpg(p.pid, signal.SIGKILL)  # the session we created for this node: whatever is left of it
+        os.killpg(p.pid, signal.SIGKILL)  # the process group we created for this node: whatever is left of it
     except ProcessLookupError:
         pass
     p.wait()

@@ -423,3 +423,21 @@ def test_full_disk_keeps_every_written_row(tiny_tmpfs: Path, tmp_path: Path) -> 
     kept = journal.read(out / "rows.jsonl")
     assert len(kept) == data.count(b"\n") and 0 < len(kept) < 12
     assert sorted(x.name for x in out.iterdir()) == ["rows.jsonl"]  # nothing half-written beside it
+
+
+def test_ctrl_c_keeps_the_rows_ends_the_workers_and_exits_130(tmp_path: Path) -> None:
+    p = write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    proc = popen("sweep", str(p), "--out", str(out), "--jobs", "2", "--no-rrd", cwd=tmp_path)
+    deadline = time.monotonic() + 120
+    while _journal_lines(out / "rows.jsonl") < 2 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    kids = _children(proc.pid)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    kept = journal.read(out / "rows.jsonl")
+    assert f"interrupted; {len(kept)} of 12 flights have rows in" in stderr and "Traceback" not in stderr
+    assert not (out / "rows.parquet").exists() and not (out / "summary.md").exists()
+    for pid in kids:  # the workers are gone (reaped by the sweep before it exited)
+        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text().lower()
