@@ -27,7 +27,6 @@ from .journal import read as read_journal
 
 def _probe_rate(flights: list, seconds: float = 2.0) -> dict[str, float]:
     """Wall seconds per simulated second of each controller: one short flight of each, in this process."""
-    import copy
     import dataclasses
 
     from . import engines
@@ -37,8 +36,7 @@ def _probe_rate(flights: list, seconds: float = 2.0) -> dict[str, float]:
         if f.controller in rate:
             continue
         sc = f.spec.scenario
-        cfg = copy.deepcopy(sc.cfg)
-        cfg["duration"] = min(seconds, cfg["duration"])
+        cfg = sc.cfg.replace(duration=min(seconds, sc.cfg["duration"]))
         row = engines.fly(engines.FlightSpec(dataclasses.replace(sc, cfg=cfg), ""))
         rate[f.controller] = row["wall_time"] / cfg["duration"]
     return rate
@@ -134,7 +132,8 @@ def cmd_sweep(args) -> int:
     try:
         return _fly_and_report(args, sw, flights, keys, journal, out)
     except KeyboardInterrupt:
-        done = sum(1 for k in keys if k in journal.rows)
+        on_disk = read_journal(journal_path)  # the interrupt may have come between a row's write and its count
+        done = sum(1 for k in keys if k in on_disk)
         print(f"\nqsmc sweep: interrupted; {done} of {len(keys)} flights have rows in {journal_path}; "
               "run the same command again to fly the rest", file=sys.stderr)
         return EXIT_INTERRUPTED

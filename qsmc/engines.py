@@ -21,7 +21,6 @@ live for the whole run (imports are paid once per worker, not per flight).
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import json
 import math
@@ -77,13 +76,10 @@ class FlightSpec:
     def of(cls, sc: Scenario, kind: str | None = None) -> "FlightSpec":
         """The flight of `kind` (default: the scenario's own controller) on `sc`, with the gains
         `qsmc compare` gives it (scenario.for_controller)."""
-        if kind is None or kind == sc.cfg["controller"]["kind"]:
-            return cls(sc, flight_key(sc.cfg))
-        from .scenario import for_controller  # the rule; here without its deep copy of the whole scenario
+        from .scenario import for_controller
 
-        gains = {"compare": {"gains": {kind: sc.cfg["compare"]["gains"][kind]}}, "controller": sc.cfg["controller"]}
-        cfg = dict(sc.cfg, controller=for_controller(dataclasses.replace(sc, cfg=gains), kind).cfg["controller"])
-        return cls(dataclasses.replace(sc, cfg=cfg), flight_key(cfg))
+        fsc = for_controller(sc, kind) if kind is not None else sc
+        return cls(fsc, flight_key(fsc.cfg))
 
 
 def fly(spec: FlightSpec) -> dict:

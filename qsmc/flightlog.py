@@ -97,7 +97,7 @@ class FlightLog:
     fault_onset: float | None = None
     crash_time: float | None = None
     crash_reason: str | None = None
-    crash_kind: str | None = None  # what ended it: nonfinite, floor, tilt, numeric or mujoco (see sim)
+    crash_kind: str | None = None  # what ended it: ExitStatus's name in lower case (tilt, floor, ...)
     controller: str = "proposed"
     rotor_positions: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))  # body frame, m
     rotor_spin: tuple[int, ...] = (1, -1, 1, -1)  # sign of reaction torque about body z

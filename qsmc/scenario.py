@@ -471,28 +471,9 @@ def compose(text: str, file: str = "<scenario>") -> MappingNode:
     return _compose(text, file)
 
 
-def resolve(root: MappingNode, text: str, file: str = "<scenario>", overrides: list[str] = (),
-            path: Path | None = None) -> Scenario:
-    """The scenario of a composed tree (`compose`) with `overrides` applied; `root` itself is not changed,
-    so one composed file serves many resolutions (qsmc sweep)."""
-    root = with_overrides(root, overrides)
-    ctx = _Ctx(file, root.start_mark.line + 1)
-    cfg = SCHEMA.check(root, "", ctx)
-    path = path or Path(file)
-    name = cfg["name"] or path.stem
-    cfg["name"] = name
-    _check_semantics(cfg, root, file)
-    return Scenario(path=path, name=name, text=text, cfg=freeze(cfg), overrides=tuple(overrides))
-
-
-def with_overrides(sc: Scenario, overrides: list[str] | tuple[str, ...]) -> Scenario:
-    """`sc` with more ``--set`` items, validated as if given on the command line after its own."""
-    return loads(sc.text, str(sc.path), (*sc.overrides, *overrides), sc.path)
-
-
-def with_overrides(root: MappingNode, overrides: list[str]) -> MappingNode:
+def apply_overrides(root: MappingNode, overrides: list[str] | tuple[str, ...]) -> MappingNode:
     """A copy of the composed tree `root` with ``--set`` `overrides` applied (`root` itself if there are none);
-    the values are checked later, by `resolve`."""
+    their values are checked later, by `resolve`."""
     if not overrides:
         return root
     root = _copy_tree(root)
@@ -510,6 +491,27 @@ def _copy_tree(node: Node) -> Node:
         return SequenceNode(node.tag, [_copy_tree(v) for v in node.value], node.start_mark, node.end_mark,
                             node.flow_style)
     return node
+
+
+def resolve(root: MappingNode, text: str, file: str = "<scenario>", overrides: list[str] | tuple[str, ...] = (),
+            path: Path | None = None, applied: tuple[str, ...] = ()) -> Scenario:
+    """The scenario of a composed tree (`compose`) with `overrides` applied; `root` itself is not changed, so
+    one composed file serves many resolutions (qsmc sweep). `applied`: the overrides already applied to
+    `root` (`apply_overrides`), recorded before `overrides` in the Scenario."""
+    root = apply_overrides(root, overrides)
+    overrides = (*applied, *overrides)
+    ctx = _Ctx(file, root.start_mark.line + 1)
+    cfg = SCHEMA.check(root, "", ctx)
+    path = path or Path(file)
+    name = cfg["name"] or path.stem
+    cfg["name"] = name
+    _check_semantics(cfg, root, file)
+    return Scenario(path=path, name=name, text=text, cfg=freeze(cfg), overrides=tuple(overrides))
+
+
+def with_overrides(sc: Scenario, overrides: list[str] | tuple[str, ...]) -> Scenario:
+    """`sc` with more ``--set`` items, validated as if given on the command line after its own."""
+    return loads(sc.text, str(sc.path), (*sc.overrides, *overrides), sc.path)
 
 
 def _node_at(root: Node, parts: list[str | int]) -> Node:

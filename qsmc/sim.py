@@ -204,7 +204,7 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
             print(f"qsmc: MuJoCo warning: {msg}", file=sys.stderr)
     log = _to_log(rows, s.controller, s, crash_time, crash_reason, model)
     log.loop, log.loop_note = ("compiled", "") if why is None else ("python", why)
-    log.crash_kind = None if crash is None else crash[1]
+    log.crash_kind = None if crash is None else crash[1].name.lower()  # ExitStatus as a word: tilt, floor, ...
     return log
 
 

@@ -323,7 +323,7 @@ class Sweep:
         """Check every flight's scenario (raises a one-line ScenarioError at the sweep file) and key it."""
         from . import engines
 
-        base = scn.with_overrides(self.base, self.fixed)  # the fixed overrides once, not per flight
+        base = scn.apply_overrides(self.base, self.fixed)  # the fixed overrides once, not per flight
         cache: dict[tuple[str, ...], Any] = {}
         n = len(self.fixed)
         for f in flights:
@@ -339,9 +339,9 @@ class Sweep:
         one-line ScenarioError at the sweep file's line that caused it."""
         try:
             if base is None:
-                base = scn.with_overrides(self.base, overrides)
-                overrides = []
-            return scn.resolve(base, self.base_text, str(self.base_path), overrides, self.base_path)
+                return scn.resolve(self.base, self.base_text, str(self.base_path), overrides, self.base_path)
+            return scn.resolve(base, self.base_text, str(self.base_path), overrides, self.base_path,
+                               applied=tuple(self.fixed))
         except ScenarioError as e:
             msg = str(e)
             for label, (loc, what) in self.labels.items():

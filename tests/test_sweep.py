@@ -274,6 +274,13 @@ def test_sweep_writes_rows_summary_figures_and_worst_rrd(reference, tmp_path: Pa
     assert not list(out.glob("*.partial")) and not list(out.glob(".*partial"))
 
 
+def test_a_crash_is_a_row_with_its_time_and_kind() -> None:
+    sc = scenario.load(BASE, ["duration=3", "faults.onset=1.0", "faults.rotor_speed=[{rotor: 1, delta: -900.0}]"])
+    row = engines.fly(engines.FlightSpec.of(sc, "tsmc"))
+    assert row["crashed"] and not row["success"] and row["crash_kind"] == "tilt" and 1.0 < row["crash_time"] < 3.0
+    assert json.loads(json.dumps(row, allow_nan=True))["crash_kind"] == "tilt"
+
+
 def test_rerun_skips_finished_flights_and_gives_the_same_rows(reference, tmp_path: Path) -> None:
     out, rows = reference
     import shutil
@@ -384,16 +391,24 @@ def test_two_writers_the_second_is_refused(reference, tmp_path: Path) -> None:
     _, ref = reference
     p = write(tmp_path, SMALL)
     out = tmp_path / "out"
-    first = popen("sweep", str(p), "--out", str(out), "--jobs", "1", "--no-rrd", "--no-figures", cwd=tmp_path)
-    deadline = time.monotonic() + 120
-    while _journal_lines(out / "rows.jsonl") < 1 and time.monotonic() < deadline:
-        time.sleep(0.01)
-    second = qsmc("sweep", str(p), "--out", str(out), cwd=tmp_path)
-    assert second.returncode == 2
-    assert "rows.jsonl: another qsmc sweep is writing this output directory" in second.stderr
-    first.communicate(timeout=300)
-    assert first.returncode == 0
-    assert same(rows_of(out), ref)  # the first one's rows are untouched
+    out.mkdir()
+    # the first writer: another process with the directory's journal open (as a running sweep has it)
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time\nfrom qsmc import journal\n"
+                               f"j = journal.Journal(__import__('pathlib').Path({str(out / 'rows.jsonl')!r})).open()\n"
+                               "print('open', flush=True)\ntime.sleep(600)"],
+                              env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "open"
+        second = qsmc("sweep", str(p), "--out", str(out), cwd=tmp_path)
+        assert second.returncode == 2
+        assert "rows.jsonl: another qsmc sweep is writing this output directory" in second.stderr
+        assert sorted(x.name for x in out.iterdir()) == ["rows.jsonl"] and not (out / "rows.jsonl").read_bytes()
+    finally:
+        holder.kill()
+        holder.wait()
+    r = qsmc("sweep", str(p), "--out", str(out), "--no-rrd", cwd=tmp_path)  # the lock went with its process
+    assert r.returncode == 0, r.stderr
+    assert same(rows_of(out), ref)
 
 
 @pytest.fixture
