@@ -10,7 +10,7 @@ Output directory (default ``runs/<sweep name>/``):
 
 Everything but the journal is written at the end, each file atomically; an interrupted run writes none
 of them and leaves the journal whole. Exit 0: every assertion holds; 1: an assertion failed or a
-flight raised; 2: bad input (nothing flown); 130: interrupted.
+flight raised; 2: bad input (nothing flown); 3: an output file could not be written; 130: interrupted.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ import time
 from pathlib import Path
 
 from . import sweep as sweep_mod
-from .journal import Journal, JournalBusy, atomic_write
+from . import output
+from .journal import Journal, JournalBusy
 from .journal import read as read_journal
 
 
@@ -143,7 +144,7 @@ def cmd_sweep(args) -> int:
 
 def _fly_and_report(args, sw, flights, keys, journal, out: Path) -> int:
     from . import engines, results
-    from .cli import EXIT_FAILED, EXIT_OK, BadInput
+    from .cli import EXIT_FAILED, EXIT_OK, BadInput  # noqa: F401
 
     rows = journal.rows
     spec_of = {f.spec.key: f.spec for f in flights}
@@ -165,8 +166,8 @@ def _fly_and_report(args, sw, flights, keys, journal, out: Path) -> int:
             try:
                 journal.append(spec.key, row)
             except OSError as e:
-                raise BadInput(f"{journal.path}: cannot write the journal: {e.strerror or e}; the rows before "
-                               "this one are kept") from None
+                raise output.OutputError(f"{journal.path}: cannot write the journal: {e.strerror or e}; the rows "
+                                         "before this one are kept") from None
             progress.update(row)
     finally:
         progress.end()
@@ -181,10 +182,7 @@ def _fly_and_report(args, sw, flights, keys, journal, out: Path) -> int:
     written = []
 
     def write(name: str, data: bytes) -> None:
-        try:
-            atomic_write(out / name, data)
-        except OSError as e:
-            raise BadInput(f"{out / name}: cannot write: {e.strerror or e} (the journal holds every row)") from None
+        output.write_bytes(out / name, data)  # atomic; an OutputError (exit 3) names the file
         written.append(out / name)
 
     write("rows.parquet", results.rows_parquet(sw, table))
@@ -272,10 +270,10 @@ def _write_worst(sw, flights, table, out: Path, written: list) -> list[str]:
         try:
             rerun_log.write_rrd(path, logs, scenario_name=f"{sw.name}_worst_{kind}", scenario_text=sw.text,
                                 params=params)
+        except output.OutputError:
+            raise
         except OSError as e:
-            from .cli import BadInput
-
-            raise BadInput(f"{path}: cannot write the .rrd: {e.strerror or e}") from None
+            raise output.OutputError(f"{path}: cannot write the .rrd: {e.strerror or e}") from None
         written.append(path)
     return lines
 

@@ -1,4 +1,4 @@
-"""The rows of a sweep on disk, safe against interruption: an append-only journal and atomic file writes.
+"""The rows of a sweep on disk, safe against interruption: an append-only journal.
 
 ``rows.jsonl`` holds one JSON line per finished flight, ``{"key": ..., "row": {...}}``, written with one
 ``write`` and made durable with ``fsync`` before the next flight's row is counted as done. A kill at any
@@ -100,26 +100,3 @@ class Journal:
     def __exit__(self, *exc) -> None:
         self.close()
 
-
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write `path` so that it holds either its old content or all of `data`, never a part.
-
-    (qsmc's own small helper: written to a unique temporary name in the same directory, fsynced, renamed.)
-    """
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.remove(tmp)
-        raise
-    with contextlib.suppress(OSError):
-        dfd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)

@@ -429,7 +429,7 @@ def tiny_tmpfs(tmp_path: Path):
 def test_full_disk_keeps_every_written_row(tiny_tmpfs: Path, tmp_path: Path) -> None:
     out = tiny_tmpfs / "out"
     r = qsmc("sweep", str(write(tmp_path, SMALL)), "--out", str(out), "--no-rrd", cwd=tmp_path)
-    assert r.returncode == 2, r.stderr
+    assert r.returncode == 3, r.stderr  # an output file could not be written
     last = r.stderr.splitlines()[-1]
     assert last.startswith("qsmc: ") and "No space left on device" in last and "Traceback" not in r.stderr
     assert "rows.jsonl: cannot write the journal" in last
