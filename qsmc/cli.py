@@ -1,5 +1,5 @@
-"""Command line: ``qsmc run SCENARIO`` (and compare, sweep). Exit status 0 = assertions hold, 1 = one failed,
-2 = bad input, 3 = an output file could not be written, 130 = interrupted."""
+"""Command line: ``qsmc run SCENARIO``, ``qsmc compare SCENARIO``, ``qsmc export SOURCE``, ``qsmc sweep SWEEP``.
+Exit status 0 = assertions hold, 1 = one failed, 2 = bad input, 3 = an output file could not be written, 130 = interrupted."""
 
 from __future__ import annotations
 
@@ -21,12 +21,15 @@ class BadInput(Exception):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .export import version
+
     from .controllers import registry
 
     entries = registry.entries()
     kinds = list(entries)
     epilog = "controllers:\n" + "".join(f"  {n:<9} {_wrap(e.doc or e.title)}\n" for n, e in entries.items())
     p = argparse.ArgumentParser(prog="qsmc", description="Fault-tolerant quadrotor control test bench on MuJoCo.")
+    p.add_argument("--version", action="version", version=f"qsmc {version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     r = sub.add_parser("run", help="fly one scenario and check its assertions",
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=epilog,
@@ -64,11 +67,29 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--no-rrd", action="store_true", help="do not write compare.rrd")
     c.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
 
+    e = sub.add_parser(
+        "export", help="write a flight's time series as Parquet or CSV",
+        description="Write one flight's time series as a table, Parquet or CSV, with unit-suffixed column names. "
+                    "From a scenario (.yaml): fly it and write every logged step at full rate (time, states, "
+                    "references, errors, commanded and actual rotor speeds, wrenches, controller internals). From "
+                    "an .rrd: read back the plotted series of one flight; above 10000 samples a series is stored "
+                    "as its min/max envelope, so rows are not evenly spaced and NaN marks a series without a "
+                    "sample at that time (docs/api.md). Exit 0, or 2 on bad input.")
+    e.add_argument("source", help="scenario YAML file (fly it) or qsmc .rrd file (read it back)")
+    e.add_argument("--out", help="output file, .parquet or .csv (default: runs/<scenario>.parquet, or the "
+                                 ".rrd's name with .parquet)")
+    e.add_argument("--format", choices=("parquet", "csv"), help="output format (default: from the --out suffix)")
+    e.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="scenario only: override a scenario value (repeatable)")
+    e.add_argument("--controller", metavar="KIND", help="scenario only: fly this controller instead")
+    e.add_argument("--flight", metavar="NAME", help=".rrd only: which flight of a compare.rrd (e.g. tsmc)")
+
     w = sub.add_parser("sweep", help="fly a campaign: grids and random draws over any scenario key",
                        description="Fly every flight of a sweep file (docs/sweeps.md) without .rrd files, resuming "
                                    "from the output directory's journal; write the rows (Parquet, CSV), a summary, "
                                    "envelope figures and an .rrd of the worst flights. Exit 0 if every assertion "
-                                   "holds, 1 if one fails or a flight raised, 2 on bad input (nothing flown).")
+                                   "holds, 1 if one fails or a flight raised, 2 on bad input (nothing flown), 3 if an "
+                                   "output file cannot be written.")
     w.add_argument("sweep", help="sweep YAML file, e.g. sweeps/fault_envelope.yaml")
     w.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override a value of the base scenario for every flight, e.g. --set duration=5 (repeatable)")
@@ -82,6 +103,67 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--no-rrd", action="store_true", help="do not fly the worst flights again into .rrd files")
     w.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
     return p
+
+
+def _export_path(arg: str | None, default: Path, fmt: str | None) -> tuple[Path, str]:
+    """Resolve and check the output of qsmc export before any simulation work: (path, format)."""
+    from .export import format_of
+
+    path = Path(arg) if arg is not None else default.with_suffix(f".{fmt or 'parquet'}")
+    where = f"--out {arg}" if arg is not None else str(path)
+    try:
+        fmt = format_of(path, fmt)
+    except ValueError as e:
+        raise BadInput(f"{where}: {str(e).split(': ', 1)[1]}") from None
+    if arg is None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise BadInput(f"{where}: cannot create the output directory {path.parent}: {e.strerror}") from None
+    try:
+        output.check_target(path, where, example=str(path / f"flight.{fmt}"))
+    except output.OutputError as e:
+        raise BadInput(str(e)) from None
+    return path, fmt
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from . import export
+
+    src = Path(args.source)
+    if src.suffix.lower() == ".rrd":
+        for flag, given in (("--set", args.overrides), ("--controller", args.controller)):
+            if given:
+                raise BadInput(f"{flag}: only for a scenario; {src} is an .rrd")
+        out, fmt = _export_path(args.out, src, args.format)
+        try:
+            table = export.rrd_table(src, args.flight)
+        except (OSError, ValueError) as e:
+            raise BadInput(str(e)) from None
+        what = f"{table.schema.metadata[b'qsmc.flight'].decode()} from {src} (plotted series, see --help)"
+    else:
+        if args.flight is not None:
+            raise BadInput(f"--flight: only for an .rrd; {src} is a scenario")
+        from . import scenario as scn
+
+        sc = scn.load(args.source, args.overrides)
+        if args.controller is not None:
+            try:
+                sc = scn.for_controller(sc, args.controller)
+            except KeyError as e:
+                raise BadInput(f"--controller {args.controller}: {e.args[0]}") from None
+        out, fmt = _export_path(args.out, Path("runs") / sc.name, args.format)
+        from . import sim
+
+        result = sim.run(sc, None)
+        table = export.log_table(result.log, sc.name)
+        crash = f", crashed at t = {result.log.crash_time:.3f} s" if result.log.crash_time is not None else ""
+        what = f"{result.log.controller} on {sc.name}, full rate{crash}"
+    sys.stdout.flush()
+    export.write_table(table, out, fmt)  # an OutputError (exit 3) leaves nothing under the name
+    args.written = out
+    print(f"wrote {out}: {table.num_rows} rows x {table.num_columns} columns, {what}")
+    return EXIT_OK
 
 
 def _wrap(text: str, width: int = 66, indent: int = 12) -> str:
@@ -276,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:
                         from .campaign import cmd_sweep
 
                         return cmd_sweep(args)
-                    return {"run": cmd_run, "compare": cmd_compare}[args.command](args)
+                    return {"run": cmd_run, "compare": cmd_compare, "export": cmd_export}[args.command](args)
                 except (ScenarioError, BadInput) as e:
                     print(f"qsmc: {one_line(str(e))}", file=sys.stderr)
                     return EXIT_BAD_INPUT
