@@ -266,7 +266,12 @@ def test_sweep_writes_rows_summary_figures_and_worst_rrd(reference, tmp_path: Pa
     assert (out / "envelope_failure_rate_faults_rotor_speed_0__delta.png").stat().st_size > 10_000
     from rerun.chunk import RrdReader  # the file is a complete, loadable recording with the worst flight
 
+    rerun = Path(sys.executable).parent / "rerun"
     for kind in ("proposed", "tsmc"):
+        if rerun.exists():  # the rerun CLI that rerun-sdk installs
+            v = subprocess.run([str(rerun), "rrd", "verify", str(out / f"worst_{kind}.rrd")], capture_output=True,
+                               text=True, timeout=120)
+            assert v.returncode == 0, v.stderr[-2000:]
         entities = {str(c.entity_path).lstrip("/").split("/")[0] for c in RrdReader(out / f"worst_{kind}.rrd").stream()}
         worst = results.worst([dict(x, wall_time=0.0) for x in rows], kind, 1, "max_post")[0]
         assert f"{kind}_1_flight{worst['index']}" in entities
