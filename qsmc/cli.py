@@ -1,11 +1,11 @@
 """Command line: ``qsmc run SCENARIO``, ``qsmc compare SCENARIO``, ``qsmc export SOURCE``, ``qsmc sweep SWEEP``.
-Exit status 0 = assertions hold, 1 = one failed, 2 = bad input, 3 = an output file could not be written, 130 = interrupted."""
+Exit status 0 = assertions hold, 1 = one failed, 2 = bad input, 3 = an output file could not be written, 5 = flown
+but no assertion applied (nothing was checked; as pytest's 5 for "no tests collected"), 130 = interrupted."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import signal
 import sys
 import threading
@@ -14,6 +14,7 @@ from pathlib import Path
 from . import output
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_NO_ASSERTIONS = 5  # flown, but no assertion applied: CI must not go green on zero checks
 
 
 class BadInput(Exception):
@@ -35,7 +36,7 @@ def _parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=epilog,
                        description="Fly one scenario headless, print metrics, check its assertions and write "
                                    "a Rerun .rrd. Exit 0 if every assertion holds, 1 if one fails, 2 on bad input, "
-                                   "3 if the .rrd cannot be written.")
+                                   "3 if the .rrd cannot be written, 5 if no assertion applied to the flight.")
     r.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override a scenario value, e.g. --set controller.attitude.K=6 (repeatable)")
@@ -54,7 +55,7 @@ def _parser() -> argparse.ArgumentParser:
                     "under its own entity path, and PNG figures (with matplotlib, the 'plots' extra). Exit 0 if "
                     "every assertion holds (the per-flight assertions of each flown controller and the "
                     "scenario's compare.assertions), 1 if one fails, 2 on bad input, 3 if an output file "
-                    "cannot be written.",
+                    "cannot be written, 5 if none applied.",
         epilog=epilog + "Gains of the other kinds: compare.gains.<kind> in the scenario, else the registered defaults.")
     c.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml")
     c.add_argument("--controllers", metavar="LIST",
@@ -219,10 +220,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if result.results or result.skipped:
         print("assertions:")
         for who, a in result.results:
-            val = "" if who == "compare" or a.text.startswith("crashed") else f"  (measured {a.value:.4g})"
+            val = "" if who == "compare" or a.text.startswith("crashed") else f"  (measured {a.measured})"
             print(f"  {'PASS' if a.passed else 'FAIL'}  {who + ': ' if who != 'compare' else ''}{a.text}{val}")
         for s in result.skipped:
             print(f"  SKIP  {s}")
+    if not result.results:
+        print("no assertion applied: nothing was checked")
     failed = [(w, a) for w, a in result.results if not a.passed]
     for who, a in failed:
         print(f"assertion failed: {who + ': ' if who != 'compare' else ''}{a.text}", file=sys.stderr)
@@ -234,6 +237,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
         written.extend(compare.write_figures(result, out))
     for p in written:
         print(f"wrote {p}")
+    if not result.results:
+        print(f"qsmc: no assertion applied to the flights: nothing was checked (exit {EXIT_NO_ASSERTIONS})",
+              file=sys.stderr)
+        return EXIT_NO_ASSERTIONS
     return EXIT_FAILED if failed else EXIT_OK
 
 
@@ -263,25 +270,31 @@ def _print_summary(result, out=None) -> None:
     out = out or sys.stdout
 
     log = result.log
-    s = metrics.summarize(log)
-    onset = log.fault_onset
+    s = metrics.summarize(log, metrics.Settings.of(result.scenario.cfg))
     w = max(len(r[0]) for r in s.rows)
-    pre = f"t < {onset:g} s" if onset is not None else "before fault"
-    post = f"t >= {onset:g} s" if onset is not None else "after fault"
     print(f"\n{result.scenario.name}: {log.controller}, {log.t[log.n - 1] if log.n else 0.0:.2f} s flown "
           f"in {result.wall_time:.2f} s wall, "
           f"{'compiled loop' if log.loop == 'compiled' else f'Python loop ({log.loop_note})'}", file=out)
-    print(f"  {'':<{w}}  {'whole flight':>12}  {pre:>12}  {post:>12}", file=out)
-    for label, a, b, c in s.rows:
-        print(f"  {label:<{w}}  {a:>12}  {b:>12}  {c:>12}", file=out)
+    print(f"  {'':<{w}}" + "".join(f"  {c.name:>12}" for c in s.windows), file=out)
+    print(f"  {'':<{w}}" + "".join(f"  {c.range:>12}" for c in s.windows), file=out)
+    for label, *cells in s.rows:
+        print(f"  {label:<{w}}" + "".join(f"  {c:>12}" for c in cells), file=out)
+    if s.incomplete:
+        print(f"  † {metrics.crash_note(log)}: over the part flown", file=out)
     crash = f"yes, at t = {s.crash_time:.3f} s ({s.crash_reason})" if s.crashed else "no"
     print(f"  {'crashed':<{w}}  {crash}", file=out)
     print(f"  {'peak rotor cmd [rad/s]':<{w}}  {s.peak_omega_cmd:12.1f}", file=out)
+    if s.recovery.status != "no fault":
+        print(f"  {'recovery':<{w}}  {s.recovery}", file=out)
     if result.assertions:
         print("assertions:", file=out)
         for a in result.assertions:
-            val = "" if a.text.startswith("crashed") else f"  (measured {a.value:.4g})"
+            val = "" if a.text.startswith("crashed") else f"  (measured {a.measured})"
             print(f"  {'PASS' if a.passed else 'FAIL'}  {a.text}{val}", file=out)
+    else:
+        others = sorted({a["controller"] for a in result.skipped})
+        why = f" (the scenario's {len(result.skipped)} are for {', '.join(others)})" if others else ""
+        print(f"no assertion applied to this flight of {log.controller}{why}: nothing was checked", file=out)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -309,13 +322,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"crashed at t = {result.log.crash_time:.3f} s: {result.log.crash_reason}")
     failed = [a for a in result.assertions if not a.passed]
     for a in failed:
-        v = "" if a.text.startswith("crashed") or math.isnan(a.value) else f": measured {a.value:.4g}"
+        v = "" if a.text.startswith("crashed") else f": measured {a.measured}"
         print(f"assertion failed: {a.text}{v}", file=sys.stderr)
     if out is not None:
         sys.stdout.flush()  # the metrics are out before the .rrd is written (an OutputError ends the run)
         sim.write_rrd(result, str(out))
         args.written = out  # for the message if Ctrl-C comes now: the .rrd is complete
         print(f"wrote {out}")
+    if result.status == "unchecked":
+        print(f"qsmc: no assertion applied: nothing was checked (exit {EXIT_NO_ASSERTIONS})", file=sys.stderr)
+        return EXIT_NO_ASSERTIONS
     return EXIT_FAILED if failed else EXIT_OK
 
 

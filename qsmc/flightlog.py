@@ -239,3 +239,11 @@ class FlightLog:
         df = self.to_arrow().to_pandas()
         df.attrs.update(self.metadata())
         return df
+
+
+def bytes_per_step(telemetry: int) -> int:
+    """Memory per physics step while a flight log is built: its row (ROW_LAYOUT and the controller's
+    `telemetry` values) and the FlightLog made from the rows."""
+    log = FlightLog.allocate(1, ("",) * telemetry)
+    return 8 * (ROW_WIDTH + telemetry) + sum(getattr(log, k).nbytes for k in FlightLog.SERIES)
+
