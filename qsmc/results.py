@@ -3,7 +3,7 @@ rate with a 95 % Wilson interval, median and 90th percentile of each metric), th
 that summary, and envelope figures.
 
 A flight succeeds when it neither crashed nor lost control (its position error never exceeded the
-scenario's ``compare.lost_band`` after ``compare.settle``). A flight whose row is an error counts as
+scenario's ``metrics.lost_band`` after ``metrics.settle``). A flight whose row is an error counts as
 not successful. Quantiles are empirical (the smallest value with at least the fraction q of the flights
 at or below it; no interpolation, so "inf" - never recovered - is a possible median), over the flights
 without an error, NaN values left out.
@@ -197,7 +197,7 @@ def summary_markdown(sw: Sweep, gs: list[Group], flown: int, total: int) -> str:
         lines += [sw.cfg["description"], ""]
     lines += [f"Base scenario `{sw.base_path.name}`; {total} flights ({flown} with rows); controllers "
               f"{', '.join(sw.controllers)}; seeds {', '.join(map(str, sw.seeds))}. Success: no crash and the "
-              "position error within compare.lost_band after compare.settle. CI: 95 % Wilson interval. "
+              "position error within metrics.lost_band after metrics.settle. CI: 95 % Wilson interval. "
               "Quantiles: empirical, over flights without error.", ""]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * 3 + "---:|" * (len(head) - 3)]
     for g in gs:

@@ -24,7 +24,7 @@ scenario: {BASE}
 controllers: [proposed, aibs]
 set:
   duration: 2.5
-  compare.settle: 1.0
+  metrics.settle: 1.0
   faults.onset: 1.0
   faults.rotor_speed: [{{rotor: 2, delta: 0.0}}]
   noise.pitch.variance: 1.0e-4

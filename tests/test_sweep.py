@@ -27,7 +27,7 @@ scenario: {BASE}
 controllers: [proposed, tsmc]
 set:
   duration: 3.0
-  compare.settle: 1.0
+  metrics.settle: 1.0
   faults.onset: 1.5
   faults.rotor_speed: [{{rotor: 1, delta: 0.0}}]
   noise.roll.variance: 1.0e-4
