@@ -192,16 +192,12 @@ def fly(sc: Scenario, kind: str, keep_every: int | None = None) -> Flight:
 
     The returned log keeps every `keep_every`-th row (default: the scenario's output.log_rate_hz).
     """
-    import time
-
     from . import sim
 
     fsc = flight_scenario(sc, kind)
     cfg = fsc.cfg
-    s = sim.setup(fsc)
-    t0 = time.perf_counter()
-    log = sim.simulate(s)
-    wall = time.perf_counter() - t0
+    flown = sim.run(fsc, None)  # the one way to fly: the flight and its own assertions, as `qsmc run` does
+    log, wall, own = flown.log, flown.wall_time, flown.assertions
     st = metrics.Settings.of(cfg)
     windows = metrics.Windows(log, st)
     row, truncated = table_row(log, cfg, windows)
@@ -211,8 +207,7 @@ def fly(sc: Scenario, kind: str, keep_every: int | None = None) -> Flight:
                    else math.nan for a in comparisons)
     claims = {i: metrics.evaluate(log, a, st, windows, text=f"{a['metric']}{_window_text(a)}: {kind} {_bound(a)}")
               for i, a in enumerate(comparisons) if not _is_comparison(a) and a["controller"] == kind}
-    own = metrics.check_assertions(log, [a for a in cfg["assertions"] if metrics.applies(a, kind)], st)
-    every = keep_every or max(1, round(1.0 / (cfg["output"]["log_rate_hz"] * s.model.opt.timestep)))
+    every = keep_every or max(1, round(1.0 / (cfg["output"]["log_rate_hz"] * cfg["sim"]["timestep"])))
     return Flight(kind, log.decimated(every), row, truncated, values, own,
                   {k: v for k, v in cfg["controller"].items()}, wall, claims)
 
