@@ -92,7 +92,9 @@ class _Progress:
 
 
 def cmd_sweep(args) -> int:
-    from .cli import EXIT_INTERRUPTED, EXIT_OK, BadInput, _compare_dir
+    from .exitcodes import BadInput, Exit, output_dir
+
+    EXIT_INTERRUPTED, EXIT_OK = Exit.INTERRUPTED, Exit.OK
 
     if args.jobs is not None and args.jobs < 1:
         raise BadInput(f"--jobs {args.jobs}: must be at least 1")
@@ -122,7 +124,7 @@ def cmd_sweep(args) -> int:
               f"{'es' if processes != 1 and args.engine != 'ray' else 's' if processes != 1 else ''} "
               f"({how}; crashed flights end early, a loaded machine is slower)")
         return EXIT_OK
-    out = _compare_dir(str(out), sw.name)
+    out = output_dir(str(out), Path("runs") / sw.name)
     journal = Journal(journal_path)
     try:
         journal.open()
@@ -144,7 +146,9 @@ def cmd_sweep(args) -> int:
 
 def _fly_and_report(args, sw, flights, keys, journal, out: Path) -> int:
     from . import engines, results
-    from .cli import EXIT_FAILED, EXIT_OK, BadInput  # noqa: F401
+    from .exitcodes import BadInput, Exit  # noqa: F401
+
+    EXIT_FAILED, EXIT_OK = Exit.FAILED, Exit.OK
 
     rows = journal.rows
     spec_of = {f.spec.key: f.spec for f in flights}

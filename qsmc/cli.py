@@ -13,12 +13,11 @@ from pathlib import Path
 
 from . import output
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
-EXIT_NO_ASSERTIONS = 5  # flown, but no assertion applied: CI must not go green on zero checks
+from .exitcodes import BadInput, Exit, output_dir
 
-
-class BadInput(Exception):
-    """A problem with what the user gave us; the message is one line."""
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = (Exit.OK, Exit.FAILED, Exit.BAD_INPUT, Exit.OUTPUT,
+                                                                       Exit.INTERRUPTED)
+EXIT_NO_ASSERTIONS = Exit.NO_ASSERTIONS  # flown, but no assertion applied: CI must not go green on zero checks
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -174,18 +173,8 @@ def _wrap(text: str, width: int = 66, indent: int = 12) -> str:
 
 
 def _compare_dir(arg: str | None, name: str) -> Path:
-    """Resolve, create and check the output directory of qsmc compare before any simulation work."""
-    path = Path(arg) if arg is not None else Path("runs") / f"{name}_compare"
-    if path.exists() and not path.is_dir():
-        raise BadInput(f"--out {path}: exists and is not a directory")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise BadInput(f"{path}: cannot create the output directory: {e.strerror}") from None
-    why = output.cannot_create_in(path)
-    if why:
-        raise BadInput(f"{path}: cannot write in the output directory: {why}")
-    return path
+    """The output directory of qsmc compare, resolved, created and checked before any simulation work."""
+    return output_dir(arg, Path("runs") / f"{name}_compare")
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
