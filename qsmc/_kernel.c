@@ -113,7 +113,7 @@ static double tsmc_step(Axis *A, double e, double de, double dd_ref, int *err) {
   double g = p[TSMC_P_a_over_b], beta = p[TSMC_P_beta];
   double s = e + sig(de, g, err) / beta;
   A->s[TSMC_S_s] = s;
-  return dd_ref - beta / g * sig(de, 2.0 - g, err) - p[TSMC_P_k] * s - p[TSMC_P_eta] * sat(s, p[TSMC_P_phi]);
+  return dd_ref - beta / g * sig(de, 2.0 - g, err) - p[TSMC_P_k] * s - p[TSMC_P_eta] * sat(s, p[TSMC_P_boundary]);
 }
 
 /* statsmc.STATSMCAxis.step */
@@ -124,7 +124,7 @@ static double statsmc_step(Axis *A, double e, double de, double dd_ref, double d
   double s = e + sig(de, g, err) / beta;
   st[STATSMC_S_s] = s;
   double u = dd_ref - beta / g * sig(de, 2.0 - g, err) - p[STATSMC_P_K] * sig(s, 0.5, err) - st[STATSMC_S_nu];
-  double dnu = p[STATSMC_P_eta] * sat(s, p[STATSMC_P_phi]) * dt;
+  double dnu = p[STATSMC_P_eta] * sat(s, p[STATSMC_P_boundary]) * dt;
   if (!(hold && dnu * st[STATSMC_S_nu] > 0.0))
     st[STATSMC_S_nu] = clamp_abs(st[STATSMC_S_nu] + dnu, p[STATSMC_P_nu_max]);
   return u;
@@ -164,7 +164,7 @@ static double btsmc_step(Axis *A, double e, double de, double dd_ref, double dt,
   double term = p[BTSMC_P_inv_beta] * sig(z2, p[BTSMC_P_a_over_b], err);
   double s = z2 + st[BTSMC_S_integral];
   st[BTSMC_S_s] = s;
-  double u = dd_ref - K1 * de - term - e - p[BTSMC_P_k] * s - p[BTSMC_P_eta] * sat(s, p[BTSMC_P_phi]);
+  double u = dd_ref - K1 * de - term - e - p[BTSMC_P_k] * s - p[BTSMC_P_eta] * sat(s, p[BTSMC_P_boundary]);
   double di = term * dt;
   if (!(hold && di * st[BTSMC_S_integral] > 0.0)) st[BTSMC_S_integral] += di;
   return u;
@@ -178,7 +178,7 @@ static double aibs_step(Axis *A, double e, double de, double dd_ref, double dt, 
   double z2 = de + c1 * e + lam * st[AIBS_S_chi];
   st[AIBS_S_z2] = z2;
   double d_hat = st[AIBS_S_d_hat];
-  double u = dd_ref - c1 * de - lam * e - e - p[AIBS_P_c2] * z2 - d_hat * sat(z2, p[AIBS_P_phi]);
+  double u = dd_ref - c1 * de - lam * e - e - p[AIBS_P_c2] * z2 - d_hat * sat(z2, p[AIBS_P_boundary]);
   double di = e * dt;
   if (!(hold && di * st[AIBS_S_chi] > 0.0)) st[AIBS_S_chi] += di;
   d_hat += p[AIBS_P_gamma] * (fabs(z2) - p[AIBS_P_sigma] * d_hat) * dt;
@@ -198,7 +198,7 @@ static double abfnitsm_step(Axis *A, double e1, double de1, double dd_ref, doubl
   st[ABFNITSM_S_s] = s;
   double rho = st[ABFNITSM_S_rho];
   double m = p[ABFNITSM_P_J] * (-f_gyro + dd_ref - c1 * de1 - e1 - fast - p[ABFNITSM_P_k3] * s
-                                - rho * sat(s, p[ABFNITSM_P_phi]));
+                                - rho * sat(s, p[ABFNITSM_P_boundary]));
   double di = fast * dt;
   if (!(hold && di * st[ABFNITSM_S_integral] > 0.0)) st[ABFNITSM_S_integral] += di;
   rho += p[ABFNITSM_P_gamma_rho] * (fabs(s) - p[ABFNITSM_P_sigma] * rho) * dt;

@@ -59,25 +59,25 @@
 /* axis laws: LAW_X is the class's LAW_ID; X_P_name and X_S_name index its PARAMS and STATE */
 #define AXIS_P 12
 #define AXIS_S 4
-/* qsmc.controllers.tsmc.TSMCAxis */
+/* qsmc.laws.tsmc.TSMCAxis */
 #define LAW_TSMC 0
 #define TSMC_P_a_over_b 0
 #define TSMC_P_beta 1
 #define TSMC_P_k 2
 #define TSMC_P_eta 3
-#define TSMC_P_phi 4
+#define TSMC_P_boundary 4
 #define TSMC_S_s 0
-/* qsmc.controllers.statsmc.STATSMCAxis */
+/* qsmc.laws.statsmc.STATSMCAxis */
 #define LAW_STATSMC 1
 #define STATSMC_P_a_over_b 0
 #define STATSMC_P_beta 1
 #define STATSMC_P_K 2
 #define STATSMC_P_eta 3
-#define STATSMC_P_phi 4
+#define STATSMC_P_boundary 4
 #define STATSMC_P_nu_max 5
 #define STATSMC_S_s 0
 #define STATSMC_S_nu 1
-/* qsmc.controllers.stabatsmc.STABATSMCAxis */
+/* qsmc.laws.stabatsmc.STABATSMCAxis */
 #define LAW_STABATSMC 2
 #define STABATSMC_P_a_over_b 0
 #define STABATSMC_P_inv_beta 1
@@ -95,17 +95,17 @@
 #define STABATSMC_S_integral 1
 #define STABATSMC_S_s 2
 #define STABATSMC_S_nu 3
-/* qsmc.controllers.btsmc.BTSMCAxis */
+/* qsmc.laws.btsm.BTSMCAxis */
 #define LAW_BTSMC 3
 #define BTSMC_P_a_over_b 0
 #define BTSMC_P_inv_beta 1
 #define BTSMC_P_K1 2
 #define BTSMC_P_k 3
 #define BTSMC_P_eta 4
-#define BTSMC_P_phi 5
+#define BTSMC_P_boundary 5
 #define BTSMC_S_integral 0
 #define BTSMC_S_s 1
-/* qsmc.controllers.aibs.AIBSAxis */
+/* qsmc.laws.aibs.AIBSAxis */
 #define LAW_AIBS 4
 #define AIBS_P_c1 0
 #define AIBS_P_c2 1
@@ -113,11 +113,11 @@
 #define AIBS_P_gamma 3
 #define AIBS_P_sigma 4
 #define AIBS_P_d_max 5
-#define AIBS_P_phi 6
+#define AIBS_P_boundary 6
 #define AIBS_S_chi 0
 #define AIBS_S_d_hat 1
 #define AIBS_S_z2 2
-/* qsmc.controllers.aibs.ABFNITSMAxis */
+/* qsmc.laws.aibs.ABFNITSMAxis */
 #define LAW_ABFNITSM 5
 #define ABFNITSM_P_c1 0
 #define ABFNITSM_P_k1 1
@@ -127,13 +127,13 @@
 #define ABFNITSM_P_gamma_rho 5
 #define ABFNITSM_P_sigma 6
 #define ABFNITSM_P_rho_max 7
-#define ABFNITSM_P_phi 8
+#define ABFNITSM_P_boundary 8
 #define ABFNITSM_P_J 9
 #define ABFNITSM_S_integral 0
 #define ABFNITSM_S_rho 1
 #define ABFNITSM_S_s 2
 
 /* checked at import against the declarations (kernel.unavailable) */
-#define QSMC_LAYOUT "3747704656951975"
+#define QSMC_LAYOUT "feddae050ccecb22"
 
 #endif

@@ -31,7 +31,7 @@ import numpy as np
 from . import controllers, trajectories
 from .controllers.cascade import Cascade
 from .controllers.command_filter import CommandFilter
-from .controllers.reference import AttitudeReference
+from .controllers.shaping import AttitudeReference
 from .flightlog import ROW_LAYOUT, ROW_WIDTH, ExitStatus, NumericError
 from .model import Allocator, VehicleParams
 from .plant import AttitudeNoise, Constant, Disturbance, Profile, RotorFaults, Sine, Sum, Window

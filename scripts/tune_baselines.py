@@ -19,7 +19,7 @@ Case 0 has no fault and no disturbance, so nothing here looks at Cases 1-3. Run:
   PYTHONPATH=. python scripts/tune_baselines.py [--jobs N] [--kinds tsmc,btsmc,aibs]
 
 It prints every grid point and the chosen values; the registered defaults (POSITION_XY, POSITION_Z, ATTITUDE
-in qsmc/controllers/tsmc_baseline.py, btsmc.py, aibs.py) hold the result.
+in qsmc/controllers/tsmc.py, btsmc.py, aibs.py) hold the result.
 """
 
 from __future__ import annotations

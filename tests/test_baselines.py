@@ -9,9 +9,9 @@ import pytest
 
 
 from qsmc import controllers, metrics, scenario, sim
-from qsmc.controllers.aibs import ABFNITSMAxis, AIBSAxis
-from qsmc.controllers.btsmc import BTSMCAxis
-from qsmc.controllers.tsmc import TSMCAxis
+from qsmc.laws.aibs import ABFNITSMAxis, AIBSAxis
+from qsmc.laws.btsm import BTSMCAxis
+from qsmc.laws.tsmc import TSMCAxis
 
 ALL = controllers.KINDS
 

@@ -5,11 +5,11 @@ import math
 import pytest
 
 
-from qsmc.controllers.base import sat, sig
+from qsmc.laws.common import sat, sig
 from qsmc.controllers.command_filter import CommandFilter, wrap_near
-from qsmc.controllers.stabatsmc import STABATSMCAxis
-from qsmc.controllers.statsmc import STATSMCAxis
-from qsmc.controllers.tsmc import TSMCAxis
+from qsmc.laws.stabatsmc import STABATSMCAxis
+from qsmc.laws.statsmc import STATSMCAxis
+from qsmc.laws.tsmc import TSMCAxis
 
 
 def test_sig_is_signed_power():

@@ -6,8 +6,9 @@ A controller maps (time, measured state, reference) to a body wrench command
 
 from __future__ import annotations
 
-import math
 from typing import Protocol, runtime_checkable
+
+from ..laws.common import sat, sig  # noqa: F401  (controllers.sat / .sig, as before)
 
 # Measured state: (x, y, z, vx, vy, vz, roll, pitch, yaw, p, q, r), world z-up, ZYX Euler, body rates.
 Meas = tuple[float, float, float, float, float, float, float, float, float, float, float, float]
@@ -28,16 +29,3 @@ class Controller(Protocol):
 
     def applied(self, wrench: Wrench, saturated: bool) -> None:
         """The wrench the allocator could realise from the last command (for anti-windup)."""
-
-
-def sig(x: float, a: float) -> float:
-    """sig(x)^a = |x|^a sgn(x)."""
-    return math.copysign(abs(x) ** a, x)
-
-
-def sat(x: float, width: float) -> float:
-    """Boundary-layer replacement of sgn(x): x/width clipped to [-1, 1] (width <= 0 gives sgn)."""
-    if width <= 0.0:
-        return (x > 0.0) - (x < 0.0)
-    y = x / width
-    return 1.0 if y > 1.0 else -1.0 if y < -1.0 else y

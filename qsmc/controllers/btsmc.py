@@ -21,9 +21,9 @@ Gains: qsmc's, chosen for Case 0 (no fault); see docs/baselines.md.
 from __future__ import annotations
 
 from ..vehicle import VehicleParams
-from .base import sat, sig
+from ..laws.btsm import BTSMCAxis
 from .cascade import Cascade
-from .reference import SHAPING
+from .shaping import SHAPING
 from .registry import Entry, Gain, block, register
 
 
@@ -43,32 +43,6 @@ def btsm(K1: float, k: float, eta: float, beta: float, unit: str):
 POSITION_XY = btsm(4.0, 2.0, 0.5, 0.5, "m")
 POSITION_Z = btsm(4.0, 2.0, 1.0, 0.5, "m")
 ATTITUDE = btsm(20.0, 10.0, 2.0, 0.05, "rad")
-
-
-class BTSMCAxis:
-    LAW_ID = 3  # its number in qsmc/_kernel.c (the compiled loop)
-    PARAMS = ("a_over_b", "inv_beta", "K1", "k", "eta", "phi")  # gains, fixed in flight
-    STATE = ("integral", "s")  # what step() changes
-    __slots__ = PARAMS + STATE
-
-    def __init__(self, A: int, B: int, beta: float, K1: float, k: float, eta: float, boundary: float) -> None:
-        self.a_over_b = A / B
-        self.inv_beta = 1.0 / beta
-        self.K1, self.k, self.eta, self.phi = K1, k, eta, boundary
-        self.integral = 0.0
-        self.s = 0.0
-
-    def step(self, e: float, de: float, dd_ref: float, dt: float, hold: bool) -> float:
-        """Commanded acceleration of the axis; ``hold`` freezes growth of the surface integral."""
-        z2 = de + self.K1 * e
-        term = self.inv_beta * sig(z2, self.a_over_b)
-        s = z2 + self.integral
-        self.s = s
-        u = dd_ref - self.K1 * de - term - e - self.k * s - self.eta * sat(s, self.phi)
-        di = term * dt
-        if not (hold and di * self.integral > 0.0):
-            self.integral += di
-        return u
 
 
 class BTSMC(Cascade):

@@ -18,7 +18,7 @@ import operator
 from ..vehicle import VehicleParams
 from .base import Meas, Wrench
 from .command_filter import wrap_near
-from .reference import AttitudeReference, gyro_ratios
+from .shaping import AttitudeReference, gyro_ratios
 
 
 class Cascade:
@@ -76,15 +76,15 @@ class Cascade:
             tl[:] = values
 
     def update(self, t: float, meas: Meas, ref: tuple[float, ...], dt: float) -> Wrench:
-        x, y, z, vx, vy, vz, phi, theta, psi, p, q, r = meas
+        x, y, z, vx, vy, vz, roll, pitch, yaw, p, q, r = meas
         a_x, a_y, a_z = self.position(x - ref[0], vx - ref[3], ref[6], y - ref[1], vy - ref[4], ref[7],
                                       z - ref[2], vz - ref[5], ref[8], dt)
-        (thrust, self.hold_pos, phc, dphc, ddphc, thc, dthc, ddthc,
-         psc, dpsc, ddpsc) = self.shaper.step(a_x, a_y, a_z, ref[9], dt)  # eq. 39, limits, filters
-        self.euler_ref = (phc, thc, psc)
-        mx, my, mz = self.attitude(phi - phc, p - dphc, ddphc, self.gx * q * r,
-                                   theta - thc, q - dthc, ddthc, self.gy * p * r,
-                                   wrap_near(psi, psc) - psc, r - dpsc, ddpsc, self.gz * p * q, dt)
+        (thrust, self.hold_pos, roll_c, droll_c, ddroll_c, pitch_c, dpitch_c, ddpitch_c,
+         yaw_c, dyaw_c, ddyaw_c) = self.shaper.step(a_x, a_y, a_z, ref[9], dt)  # eq. 39, limits, filters
+        self.euler_ref = (roll_c, pitch_c, yaw_c)
+        mx, my, mz = self.attitude(roll - roll_c, p - droll_c, ddroll_c, self.gx * q * r,
+                                   pitch - pitch_c, q - dpitch_c, ddpitch_c, self.gy * p * r,
+                                   wrap_near(yaw, yaw_c) - yaw_c, r - dyaw_c, ddyaw_c, self.gz * p * q, dt)
         self.record()
         return thrust, mx, my, mz
 

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 from ..vehicle import VehicleParams
 from .cascade import Cascade
-from .reference import SHAPING
+from .shaping import SHAPING
 from .registry import Entry, Gain, block, register
-from .stabatsmc import STABATSMCAxis
-from .statsmc import STATSMCAxis
-from .tsmc import TSMCAxis
+from ..laws.stabatsmc import STABATSMCAxis
+from ..laws.statsmc import STATSMCAxis
+from ..laws.tsmc import TSMCAxis
 
 
 # [Z25] Table 2; K1, mu, eta_max, boundary, nu_max are qsmc's (docs/controllers.md). Search ranges: qsmc tune.

@@ -101,7 +101,7 @@ class Entry:
 
 
 _REGISTRY: dict[str, Entry] = {}
-_BUILTIN = ("proposed", "tsmc_baseline", "btsmc", "aibs")  # modules under qsmc.controllers, in table order
+_BUILTIN = ("proposed", "tsmc", "btsmc", "aibs")  # modules under qsmc.controllers, in table order
 _state = {"builtin": False, "plugins": False, "version": 0}
 
 

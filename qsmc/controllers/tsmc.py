@@ -1,33 +1,80 @@
-"""Non-singular terminal sliding mode for one double-integrator axis ([Z25] eqs. 20-21).
+"""TSMC baseline of [Z25] Section 4: non-singular terminal sliding mode in both loops.
 
-Surface (eq. 20):  s = e + (1/β) sig(ė)^(A/B),   1 < A/B < 2 (A, B odd)
-Law (eq. 21, corrected):  u = ẍ_ref - β (B/A) sig(ė)^(2-A/B) - k s - η sat(s/φ)
+This is Feng, Yu and Man's NTSM (Automatica 38 (2002) 2159-2167), of which [Z25] eqs. 20-21 are
+the z-axis instance; the same law (`tsmc.TSMCAxis`, with eq. 21's q/p read as B/A) runs on every
+axis of both loops:
 
-Eq. 21 prints the factor q/p of Feng-Yu-Man's NTSM beside the surface's A/B; with the surface of
-eq. 20 the equivalent control needs B/A. The reference acceleration ẍ_ref is added so that the error
-dynamics ë = u + D - ẍ_ref of eq. 19 hold for moving references. Then
-ṡ = (1/β)(A/B)|ė|^(A/B-1) (-k s - η sat(s/φ) + D), which reaches s = 0 for η > |D|.
+  s = e + (1/β) sig(ė)^(A/B),   1 < A/B < 2, A and B odd                         (eq. 20)
+  u = ẍ_ref − β (B/A) sig(ė)^(2−A/B) − k s − η sat(s/φ)                           (eq. 21)
+
+Position loop: u is the commanded acceleration a_x, a_y, a_z; the z axis uses [Z25] Table 2's z
+gains, exactly as the proposed controller does. Thrust and attitude references: eq. 39 with limits
+and the command filter, shared with every controller (`reference.AttitudeReference`).
+Attitude loop, per axis (roll shown):
+
+  e = φ − φ_c,  ė = p − φ̇_c   (φ̇ ≈ p, eq. 14)
+  M_x = J_xx (u − f_x),  f_x = (J_yy − J_zz) q r / J_xx                            (eq. 2)
+
+with u the NTSM law above fed with φ̈_c as the reference acceleration. The switching term of the
+attitude loop is the plain sign function (``boundary: 0``), as in eq. 21 and in Feng-Yu-Man: this
+is the term [Z25] blames for TSMC's chattering. There is no integral action anywhere, so a constant
+disturbance leaves a residual s = D/k once |D| > η. Gains: qsmc's, chosen for Case 0 (no fault);
+see docs/baselines.md.
 """
 
 from __future__ import annotations
 
-from .base import sat, sig
+from ..vehicle import VehicleParams
+from .cascade import Cascade
+from .proposed import POSITION_Z
+from .shaping import SHAPING
+from .registry import Entry, Gain, block, register
+from ..laws.tsmc import TSMCAxis
 
 
-class TSMCAxis:
-    LAW_ID = 0  # its number in qsmc/_kernel.c (the compiled loop)
-    PARAMS = ("a_over_b", "beta", "k", "eta", "phi")  # gains, fixed in flight
-    STATE = ("s",)  # what step() changes
-    __slots__ = PARAMS + STATE
+def ntsm(beta: float, k: float, eta: float, boundary: float, unit: str, A: int = 7, B: int = 5):
+    """Gains of the NTSM law of eqs. 20-21: s = e + (1/beta) sig(de)^(A/B)."""
+    return block(
+        A=Gain(A, integer=True, gt=0), B=Gain(B, integer=True, gt=0),
+        beta=Gain(beta, gt=0.0, search=(beta / 10.0, beta * 10.0), log=True),
+        k=Gain(k, "1/s^2", "linear reaching gain on s", ge=0.0, search=(k / 30.0, k * 30.0), log=True),
+        eta=Gain(eta, f"{unit}/s^2", "switching gain", ge=0.0, search=(eta / 30.0, eta * 30.0), log=True),
+        boundary=Gain(boundary, unit, "0 = sgn (eq. 21)", ge=0.0),
+    )
 
-    def __init__(self, A: int, B: int, beta: float, k: float, eta: float, boundary: float) -> None:
-        self.a_over_b = A / B
-        self.beta, self.k, self.eta, self.phi = beta, k, eta, boundary
-        self.s = 0.0
 
-    def step(self, e: float, de: float, dd_ref: float) -> float:
-        """Commanded acceleration of the axis (m/s² or rad/s²)."""
-        g = self.a_over_b
-        s = e + sig(de, g) / self.beta
-        self.s = s
-        return dd_ref - self.beta / g * sig(de, 2.0 - g) - self.k * s - self.eta * sat(s, self.phi)
+# qsmc's, chosen on Case 0 only (scripts/tune_baselines.py, docs/baselines.md); z as the proposed controller.
+POSITION_XY = ntsm(0.5, 10.0, 0.5, 0.0, "m")
+ATTITUDE = ntsm(15.0, 10000.0, 2.0, 0.0, "rad")
+
+
+class TSMC(Cascade):
+    """NTSM (eqs. 20-21) on x, y, z and on roll, pitch, yaw."""
+
+    name = "tsmc"
+    LAWS = (TSMCAxis,) * 6  # Cascade.AXES
+    TELEMETRY = {"s_x": "px.s", "s_y": "py.s", "s_z": "pz.s", "s_roll": "ax.s", "s_pitch": "ay.s", "s_yaw": "az.s"}
+
+    def __init__(self, vehicle: VehicleParams, xy: dict, z: dict, attitude: dict, shaping: dict,
+                 yaw0: float = 0.0) -> None:
+        super().__init__(vehicle, shaping, yaw0)
+        self.px, self.py, self.pz = TSMCAxis(**xy), TSMCAxis(**xy), TSMCAxis(**z)
+        self.ax, self.ay, self.az = TSMCAxis(**attitude), TSMCAxis(**attitude), TSMCAxis(**attitude)
+
+    def position(self, ex, dex, ddx, ey, dey, ddy, ez, dez, ddz, dt):  # no integrator: no hold
+        return self.px.step(ex, dex, ddx), self.py.step(ey, dey, ddy), self.pz.step(ez, dez, ddz)
+
+    def attitude(self, e_roll, de_roll, dd_roll, f_roll, e_pitch, de_pitch, dd_pitch, f_pitch,
+                 e_yaw, de_yaw, dd_yaw, f_yaw, dt):
+        return (self.jx * (self.ax.step(e_roll, de_roll, dd_roll) - f_roll),
+                self.jy * (self.ay.step(e_pitch, de_pitch, dd_pitch) - f_pitch),
+                self.jz * (self.az.step(e_yaw, de_yaw, dd_yaw) - f_yaw))
+
+
+ENTRY = register(Entry(
+    name="tsmc", title="TSMC (NTSM, eqs. 20-21)",
+    factory=lambda v, g, yaw0=0.0: TSMC(v, g["position_xy"], g["position_z"], g["attitude"], g["shaping"], yaw0),
+    gains={"position_xy": POSITION_XY, "position_z": POSITION_Z, "attitude": ATTITUDE, "shaping": SHAPING},
+    flags=frozenset({"baseline"}),
+    doc="non-singular terminal sliding mode (Feng-Yu-Man; eqs. 20-21) in both loops",
+))

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 
-from .base import sat, sig
+from .common import sat, sig
 
 
 class STABATSMCAxis:

@@ -14,18 +14,18 @@ from __future__ import annotations
 
 import math
 
-from .base import sat, sig
+from .common import sat, sig
 
 
 class STATSMCAxis:
     LAW_ID = 1  # its number in qsmc/_kernel.c (the compiled loop)
-    PARAMS = ("a_over_b", "beta", "K", "eta", "phi", "nu_max")  # gains, fixed in flight
+    PARAMS = ("a_over_b", "beta", "K", "eta", "boundary", "nu_max")  # gains, fixed in flight
     STATE = ("s", "nu")  # what step() changes
     __slots__ = PARAMS + STATE
 
     def __init__(self, A: int, B: int, beta: float, K: float, eta: float, boundary: float, nu_max: float) -> None:
         self.a_over_b = A / B
-        self.beta, self.K, self.eta, self.phi, self.nu_max = beta, K, eta, boundary, nu_max
+        self.beta, self.K, self.eta, self.boundary, self.nu_max = beta, K, eta, boundary, nu_max
         self.s = 0.0
         self.nu = 0.0
 
@@ -35,7 +35,7 @@ class STATSMCAxis:
         s = e + sig(de, g) / self.beta
         self.s = s
         u = dd_ref - self.beta / g * sig(de, 2.0 - g) - self.K * sig(s, 0.5) - self.nu
-        dnu = self.eta * sat(s, self.phi) * dt
+        dnu = self.eta * sat(s, self.boundary) * dt
         if not (hold and dnu * self.nu > 0.0):
             nu = self.nu + dnu
             self.nu = math.copysign(min(abs(nu), self.nu_max), nu)
