@@ -1,6 +1,6 @@
-"""Command line: ``qsmc run SCENARIO``, ``qsmc compare SCENARIO``, ``qsmc export SOURCE``. Exit status 0 = assertions
-hold, 1 = one failed, 2 = bad input, 3 = an output file could not be written, 5 = flown but no assertion applied
-(nothing was checked; as pytest's 5 for "no tests collected"), 130 = interrupted."""
+"""Command line: ``qsmc run SCENARIO``, ``qsmc compare SCENARIO``, ``qsmc export SOURCE``, ``qsmc sweep SWEEP``.
+Exit status 0 = assertions hold, 1 = one failed, 2 = bad input, 3 = an output file could not be written, 5 = flown
+but no assertion applied (nothing was checked; as pytest's 5 for "no tests collected"), 130 = interrupted."""
 
 from __future__ import annotations
 
@@ -13,12 +13,11 @@ from pathlib import Path
 
 from . import output
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
-EXIT_NO_ASSERTIONS = 5  # flown, but no assertion applied: CI must not go green on zero checks
+from .exitcodes import BadInput, Exit, output_dir
 
-
-class BadInput(Exception):
-    """A problem with what the user gave us; the message is one line."""
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = (Exit.OK, Exit.FAILED, Exit.BAD_INPUT, Exit.OUTPUT,
+                                                                       Exit.INTERRUPTED)
+EXIT_NO_ASSERTIONS = Exit.NO_ASSERTIONS  # flown, but no assertion applied: CI must not go green on zero checks
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -84,6 +83,25 @@ def _parser() -> argparse.ArgumentParser:
                    help="scenario only: override a scenario value (repeatable)")
     e.add_argument("--controller", metavar="KIND", help="scenario only: fly this controller instead")
     e.add_argument("--flight", metavar="NAME", help=".rrd only: which flight of a compare.rrd (e.g. tsmc)")
+
+    w = sub.add_parser("sweep", help="fly a campaign: grids and random draws over any scenario key",
+                       description="Fly every flight of a sweep file (docs/sweeps.md) without .rrd files, resuming "
+                                   "from the output directory's journal; write the rows (Parquet, CSV), a summary, "
+                                   "envelope figures and an .rrd of the worst flights. Exit 0 if every assertion "
+                                   "holds, 1 if one fails or a flight raised, 2 on bad input (nothing flown), 3 if an "
+                                   "output file cannot be written.")
+    w.add_argument("sweep", help="sweep YAML file, e.g. sweeps/fault_envelope.yaml")
+    w.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="override a value of the base scenario for every flight, e.g. --set duration=5 (repeatable)")
+    w.add_argument("--out", metavar="DIR", help="output directory (default: runs/<sweep name>/)")
+    w.add_argument("--jobs", type=int, metavar="N", help="worker processes (local) or CPUs of a new Ray instance "
+                                                         "(default: the CPU count)")
+    w.add_argument("--engine", choices=("local", "ray"), default="local", help="local process pool (default) or Ray")
+    w.add_argument("--address", help="Ray cluster address (e.g. auto, 10.0.0.1:6379); default: start Ray here")
+    w.add_argument("--dry-run", action="store_true", help="check the file, print the flight count and a time estimate")
+    w.add_argument("--retry-errors", action="store_true", help="fly again the flights whose rows are errors")
+    w.add_argument("--no-rrd", action="store_true", help="do not fly the worst flights again into .rrd files")
+    w.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
     return p
 
 
@@ -155,18 +173,8 @@ def _wrap(text: str, width: int = 66, indent: int = 12) -> str:
 
 
 def _compare_dir(arg: str | None, name: str) -> Path:
-    """Resolve, create and check the output directory of qsmc compare before any simulation work."""
-    path = Path(arg) if arg is not None else Path("runs") / f"{name}_compare"
-    if path.exists() and not path.is_dir():
-        raise BadInput(f"--out {path}: exists and is not a directory")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise BadInput(f"{path}: cannot create the output directory: {e.strerror}") from None
-    why = output.cannot_create_in(path)
-    if why:
-        raise BadInput(f"{path}: cannot write in the output directory: {why}")
-    return path
+    """The output directory of qsmc compare, resolved, created and checked before any simulation work."""
+    return output_dir(arg, Path("runs") / f"{name}_compare")
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -352,6 +360,10 @@ def main(argv: list[str] | None = None) -> int:
                 from .scenario import ScenarioError, one_line
 
                 try:
+                    if args.command == "sweep":
+                        from .campaign import cmd_sweep
+
+                        return cmd_sweep(args)
                     return {"run": cmd_run, "compare": cmd_compare, "export": cmd_export}[args.command](args)
                 except (ScenarioError, BadInput) as e:
                     print(f"qsmc: {one_line(str(e))}", file=sys.stderr)

@@ -259,6 +259,7 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     log = _to_log(rows, s.controller, s, crash_time, crash_reason, model, copy=keep == "memory")
     log.loop, log.loop_note = ("compiled", "") if why is None else ("python", why)
     log.rows_flown, log.t_end = out.emitted, out.t_end
+    log.crash_kind = None if crash is None else crash[1].name.lower()  # ExitStatus as a word: tilt, floor, ...
     return log
 
 
