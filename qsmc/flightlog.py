@@ -39,6 +39,14 @@ class FlightLog:
     rotor_radius: float = 0.06  # m, for drawing only
     loop: str = "python"  # which closed loop flew it: "compiled" (qsmc/_kernel.c) or "python"
     loop_note: str = ""  # why the Python loop flew it
+    # Only when an effect beyond the paper is on (sim.EXTRA_FIELDS; None otherwise):
+    wind: np.ndarray | None = None  # (N,3) m/s, world frame, mean + turbulence
+    rates: np.ndarray | None = None  # (N,3) rad/s, true body rates
+    pos_meas: np.ndarray | None = None  # (N,3) m, what the controller measured (pos is the truth)
+    vel_meas: np.ndarray | None = None  # (N,3) m/s
+    rates_meas: np.ndarray | None = None  # (N,3) rad/s, body rates measured
+    rotor_fault: np.ndarray | None = None  # (N,4) bits of the active fault kinds (rotor_faults.BIT)
+    rotor_effectiveness: np.ndarray | None = None  # (N,4) thrust fraction (1 - k) per rotor
 
     @classmethod
     def allocate(cls, n_rows: int, telemetry_names: tuple[str, ...], **kw) -> "FlightLog":
@@ -52,6 +60,7 @@ class FlightLog:
 
     SERIES = ("t", "pos", "vel", "quat", "euler", "euler_meas", "pos_ref", "euler_ref", "omega_cmd",
               "omega_act", "wrench_cmd", "wrench_act", "saturated", "telemetry")
+    OPTIONAL_SERIES = ("wind", "rates", "pos_meas", "vel_meas", "rates_meas", "rotor_fault", "rotor_effectiveness")
 
     def trimmed(self) -> "FlightLog":
         """A view with only the valid rows."""
@@ -64,7 +73,8 @@ class FlightLog:
         if n and idx[-1] != n - 1:
             idx = np.append(idx, n - 1)
         kw = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        for k in self.SERIES:
-            kw[k] = kw[k][:n][idx] if every > 1 else kw[k][:n]
+        for k in self.SERIES + self.OPTIONAL_SERIES:
+            if kw[k] is not None:
+                kw[k] = kw[k][:n][idx] if every > 1 else kw[k][:n]
         kw["n"] = len(idx)
         return FlightLog(**kw)

@@ -146,8 +146,17 @@ def _telemetry_picks(ctrl) -> list[tuple[int, int]]:
     return picks  # type: ignore[return-value]
 
 
+# The optional plant effects (sim.Setup.effects) this loop encodes; any other one makes it refuse the flight.
+_EFFECTS: frozenset[str] = frozenset()
+_EFFECT_NAMES = {"motors": "motor dynamics (vehicle.motor_tau)", "rotor_faults": "the rotor fault library (faults.rotors)",
+                 "wind": "wind (wind.mean, wind.turbulence)", "sensors": "sensor noise and delay (sensors)"}
+
+
 def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
             cos_crash: float) -> tuple[dict[str, float], _Table, np.ndarray | None]:
+    unknown = [e for e in s.effects if e not in _EFFECTS]
+    if unknown:
+        raise Unsupported(f"{', '.join(_EFFECT_NAMES.get(e, e) for e in unknown)}: not in the compiled loop yet")
     ctrl, traj, tab = s.controller, s.trajectory, _Table()
     laws = _CONTROLLERS.get(type(ctrl))
     if laws is None:

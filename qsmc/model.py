@@ -13,12 +13,14 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from .airframes import LAYOUTS
+
 MODEL_XML = Path(__file__).resolve().parent.parent / "models" / "quadrotor.xml"
 if not MODEL_XML.exists():  # installed wheel: the MJCF ships inside the package
     MODEL_XML = Path(__file__).resolve().parent / "data" / "quadrotor.xml"
 
 BODY = "quadrotor"
-ROTOR_DIRS = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))  # "+" layout, unit arm directions
+ROTOR_DIRS = LAYOUTS["+"]  # "+" layout (the paper's), unit arm directions; airframes.LAYOUTS has "x" too
 ROTOR_SPIN = (1, -1, 1, -1)  # sign of the reaction torque about body z (rotors 1, 3 spin clockwise)
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -40,6 +42,7 @@ class VehicleParams:
     c_f: float = 5.6e-4  # N s/m, translational drag f = -c_f * v (eq. 7)
     omega_max: float = 1200.0  # rad/s ([S21])
     gravity: float = 9.78  # m/s^2
+    layout: str = "+"  # rotor layout, a key of airframes.LAYOUTS; M_c follows from the compiled model
 
     @property
     def hover_omega(self) -> float:
@@ -65,7 +68,7 @@ def build_spec(p: VehicleParams, timestep: float = 0.001, integrator: str = "eul
     body.mass = p.mass
     body.inertia = list(p.inertia)
     d = p.arm_length
-    for i, (cx, cy) in enumerate(ROTOR_DIRS, start=1):
+    for i, (cx, cy) in enumerate(LAYOUTS[p.layout], start=1):
         spec.site(f"rotor{i}").pos = [cx * d, cy * d, 0.0]
         spec.geom(f"arm{i}").fromto = [0.0, 0.0, 0.0, cx * d, cy * d, 0.0]
         spec.geom(f"prop{i}").pos = [cx * d, cy * d, 0.01]

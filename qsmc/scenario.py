@@ -18,6 +18,9 @@ from typing import Any
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
+from .airframes import LAYOUTS, PRESET_NAMES, PRESETS
+from .rotor_faults import KINDS as ROTOR_FAULT_KINDS
+
 MISSING = object()
 _STD_TAGS = {f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool", "null", "map", "seq")}
 
@@ -516,6 +519,15 @@ COMPARE = Map({  # qsmc compare (docs/baselines.md)
     "assertions": ListOf(COMPARE_ASSERTION, default=()),
 })
 
+ROTOR_FAULT = Map({  # faults.rotors[]: qsmc/rotor_faults.py
+    "rotor": Num(integer=True, ge=1, le=4),
+    "kind": Str(choices=ROTOR_FAULT_KINDS),
+    "start": Num(None, nullable=True, ge=0.0, unit="s", doc="acts for start < t < end; default faults.onset"),
+    "end": Num(math.inf, unit="s"),
+    "delta": ProfileSpec(None, doc="speed_offset: rad/s added to the rotor speed"),
+    "k": ProfileSpec(None, doc="loss_of_effectiveness: thrust and drag torque x (1 - k), k in [0, 1]"),
+}, default_ok=False)
+
 WAYPOINT = Map({"t": Num(ge=0.0, unit="s"), "pos": Vec(3), "yaw": Num(0.0, unit="rad")}, default_ok=False)
 YAW_STEPS = ListOf(Vec(2), default=[(0.0, 0.0), (20.0, 0.5), (60.0, 0.0)], min_len=1)
 
@@ -532,6 +544,7 @@ SCHEMA = Map({
         "control_rate_hz": Num(None, nullable=True, gt=0.0, unit="Hz", doc="default: every physics step"),
     }),
     "vehicle": Map({  # nominal values, what the controller is told ([Z25] Table 1)
+        "preset": Str("paper", choices=PRESET_NAMES, doc="fills every vehicle key not given here (qsmc/airframes.py)"),
         "mass": Num(0.41, gt=0.0, unit="kg"),
         "inertia": Vec(3, (1.45e-3, 1.45e-3, 2.52e-3), Num(gt=0.0, unit="kg m^2")),
         "arm_length": Num(0.145, gt=0.0, ge=1e-3, unit="m"),  # MuJoCo refuses arm geoms shorter than ~1e-15 m
@@ -540,6 +553,9 @@ SCHEMA = Map({
         "c_f": Num(5.6e-4, ge=0.0, unit="N s/m"),
         "omega_max": Num(1200.0, gt=0.0, le=1e5, unit="rad/s"),  # omega_max**2 must stay far from overflow
         "gravity": Num(9.78, gt=0.0, unit="m/s^2"),
+        "layout": Str("+", choices=tuple(LAYOUTS), doc="rotor layout: + (the paper's) or x; M_c follows"),
+        "motor_tau": Num(0.0, ge=0.0, le=10.0, unit="s", doc="rotor-speed lag dw/dt = (w_cmd - w)/tau; 0 = ideal"),
+        "motor_rate_max": Num(None, nullable=True, gt=0.0, unit="rad/s^2", doc="limit on |dw/dt| (needs motor_tau > 0)"),
     }),
     "model_error": Map({  # [Z25] Table 4: added to the plant only
         "mass": Num(0.0, unit="kg"),
@@ -559,6 +575,24 @@ SCHEMA = Map({
         "onset": Num(40.0, ge=0.0, unit="s", doc="faults act for t > onset"),
         "rotor_speed": ListOf(Map({"rotor": Num(integer=True, ge=1, le=4), "delta": ProfileSpec(MISSING)},
                                   default_ok=False), default=[]),
+        "rotors": ListOf(ROTOR_FAULT, default=[], doc="the fault library (docs/model.md): per rotor, own window"),
+    }),
+    "wind": Map({  # mean wind + Dryden turbulence, through the drag on the air-relative velocity (qsmc/wind.py)
+        "mean": Vec(3, (0.0, 0.0, 0.0), Num(unit="m/s"), doc="world frame, m/s"),
+        "turbulence": Map({
+            "intensity": Str("none", choices=("none", "light", "moderate", "severe"),
+                             doc="MIL-F-8785C W20 = 15, 30, 45 knots"),
+            "w20": Num(None, nullable=True, gt=0.0, unit="m/s", doc="wind speed at 20 ft; overrides intensity"),
+            "altitude": Num(3.048, ge=3.048, le=304.8, unit="m", doc="Dryden low-altitude form: 10-1000 ft"),
+            "airspeed": Num(None, nullable=True, gt=0.0, unit="m/s", doc="V of the Dryden spectra; default |mean|"),
+        }),
+    }),
+    "sensors": Map({  # what the controller measures (qsmc/sensors.py); the paper's attitude noise is `noise`
+        "delay_steps": Num(0, integer=True, ge=0, le=1000, doc="measurement delay, control steps"),
+        **{group: Map({"std": Num(0.0, ge=0.0, unit=unit, doc="white Gaussian, per control step"),
+                       "bias": Vec(3, (0.0, 0.0, 0.0), Num(unit=unit)),
+                       "random_walk": Num(0.0, ge=0.0, unit=f"{unit}/sqrt(s)", doc="random-walk bias")})
+           for group, unit in (("position", "m"), ("velocity", "m/s"), ("attitude", "rad"), ("body_rates", "rad/s"))},
     }),
     "noise": Map({  # [Z25] Case 3, on the attitude the controller measures
         "start": Num(0.0, ge=0.0, unit="s"),
@@ -796,12 +830,40 @@ def loads(text: str, file: str = "<scenario>", overrides: list[str] = (), path: 
     for item in overrides:
         _apply_set(root, item)
     ctx = _Ctx(file, root.start_mark.line + 1)
+    _apply_preset(root, ctx)
     cfg = SCHEMA.check(root, "", ctx)
     path = path or Path(file)
     name = cfg["name"] or path.stem
     cfg["name"] = name
     _check_semantics(cfg, root, file)
     return Scenario(path=path, name=name, text=text, cfg=cfg)
+
+
+def _apply_preset(root: MappingNode, ctx: _Ctx) -> None:
+    """``vehicle.preset: name`` fills in every vehicle key the file (or --set) does not give, from airframes.PRESETS.
+
+    Done on the composed file before the schema check, so a preset value is checked like a written one
+    and every message still names a line (the preset's)."""
+    vehicle = _get_child(root, "vehicle")
+    if not isinstance(vehicle, MappingNode):
+        return
+    pnode = _get_child(vehicle, "preset")
+    if pnode is None:
+        return
+    name = SCHEMA.fields["vehicle"].fields["preset"].check(pnode, "vehicle.preset", ctx)
+    mark = pnode.start_mark
+    given = {k.value for k, _ in vehicle.value}
+
+    def node(v: object) -> Node:
+        if isinstance(v, tuple):
+            return SequenceNode("tag:yaml.org,2002:seq", [node(x) for x in v], mark, mark)
+        if isinstance(v, str):
+            return ScalarNode("tag:yaml.org,2002:str", v, mark, mark)
+        return ScalarNode("tag:yaml.org,2002:float", repr(float(v)), mark, mark)
+
+    for key, value in PRESETS[name].items():
+        if key not in given:
+            vehicle.value.append((ScalarNode("tag:yaml.org,2002:str", key, mark, mark), node(value)))
 
 
 def _node_at(root: Node, parts: list[str | int]) -> Node:
@@ -846,6 +908,9 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
         if v["omega_max"] <= hover:
             raise err(["vehicle", "omega_max"], f"omega_max = {v['omega_max']:g} rad/s is below the {label} "
                       f"hover speed {hover:.0f} rad/s: the drone cannot lift itself")
+    if v["motor_rate_max"] is not None and v["motor_tau"] == 0.0:
+        raise err(["vehicle", "motor_rate_max"], "a rate limit needs motor dynamics: set vehicle.motor_tau > 0")
+    _check_plant_effects(cfg, err)
     sim = cfg["sim"]
     if sim["control_rate_hz"] is not None:
         ratio = 1.0 / (sim["control_rate_hz"] * sim["timestep"])
@@ -913,6 +978,38 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
         if a["after"] is not None and a["before"] is not None and a["before"] <= a["after"]:
             raise err(["assertions", i, "before"], f"the window is empty: before = {a['before']:g} s is not after "
                       f"after = {a['after']:g} s")
+
+
+def _check_plant_effects(cfg: dict, err) -> None:
+    """The fault library and the wind: what the schema alone cannot check."""
+    from .plant import profile_from_config
+    from .rotor_faults import LOSS_OF_EFFECTIVENESS, SPEED_OFFSET, bounds
+
+    f = cfg["faults"]
+    for i, r in enumerate(f["rotors"]):
+        where = ["faults", "rotors", i]
+        start = f["onset"] if r["start"] is None else r["start"]
+        if r["end"] <= start:
+            raise err(where + ["end"], f"the fault window is empty: end = {r['end']:g} s is not after "
+                      f"start = {start:g} s{' (faults.onset)' if r['start'] is None else ''}")
+        wants = {SPEED_OFFSET: "delta", LOSS_OF_EFFECTIVENESS: "k"}.get(r["kind"])
+        for key in ("delta", "k"):
+            if key == wants and r[key] is None:
+                raise err(where, f"a {r['kind']} fault needs {key}")
+            if key != wants and r[key] is not None:
+                raise err(where + [key], f"a {r['kind']} fault takes no {key}"
+                          + (f" (only {wants})" if wants else ""))
+        if r["kind"] == LOSS_OF_EFFECTIVENESS:
+            lo, hi = bounds(profile_from_config(r["k"]))
+            if lo < 0.0 or hi > 1.0:
+                raise err(where + ["k"], f"k must stay in [0, 1] (0 = healthy, 1 = no thrust); this profile "
+                          f"can reach [{lo:g}, {hi:g}]")
+    w = cfg["wind"]
+    tb = w["turbulence"]
+    if (tb["intensity"] != "none" or tb["w20"] is not None) and tb["airspeed"] is None \
+            and math.hypot(*w["mean"]) == 0.0:
+        raise err(["wind", "turbulence"], "turbulence needs an airspeed for its spectra: give wind.mean or "
+                  "wind.turbulence.airspeed")
 
 
 def reference_table() -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import math
 from array import array
@@ -15,7 +16,11 @@ import numpy as np
 from . import controllers, trajectories
 from .flightlog import FlightLog
 from .model import BODY, ROTOR_SPIN, Allocator, VehicleParams, allocation_matrix, build_model, rotor_positions
-from .plant import AttitudeNoise, Disturbance, RotorFaults, profile_from_config
+from .motor import MotorLag
+from .plant import AttitudeNoise, Constant, Disturbance, RotorFaults, profile_from_config
+from .rotor_faults import SPEED_OFFSET, FaultSet, RotorFault
+from .sensors import Sensors, any_on as sensors_on
+from .wind import INTENSITY_W20, Wind
 from .scenario import Scenario, ScenarioError
 
 TAKEOFF_HEIGHT = 0.05  # m above the start: from here on, floor contact is a crash
@@ -26,7 +31,8 @@ def vehicle_params(cfg: dict) -> tuple[VehicleParams, VehicleParams]:
     """(nominal, true) vehicle parameters of a scenario: the plant carries the model error of Table 4."""
     v = cfg["vehicle"]
     nominal = VehicleParams(mass=v["mass"], inertia=tuple(v["inertia"]), arm_length=v["arm_length"], c_t=v["c_t"],
-                            c_m=v["c_m"], c_f=v["c_f"], omega_max=v["omega_max"], gravity=v["gravity"])
+                            c_m=v["c_m"], c_f=v["c_f"], omega_max=v["omega_max"], gravity=v["gravity"],
+                            layout=v["layout"])
     me = cfg["model_error"]
     return nominal, nominal.with_error(me["mass"], tuple(me["inertia"]))
 
@@ -46,6 +52,26 @@ class Setup:
     noise: AttitudeNoise | None
     duration: float
     control_every: int
+    # Effects beyond the paper (docs/model.md); None = off, and then the loop pays nothing for them.
+    motors: MotorLag | None = None  # rotor-speed lag (vehicle.motor_tau > 0)
+    rotor_faults: FaultSet | None = None  # the fault library; replaces `faults` when faults.rotors is used
+    wind: Wind | None = None  # mean wind + Dryden turbulence in the drag
+    sensors: Sensors | None = None  # noise, bias, random walk and delay on every measured state
+
+    @property
+    def effects(self) -> tuple[str, ...]:
+        """The optional plant effects this flight uses (a loop that does not know one must refuse the flight)."""
+        return tuple(name for name in EFFECTS if getattr(self, name) is not None)
+
+    @property
+    def fault_onset(self) -> float | None:
+        """When the first fault acts (None: no fault)."""
+        if self.rotor_faults is not None:
+            return min((f.start for f in self.rotor_faults.faults), default=None)
+        return self.faults.onset if any(getattr(d, "terms", ()) for d in self.faults.delta) else None
+
+
+EFFECTS = ("motors", "rotor_faults", "wind", "sensors")  # the Setup fields that hold them
 
 
 def setup(scenario: Scenario, controller: controllers.Controller | None = None) -> Setup:
@@ -67,6 +93,16 @@ def setup(scenario: Scenario, controller: controllers.Controller | None = None) 
         delta[entry["rotor"] - 1].append(entry["delta"])
     faults = RotorFaults(f["onset"], tuple(profile_from_config({"sum": d} if d else 0.0) for d in delta),
                          plant.omega_max)
+    fault_set = None
+    if f["rotors"]:  # the library: the paper's faults become its first speed offsets (same arithmetic)
+        lib = [RotorFault(i, SPEED_OFFSET, f["onset"], math.inf, p) for i, p in enumerate(faults.delta)
+               if delta[i]]
+        for r in f["rotors"]:
+            value = r["delta"] if r["delta"] is not None else r["k"]
+            lib.append(RotorFault(r["rotor"] - 1, r["kind"], f["onset"] if r["start"] is None else r["start"],
+                                  r["end"], None if value is None else profile_from_config(value)))
+        fault_set = FaultSet(lib, plant.omega_max)
+        faults = RotorFaults(f["onset"], (Constant(0.0),) * 4, plant.omega_max)
     d = cfg["disturbance"]
     dist = Disturbance(tuple(profile_from_config(d["force"][a]) for a in "xyz"),
                        tuple(profile_from_config(d["torque"][a]) for a in "xyz"))
@@ -78,7 +114,19 @@ def setup(scenario: Scenario, controller: controllers.Controller | None = None) 
     noise = AttitudeNoise(tuple(a["mean"] for a in axes), tuple(a["variance"] for a in axes),
                           tuple(profile_from_config(a["profile"]) for a in axes), nz["start"],
                           n_steps // every + 1, cfg["seed"]) if noisy else None
-    return Setup(model, nominal, plant, allocator, ctrl, traj, faults, dist, noise, cfg["duration"], every)
+    v = cfg["vehicle"]
+    motors = MotorLag(v["motor_tau"], dt, v["motor_rate_max"]) if v["motor_tau"] > 0.0 else None
+    w = cfg["wind"]
+    tb = w["turbulence"]
+    w20 = tb["w20"] if tb["w20"] is not None else INTENSITY_W20.get(tb["intensity"])
+    turbulence = None if w20 is None else {
+        "w20": w20, "altitude": tb["altitude"],
+        "airspeed": tb["airspeed"] if tb["airspeed"] is not None else math.sqrt(sum(c * c for c in w["mean"]))}
+    wind = Wind(w["mean"], n_steps, dt, turbulence, cfg["seed"]) if turbulence or any(w["mean"]) else None
+    sensors = Sensors(cfg["sensors"], n_steps // every + 1, dt * every, cfg["seed"]) \
+        if sensors_on(cfg["sensors"]) else None
+    return Setup(model, nominal, plant, allocator, ctrl, traj, faults, dist, noise, cfg["duration"], every,
+                 motors, fault_set, wind, sensors)
 
 
 # MuJoCo warnings after which it has reset the state (auto-reset): the flight cannot go on.
@@ -194,6 +242,17 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
     ref = traj(0.0)
     meas_eul = (0.0, 0.0, 0.0)
     progress_every = max(1, n_steps // 200)
+    # the effects beyond the paper: each one costs the loop one `is None` test when it is off
+    motors, fault_set, wind, sensors = s.motors, s.rotor_faults, s.wind, s.sensors
+    extra = motors is not None or fault_set is not None or wind is not None or sensors is not None
+    extra_rows = array("d")  # EXTRA_FIELDS per step, only when some effect is on
+    log_extra = extra_rows.extend
+    delayed = collections.deque(maxlen=sensors.delay + 1) if sensors is not None and sensors.delay else None
+    meas = None
+    wx = wy = wz = 0.0
+    if fault_set is not None:
+        fault_set.reset()
+    fault_state = effectiveness = (0.0,) * 4
 
     for k in range(n_steps):
         t = data.time
@@ -214,25 +273,53 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
                     meas_eul = (roll + nr, pitch + npi, yaw + ny)
                 else:
                     meas_eul = (roll, pitch, yaw)
-                cmd = ctrl.update(t, (x, y, z, vx, vy, vz, *meas_eul, p, q, r), ref, dt_ctrl)
+                if sensors is None:
+                    cmd = ctrl.update(t, (x, y, z, vx, vy, vz, *meas_eul, p, q, r), ref, dt_ctrl)
+                else:  # every measured state with its noise, bias and random walk; then the delay
+                    e = sensors(k // every)
+                    meas = (x + e[0], y + e[1], z + e[2], vx + e[3], vy + e[4], vz + e[5], meas_eul[0] + e[6],
+                            meas_eul[1] + e[7], meas_eul[2] + e[8], p + e[9], q + e[10], r + e[11])
+                    if delayed is not None:
+                        delayed.append(meas)
+                        meas = delayed[0]
+                    meas_eul = meas[6:9]
+                    cmd = ctrl.update(t, meas, ref, dt_ctrl)
                 u, sat = alloc.allocate(*cmd)
                 ctrl.applied(alloc.wrench(u), sat)
                 omega_cmd = [math.sqrt(w) for w in u]
 
-            omega = faults.apply(t, omega_cmd)
-            u_act = [w * w for w in omega]
+            omega_m = omega_cmd if motors is None else motors.step(omega_cmd)
+            if fault_set is None:
+                omega = faults.apply(t, omega_m)
+                u_act = [w * w for w in omega]
+            else:
+                omega, u_act = fault_set.apply(t, omega_m)
+                if motors is not None:
+                    for i in range(4):
+                        if fault_set.overridden[i]:  # a stuck or lost rotor: the motor is held there
+                            motors.set(i, omega[i])
+                fault_state, effectiveness = tuple(fault_set.state), tuple(fault_set.effectiveness)
             data.ctrl[:] = u_act
             if has_force:
                 fx, fy, fz, tx, ty, tz = dist(t)
                 if has_torque:  # body-frame torque to world frame
                     tx, ty, tz = _rotate(qw, qx, qy, qz, tx, ty, tz)
-            xfrc[:] = (fx - c_f * vx, fy - c_f * vy, fz - c_f * vz, tx, ty, tz)
+            if wind is None:
+                xfrc[:] = (fx - c_f * vx, fy - c_f * vy, fz - c_f * vz, tx, ty, tz)
+            else:  # eq. 7 on the air-relative velocity
+                wx, wy, wz = wind(k)
+                xfrc[:] = (fx - c_f * (vx - wx), fy - c_f * (vy - wy), fz - c_f * (vz - wz), tx, ty, tz)
         except (ArithmeticError, ValueError) as e:  # overflow, math domain error: the loop diverged
             crash = (t, "numeric", f"{type(e).__name__}: {e}")
             break
 
         log_row((t, x, y, z, vx, vy, vz, qw, qx, qy, qz, roll, pitch, yaw, *meas_eul, ref[0], ref[1], ref[2],
                  *ctrl.euler_ref, *omega_cmd, *omega, *cmd, sat, *ctrl.telemetry))
+        if extra:
+            if meas is None:
+                log_extra((wx, wy, wz, p, q, r, x, y, z, vx, vy, vz, p, q, r, *fault_state, *effectiveness))
+            else:
+                log_extra((wx, wy, wz, p, q, r, *meas[0:6], *meas[9:12], *fault_state, *effectiveness))
 
         step(model, data)
 
@@ -249,7 +336,10 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
         if progress is not None and k % progress_every == 0:
             progress(t)
     width = ROW_WIDTH + len(ctrl.telemetry_names)
-    return np.frombuffer(rows, dtype=float).reshape(-1, width), crash
+    a = np.frombuffer(rows, dtype=float).reshape(-1, width)
+    if extra:  # the effects' columns go after the row (the compiled loop refuses these flights)
+        a = np.hstack([a, np.frombuffer(extra_rows, dtype=float).reshape(-1, EXTRA_WIDTH)])
+    return a, crash
 
 
 def _rotate(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: float) -> tuple[float, float, float]:
@@ -261,6 +351,10 @@ def _rotate(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: fl
 
 
 ROW_WIDTH = 36  # floats per logged step before the controller's telemetry; see the log_row call
+# with an effect beyond the paper on, these columns follow the telemetry (see the log_extra call)
+EXTRA_FIELDS = (("wind", 3), ("rates", 3), ("pos_meas", 3), ("vel_meas", 3), ("rates_meas", 3), ("rotor_fault", 4),
+                ("rotor_effectiveness", 4))
+EXTRA_WIDTH = sum(n for _, n in EXTRA_FIELDS)
 
 
 def _to_log(a: np.ndarray, ctrl: controllers.Controller, s: Setup, crash_time: float | None,
@@ -273,11 +367,13 @@ def _to_log(a: np.ndarray, ctrl: controllers.Controller, s: Setup, crash_time: f
                   euler_ref=take(3), omega_cmd=take(4), omega_act=take(4), wrench_cmd=take(4))
     saturated = take(1)[:, 0].astype(bool)
     telemetry = take(k)
-    wrench_act = (fields["omega_act"] ** 2) @ allocation_matrix(model).T  # what the actual rotor speeds produce
+    extra = {name: take(n) for name, n in EXTRA_FIELDS} if s.effects else {}
+    eff = extra["rotor_effectiveness"] if extra else 1.0
+    wrench_act = (eff * fields["omega_act"] ** 2) @ allocation_matrix(model).T  # what the rotors produce
     return FlightLog(
         t=t, **fields, wrench_act=wrench_act, saturated=saturated, telemetry=telemetry,
         telemetry_names=tuple(ctrl.telemetry_names), n=len(t),
-        fault_onset=s.faults.onset if any(getattr(d, "terms", ()) for d in s.faults.delta) else None,
+        fault_onset=s.fault_onset, **extra,
         crash_time=crash_time, crash_reason=crash_reason, controller=ctrl.name,
         rotor_positions=rotor_positions(model), rotor_spin=ROTOR_SPIN,
     )

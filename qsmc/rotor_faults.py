@@ -1,0 +1,126 @@
+"""The rotor fault library: per-rotor faults, each active in its own window start < t < end.
+
+Kinds (``faults.rotors[].kind`` in a scenario):
+  speed_offset           ω ← ω + Δω(t)                          (the paper's Table 5 fault, per window)
+  loss_of_effectiveness  thrust and drag torque × (1 − k(t)),  k(t) ∈ [0, 1]
+  stuck                  ω frozen at its value when the fault starts
+  total_loss             ω = 0
+
+Composition, per rotor and physics step (docs/model.md, "Rotor faults"):
+  1. ω_m: the commanded speed through the motor (motor.MotorLag; ω_cmd itself for an ideal rotor);
+  2. every active speed offset is added, the paper's first (faults.rotor_speed, for t > onset), then
+     the library's in list order; the sum is clipped to [0, ω_max]                 (today's formula)
+  3. stuck: ω is the value step 2 gave on its first active step (the first stuck fault wins);
+  4. total loss: ω = 0;   → the rotor's actual speed, logged as omega_act
+  5. loss of effectiveness: ctrl = (Π (1 − k_j(t))) · ω²    → the thrust fraction, logged.
+Intermittent faults are window profiles in Δω or k, or several entries with their own windows.
+The controller never sees any of this: it only sees its own command and the measured state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .plant import Profile
+
+SPEED_OFFSET, LOSS_OF_EFFECTIVENESS, STUCK, TOTAL_LOSS = "speed_offset", "loss_of_effectiveness", "stuck", "total_loss"
+KINDS = (SPEED_OFFSET, LOSS_OF_EFFECTIVENESS, STUCK, TOTAL_LOSS)
+# bits of the logged per-rotor fault state (FlightLog.rotor_fault)
+BIT = {SPEED_OFFSET: 1, LOSS_OF_EFFECTIVENESS: 2, STUCK: 4, TOTAL_LOSS: 8}
+
+
+@dataclass
+class RotorFault:
+    rotor: int  # 0-based
+    kind: str
+    start: float  # s, active for start < t < end
+    end: float  # s (inf: to the end of the flight)
+    value: Profile | None = None  # Δω (rad/s) for speed_offset, k for loss_of_effectiveness
+
+
+class FaultSet:
+    """All rotor faults of a flight; `apply` maps the motors' speeds to (actual speeds, ctrl = thrust-scaled ω²)."""
+
+    def __init__(self, faults: list[RotorFault], omega_max: float) -> None:
+        self.faults = tuple(faults)
+        self.omega_max = float(omega_max)
+        self.by_rotor = tuple(tuple(f for f in self.faults if f.rotor == i) for i in range(4))
+        self.frozen: list[float | None] = [None] * len(self.faults)  # stuck speeds, per fault
+        self.state = [0.0] * 4  # per rotor: bits of the active kinds (float, for the log)
+        self.effectiveness = [1.0] * 4  # per rotor: thrust fraction of step 5
+        self.overridden = [False] * 4  # per rotor: stuck or lost this step (the motor state follows)
+
+    def reset(self) -> None:
+        self.frozen = [None] * len(self.faults)
+
+    def apply(self, t: float, omega_m: list[float]) -> tuple[list[float], list[float]]:
+        hi = self.omega_max
+        omega: list[float] = []
+        u: list[float] = []
+        for i, w in enumerate(omega_m):
+            faults = self.by_rotor[i]
+            if not faults:
+                w = 0.0 if w < 0.0 else hi if w > hi else w
+                omega.append(w)
+                u.append(w * w)
+                self.state[i], self.effectiveness[i], self.overridden[i] = 0.0, 1.0, False
+                continue
+            bits = 0
+            offset = False
+            for f in faults:  # 2. speed offsets
+                if f.kind == SPEED_OFFSET and f.start < t < f.end:
+                    w = w + f.value(t)
+                    offset = True
+                    bits |= 1
+            if offset or w > hi or w < 0.0:
+                w = 0.0 if w < 0.0 else hi if w > hi else w
+            over = False
+            for j, f in enumerate(self.faults):  # 3. stuck, 4. total loss, 5. effectiveness
+                if f.rotor != i:
+                    continue
+                if f.kind == STUCK:
+                    if f.start < t < f.end:
+                        if self.frozen[j] is None:
+                            self.frozen[j] = w
+                        if not over:
+                            w = self.frozen[j]
+                            over = True
+                        bits |= 4
+                    else:
+                        self.frozen[j] = None  # a later window freezes afresh
+            for f in faults:
+                if f.kind == TOTAL_LOSS and f.start < t < f.end:
+                    w = 0.0
+                    over = True
+                    bits |= 8
+            e = 1.0
+            for f in faults:
+                if f.kind == LOSS_OF_EFFECTIVENESS and f.start < t < f.end:
+                    e = e * (1.0 - f.value(t))
+                    bits |= 2
+            omega.append(w)
+            u.append(w * w if e == 1.0 else e * (w * w))
+            self.state[i], self.effectiveness[i], self.overridden[i] = float(bits), e, over
+        return omega, u
+
+
+def bounds(p: Profile) -> tuple[float, float]:
+    """An interval that surely holds every value of profile `p` (for checking k ∈ [0, 1] at load time)."""
+    from .plant import Constant, Sine, Sum, Window
+
+    if isinstance(p, Constant):
+        return p.value, p.value
+    if isinstance(p, Sine):
+        a = abs(p.amplitude)
+        return p.offset - a, p.offset + a
+    if isinstance(p, Window):
+        lo, hi = bounds(p.value)
+        return min(lo, 0.0), max(hi, 0.0)
+    if isinstance(p, Sum):
+        lo = hi = 0.0
+        for q in p.terms:
+            a, b = bounds(q)
+            lo, hi = lo + a, hi + b
+        return lo, hi
+    return -math.inf, math.inf

@@ -1,0 +1,53 @@
+"""Sensors: what the controller measures, as opposed to the true state.
+
+The controller's measurement is the state vector (x, y, z, vx, vy, vz, roll, pitch, yaw, p, q, r):
+position and velocity in the world frame, ZYX Euler angles, body rates in the body frame (MuJoCo's
+free-joint angular velocity). Each of the four groups has, per axis,
+
+    measured = true + bias + b_rw(t) + σ n(t)
+
+with n white Gaussian (one draw per control step), and b_rw an optional random-walk bias
+(b_rw(t_{j+1}) = b_rw(t_j) + σ_rw sqrt(dt_ctrl) n'_j, from 0; σ_rw in units per sqrt(s)). All draws are
+made up front from a seeded generator (a stream of its own, apart from the paper's attitude noise
+and the wind) and summed into one (n_control_steps, 12) table, so both loops only add a row.
+An optional delay of d control steps hands the controller the measurement taken d steps earlier
+(the first measurement until then). The log holds both the measurements and the truth.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+GROUPS = ("position", "velocity", "attitude", "body_rates")  # 3 axes each, in the controller's order
+SEED_STREAM = 11
+
+
+class Sensors:
+    def __init__(self, cfg: dict, n_control: int, dt_ctrl: float, seed: int) -> None:
+        rng = np.random.default_rng((seed, SEED_STREAM))
+        table = np.zeros((n_control, 12))
+        for g, name in enumerate(GROUPS):
+            c = cfg[name]
+            cols = slice(3 * g, 3 * g + 3)
+            table[:, cols] += np.asarray(c["bias"], dtype=float)
+            if c["std"]:
+                table[:, cols] += c["std"] * rng.standard_normal((n_control, 3))
+            if c["random_walk"]:
+                steps = c["random_walk"] * math.sqrt(dt_ctrl) * rng.standard_normal((n_control, 3))
+                steps[0] = 0.0
+                table[:, cols] += np.cumsum(steps, axis=0)
+        self.table = np.ascontiguousarray(table)
+        self.samples = self.table.tolist()
+        self.delay = int(cfg["delay_steps"])
+
+    def __call__(self, j: int) -> list[float]:
+        """The noise of control step j (12 values)."""
+        return self.samples[j]
+
+
+def any_on(cfg: dict) -> bool:
+    """Does the ``sensors:`` block add anything (else the loop has no sensor model at all)?"""
+    return bool(cfg["delay_steps"]) or any(
+        cfg[g]["std"] or cfg[g]["random_walk"] or any(cfg[g]["bias"]) for g in GROUPS)

@@ -1,0 +1,141 @@
+"""Wind: a mean vector plus Dryden turbulence, acting through the drag on the air-relative velocity.
+
+The drag of eq. 7 becomes ``F = −C_f · (v − v_wind)`` (world frame). The turbulence is the Dryden
+model in the low-altitude form of MIL-F-8785C (as in MIL-HDBK-1797 and MATLAB's "Dryden Wind
+Turbulence Model (Continuous)" block), frozen at one altitude h and one airspeed V for the flight:
+
+    L_w = h,   L_u = L_v = h / (0.177 + 0.000823 h)^1.2            (h in ft, 10 ft <= h <= 1000 ft)
+    σ_w = 0.1 W20,   σ_u = σ_v = σ_w / (0.177 + 0.000823 h)^0.4     (W20: wind speed at 20 ft)
+    Φ_u(ω) = σ_u² (2 L_u / (π V)) / (1 + (L_u ω / V)²)
+    Φ_v(ω) = σ_v² (L_v / (π V)) (1 + 3 (L_v ω / V)²) / (1 + (L_v ω / V)²)²     (Φ_w: L_w, σ_w)
+
+(one-sided PSDs in rad/s: ∫₀^∞ Φ dω = σ²). u is along the mean wind's horizontal direction (world x
+when there is none), v horizontal to its left, w up. Samples are drawn up front, one per physics
+step, from a seeded generator, by the exact discretisation of each spectrum's shaping filter (a
+first-order Gauss-Markov process for u, a second-order one for v and w), started in its stationary
+distribution: the sampled sequence has exactly the Dryden autocovariance at the sample times.
+Both loops only read the table.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+FT = 0.3048  # m
+KNOT = 0.514444  # m/s
+INTENSITY_W20 = {"light": 15.0 * KNOT, "moderate": 30.0 * KNOT, "severe": 45.0 * KNOT}  # MIL-F-8785C
+SEED_STREAM = 7  # wind draws use np.random.default_rng((seed, SEED_STREAM)): apart from the noise streams
+
+
+def dryden_params(altitude: float, w20: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """((L_u, L_v, L_w) in m, (σ_u, σ_v, σ_w) in m/s) of the low-altitude model at `altitude` m."""
+    h = altitude / FT
+    if not 10.0 - 1e-9 <= h <= 1000.0 + 1e-9:
+        raise ValueError(f"the low-altitude Dryden model holds for 10-1000 ft (3.048-304.8 m), got {altitude:g} m")
+    base = 0.177 + 0.000823 * h
+    l_uv = h / base**1.2 * FT
+    s_w = 0.1 * w20
+    s_uv = s_w / base**0.4
+    return (l_uv, l_uv, h * FT), (s_uv, s_uv, s_w)
+
+
+def psd(component: int, omega: np.ndarray, length: float, sigma: float, airspeed: float) -> np.ndarray:
+    """The one-sided Dryden PSD (m²/s² per rad/s) of component 0 (u), 1 (v) or 2 (w) at `omega` rad/s."""
+    x = length * np.asarray(omega, dtype=float) / airspeed
+    if component == 0:
+        return sigma**2 * (2.0 * length / (math.pi * airspeed)) / (1.0 + x * x)
+    return sigma**2 * (length / (math.pi * airspeed)) * (1.0 + 3.0 * x * x) / (1.0 + x * x) ** 2
+
+
+def _first_order(n: int, phi: float, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """x_{k+1} = φ x_k + σ sqrt(1 − φ²) e_k, φ = exp(−V dt / L): exact samples of the covariance σ² exp(−V|τ|/L)."""
+    x0 = sigma * rng.standard_normal()
+    e = rng.standard_normal((n - 1, 1)) * (sigma * math.sqrt(1.0 - phi * phi))
+    return _recursion(np.array([[phi]]), e, np.array([x0]))[:, 0]
+
+
+def _second_order(n: int, a: float, dt: float, rng: np.random.Generator) -> np.ndarray:
+    """States (x, ẋ) of ẍ + 2a ẋ + a² x = η (unit white noise), sampled exactly every dt, stationary start."""
+    e = math.exp(-a * dt)
+    phi = e * np.array([[1.0 + a * dt, dt], [-a * a * dt, 1.0 - a * dt]])  # exp(A dt), A = [[0, 1], [-a², -2a]]
+    # Q = ∫₀^dt exp(A s) B Bᵀ exp(A s)ᵀ ds, B = [0, 1]ᵀ: exp(A s) B = e^{-as} (s, 1 - a s); Gauss-Legendre is
+    # exact here to rounding (the integrand is smooth on a tiny interval); P - Φ P Φᵀ would cancel catastrophically
+    nodes, weights = np.polynomial.legendre.leggauss(12)
+    s = 0.5 * dt * (nodes + 1.0)
+    g = np.exp(-a * s) * np.array([s, 1.0 - a * s])
+    q = (g[:, None, :] * g[None, :, :] * (0.5 * dt * weights)).sum(axis=2)
+    chol = np.linalg.cholesky(q)
+    p = np.diag([1.0 / (4.0 * a**3), 1.0 / (4.0 * a)])  # stationary covariance (A P + P Aᵀ + B Bᵀ = 0)
+    x0 = np.sqrt(np.diag(p)) * rng.standard_normal(2)
+    w = rng.standard_normal((n - 1, 2)) @ chol.T
+    return _recursion(phi, w, x0)
+
+
+def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256) -> np.ndarray:
+    """x_0 = x0, x_{k+1} = Φ x_k + w_k for all k, blockwise: within a block x = Φ^i x_start + Σ Φ^{i-1-j} w_j."""
+    m = len(x0)
+    n = len(w) + 1
+    powers = np.empty((block + 1, m, m))
+    powers[0] = np.eye(m)
+    for i in range(1, block + 1):
+        powers[i] = phi @ powers[i - 1]
+    # T[i, j] = Φ^{i-j} for j <= i (the inputs w_j of the block reach state i+1 of the block)
+    idx = np.arange(block)
+    lag = idx[:, None] - idx[None, :]
+    tmat = np.where((lag >= 0)[:, :, None, None], powers[np.clip(lag, 0, block)], 0.0)  # (B, B, m, m)
+    tmat = tmat.transpose(0, 2, 1, 3).reshape(block * m, block * m)
+    out = np.empty((n, m))
+    out[0] = x0
+    k, x = 0, x0
+    while k < n - 1:
+        b = min(block, n - 1 - k)
+        wb = w[k:k + b].reshape(-1)
+        if b < block:
+            wb = np.concatenate([wb, np.zeros((block - b) * m)])
+        conv = (tmat @ wb).reshape(block, m)[:b]
+        states = conv + np.einsum("imn,n->im", powers[1:b + 1], x)
+        out[k + 1:k + 1 + b] = states
+        x = states[-1]
+        k += b
+    return out
+
+
+def turbulence(n: int, dt: float, altitude: float, w20: float, airspeed: float, seed: int) -> np.ndarray:
+    """(n, 3) Dryden turbulence (u, v, w) in m/s at the physics steps, seeded."""
+    (l_u, l_v, l_w), (s_u, s_v, s_w) = dryden_params(altitude, w20)
+    rng = np.random.default_rng((seed, SEED_STREAM))
+    out = np.empty((n, 3))
+    out[:, 0] = _first_order(n, math.exp(-airspeed * dt / l_u), s_u, rng) if n > 1 else s_u * rng.standard_normal(n)
+    for c, (length, sigma) in ((1, (l_v, s_v)), (2, (l_w, s_w))):
+        a = airspeed / length  # 1/s, the double pole of (1 + √3 T s) / (1 + T s)², T = L / V
+        x = _second_order(n, a, dt, rng) if n > 1 else np.zeros((n, 2))
+        y = a * a * x[:, 0] + math.sqrt(3.0) * a * x[:, 1]  # numerator a²(1 + √3 s / a) = a² + √3 a s
+        var = a**4 / (4.0 * a**3) + 3.0 * a * a / (4.0 * a)  # its stationary variance (P diagonal)
+        out[:, c] = y * (sigma / math.sqrt(var))
+    return out
+
+
+class Wind:
+    """The wind velocity (world frame, m/s) at each physics step: mean plus turbulence, as one table."""
+
+    def __init__(self, mean: tuple[float, float, float], n_steps: int, dt: float, turbulence_cfg: dict | None,
+                 seed: int) -> None:
+        mean = tuple(float(v) for v in mean)
+        table = np.tile(np.asarray(mean, dtype=float), (n_steps + 1, 1))
+        self.turbulent = turbulence_cfg is not None
+        if turbulence_cfg is not None:
+            c = turbulence_cfg
+            uvw = turbulence(n_steps + 1, dt, c["altitude"], c["w20"], c["airspeed"], seed)
+            heading = math.atan2(mean[1], mean[0]) if math.hypot(mean[0], mean[1]) > 0.0 else 0.0
+            ch, sh = math.cos(heading), math.sin(heading)
+            table[:, 0] += ch * uvw[:, 0] - sh * uvw[:, 1]
+            table[:, 1] += sh * uvw[:, 0] + ch * uvw[:, 1]
+            table[:, 2] += uvw[:, 2]
+        self.mean = mean
+        self.table = np.ascontiguousarray(table)
+        self.samples = self.table.tolist()  # the Python loop reads rows of floats
+
+    def __call__(self, k: int) -> list[float]:
+        return self.samples[k]
