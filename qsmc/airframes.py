@@ -51,8 +51,10 @@ PRESETS: dict[str, dict[str, object]] = {
         "motor_tau": 1.0 / 30.0,  # s: the first-order motor model of [S21]
     },
     "crazyflie2": {  # Bitcraze Crazyflie 2.0 [F15] via RotorPy
-        "mass": 0.03,  # kg RotorPy crazyflie_params 'mass' (includes its markers; [F15] weighs 0.027 kg bare)
-        "inertia": (1.43e-5, 1.43e-5, 2.89e-5),  # kg m^2 RotorPy 'Ixx', 'Iyy', 'Izz'
+        "mass": 0.027,  # kg [F15]
+        # kg m^2 [F15]'s identified inertia. RotorPy's (1.43e-5, 1.43e-5, 2.89e-5) breaks the triangle
+        # inequality (Jxx + Jyy < Jzz): no rigid body has it, and qsmc refuses it.
+        "inertia": (1.395e-5, 1.436e-5, 2.173e-5),
         "arm_length": 0.043,  # m RotorPy 'd' (centre to rotor)
         "c_t": 2.3e-8,  # N s^2 RotorPy 'k_eta' ([F15])
         "c_m": 7.8e-10,  # N m s^2 RotorPy 'k_m' ([F15])

@@ -994,11 +994,11 @@ def _check_plant_effects(cfg: dict, err) -> None:
                       f"start = {start:g} s{' (faults.onset)' if r['start'] is None else ''}")
         wants = {SPEED_OFFSET: "delta", LOSS_OF_EFFECTIVENESS: "k"}.get(r["kind"])
         for key in ("delta", "k"):
-            if key == wants and r[key] is None:
-                raise err(where, f"a {r['kind']} fault needs {key}")
             if key != wants and r[key] is not None:
                 raise err(where + [key], f"a {r['kind']} fault takes no {key}"
                           + (f" (only {wants})" if wants else ""))
+        if wants and r[wants] is None:
+            raise err(where, f"a {r['kind']} fault needs {wants}")
         if r["kind"] == LOSS_OF_EFFECTIVENESS:
             lo, hi = bounds(profile_from_config(r["k"]))
             if lo < 0.0 or hi > 1.0:

@@ -74,31 +74,32 @@ def _second_order(n: int, a: float, dt: float, rng: np.random.Generator) -> np.n
 
 
 def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256) -> np.ndarray:
-    """x_0 = x0, x_{k+1} = Φ x_k + w_k for all k, blockwise: within a block x = Φ^i x_start + Σ Φ^{i-1-j} w_j."""
+    """x_0 = x0, x_{k+1} = Φ x_k + w_k, in blocks: inside one, x_{s+i+1} = Φ^{i+1} x_s + Σ_{j<=i} Φ^{i-j} w_{s+j}.
+
+    The sums of every block are one matrix product; only the block starts x_s run in sequence."""
     m = len(x0)
     n = len(w) + 1
+    nb = -(-(n - 1) // block)
     powers = np.empty((block + 1, m, m))
     powers[0] = np.eye(m)
     for i in range(1, block + 1):
         powers[i] = phi @ powers[i - 1]
-    # T[i, j] = Φ^{i-j} for j <= i (the inputs w_j of the block reach state i+1 of the block)
     idx = np.arange(block)
-    lag = idx[:, None] - idx[None, :]
+    lag = idx[:, None] - idx[None, :]  # T[i, j] = Φ^{i-j} for j <= i
     tmat = np.where((lag >= 0)[:, :, None, None], powers[np.clip(lag, 0, block)], 0.0)  # (B, B, m, m)
     tmat = tmat.transpose(0, 2, 1, 3).reshape(block * m, block * m)
+    wb = np.zeros((nb * block, m))
+    wb[: n - 1] = w
+    conv = (wb.reshape(nb, block * m) @ tmat.T).reshape(nb, block, m)
+    starts = np.empty((nb, m))
+    x = np.asarray(x0, dtype=float)
+    for b in range(nb):
+        starts[b] = x
+        x = conv[b, -1] + powers[block] @ x
+    states = conv + np.einsum("imn,bn->bim", powers[1:], starts)
     out = np.empty((n, m))
     out[0] = x0
-    k, x = 0, x0
-    while k < n - 1:
-        b = min(block, n - 1 - k)
-        wb = w[k:k + b].reshape(-1)
-        if b < block:
-            wb = np.concatenate([wb, np.zeros((block - b) * m)])
-        conv = (tmat @ wb).reshape(block, m)[:b]
-        states = conv + np.einsum("imn,n->im", powers[1:b + 1], x)
-        out[k + 1:k + 1 + b] = states
-        x = states[-1]
-        k += b
+    out[1:] = states.reshape(nb * block, m)[: n - 1]
     return out
 
 

@@ -164,3 +164,39 @@ def test_a_mujoco_fatal_error_is_the_same_exception_in_both_loops(tmp_path, monk
     with pytest.raises(mujoco.FatalError):  # the bindings' own error hook is back in place
         mujoco.mj_step(small, mujoco.MjData(small))
     assert sim.simulate(sim.setup(sc)).loop == "compiled"
+
+
+# The effects beyond the paper: until _kernel.c encodes one, the compiled loop refuses every flight using it
+# (naming it), and "auto" flies it in the Python loop. It must never fly one while ignoring it.
+EFFECT_SETS = {
+    "motors": ["vehicle.motor_tau=0.03"],
+    "rotor_faults": ["faults.rotors=[{rotor: 2, kind: stuck, start: 1}]"],
+    "wind": ["wind.mean=[2, 0, 0]"],
+    "turbulence": ["wind.turbulence.intensity=light", "wind.turbulence.airspeed=3"],
+    "sensors": ["sensors.velocity.std=0.01"],
+    "sensor_delay": ["sensors.delay_steps=1"],
+}
+
+
+@needs_kernel
+@pytest.mark.parametrize("case", sorted(EFFECT_SETS))
+def test_the_compiled_loop_refuses_what_it_does_not_encode(case: str) -> None:
+    sc = scenario.load(FAULT, ["duration=0.5", *EFFECT_SETS[case]])
+    s = sim.setup(sc)
+    unknown = [e for e in s.effects if e not in kernel._EFFECTS]
+    assert unknown, "this effect is encoded now: give it a parity case in CASES instead"
+    with pytest.raises(kernel.Unsupported, match="not in the compiled loop"):
+        sim.simulate(s, loop="compiled")
+    log = sim.simulate(sim.setup(sc))
+    assert log.loop == "python" and kernel._EFFECT_NAMES[unknown[0]] in log.loop_note
+
+
+def test_every_setup_field_is_known_to_the_compiled_loop() -> None:
+    """A new Setup field is either read by kernel._encode or declared an effect (which it then refuses)."""
+    import dataclasses
+
+    encoded = {"model", "nominal", "plant", "allocator", "controller", "trajectory", "faults", "disturbance",
+               "noise", "duration", "control_every"}
+    fields = {f.name for f in dataclasses.fields(sim.Setup)}
+    assert fields == encoded | set(sim.EFFECTS)
+    assert set(kernel._EFFECT_NAMES) == set(sim.EFFECTS)
