@@ -98,7 +98,7 @@ class Comparison:
 
     @property
     def has_fault(self) -> bool:
-        return bool(self.cfg["faults"]["rotor_speed"])
+        return bool(self.cfg["faults"]["rotor_speed"] or self.cfg["faults"]["rotors"])
 
     @property
     def passed(self) -> bool:
@@ -152,7 +152,7 @@ def table_row(log: FlightLog, cfg: dict, windows: metrics.Windows | None = None)
         "rmse_att": m("rmse_att", settle),
         "crash_time": math.inf if crash is None else float(crash),
         "lost_time": lost_time(log, settle, cmp["lost_band"], win.whole.norm),
-        "recovery_time": metrics.recovery_time(log, cmp["recovery_band"]) if cfg["faults"]["rotor_speed"] else math.nan,
+        "recovery_time": metrics.recovery_time(log, cmp["recovery_band"]) if cfg["faults"]["rotor_speed"] or cfg["faults"]["rotors"] else math.nan,
         "control_effort": m("control_effort"), "chattering_index": m("chattering_index", settle),
         "saturation_fraction": m("saturation_fraction"),
     }

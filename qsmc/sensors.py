@@ -8,7 +8,7 @@ free-joint angular velocity). Each of the four groups has, per axis,
 
 with n white Gaussian (one draw per control step), and b_rw an optional random-walk bias
 (b_rw(t_{j+1}) = b_rw(t_j) + σ_rw sqrt(dt_ctrl) n'_j, from 0; σ_rw in units per sqrt(s)). All draws are
-made up front from a seeded generator (a stream of its own, apart from the paper's attitude noise
+made up front from seeded generators (streams of their own, apart from the paper's attitude noise
 and the wind) and summed into one (n_control_steps, 12) table, so both loops only add a row.
 An optional delay of d control steps hands the controller the measurement taken d steps earlier
 (the first measurement until then). The log holds both the measurements and the truth.
@@ -26,15 +26,17 @@ SEED_STREAM = 11
 
 class Sensors:
     def __init__(self, cfg: dict, n_control: int, dt_ctrl: float, seed: int) -> None:
-        rng = np.random.default_rng((seed, SEED_STREAM))
         table = np.zeros((n_control, 12))
         for g, name in enumerate(GROUPS):
             c = cfg[name]
             cols = slice(3 * g, 3 * g + 3)
             table[:, cols] += np.asarray(c["bias"], dtype=float)
+            # a generator per group and kind, drawn in time order: a shorter flight sees a prefix of the same noise
             if c["std"]:
+                rng = np.random.default_rng((seed, SEED_STREAM, g, 0))
                 table[:, cols] += c["std"] * rng.standard_normal((n_control, 3))
             if c["random_walk"]:
+                rng = np.random.default_rng((seed, SEED_STREAM, g, 1))
                 steps = c["random_walk"] * math.sqrt(dt_ctrl) * rng.standard_normal((n_control, 3))
                 steps[0] = 0.0
                 table[:, cols] += np.cumsum(steps, axis=0)

@@ -26,7 +26,7 @@ import numpy as np
 FT = 0.3048  # m
 KNOT = 0.514444  # m/s
 INTENSITY_W20 = {"light": 15.0 * KNOT, "moderate": 30.0 * KNOT, "severe": 45.0 * KNOT}  # MIL-F-8785C
-SEED_STREAM = 7  # wind draws use np.random.default_rng((seed, SEED_STREAM)): apart from the noise streams
+SEED_STREAM = 7  # wind draws use np.random.default_rng((seed, SEED_STREAM, component)): apart from the noise
 
 
 def dryden_params(altitude: float, w20: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
@@ -106,12 +106,13 @@ def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256)
 def turbulence(n: int, dt: float, altitude: float, w20: float, airspeed: float, seed: int) -> np.ndarray:
     """(n, 3) Dryden turbulence (u, v, w) in m/s at the physics steps, seeded."""
     (l_u, l_v, l_w), (s_u, s_v, s_w) = dryden_params(altitude, w20)
-    rng = np.random.default_rng((seed, SEED_STREAM))
+    # one generator per component, each drawing in time order: a shorter flight gets a prefix of the same wind
+    rng = [np.random.default_rng((seed, SEED_STREAM, c)) for c in range(3)]
     out = np.empty((n, 3))
-    out[:, 0] = _first_order(n, math.exp(-airspeed * dt / l_u), s_u, rng) if n > 1 else s_u * rng.standard_normal(n)
+    out[:, 0] = _first_order(n, math.exp(-airspeed * dt / l_u), s_u, rng[0]) if n > 1 else s_u * rng[0].standard_normal(n)
     for c, (length, sigma) in ((1, (l_v, s_v)), (2, (l_w, s_w))):
         a = airspeed / length  # 1/s, the double pole of (1 + √3 T s) / (1 + T s)², T = L / V
-        x = _second_order(n, a, dt, rng) if n > 1 else np.zeros((n, 2))
+        x = _second_order(n, a, dt, rng[c]) if n > 1 else np.zeros((n, 2))
         y = a * a * x[:, 0] + math.sqrt(3.0) * a * x[:, 1]  # numerator a²(1 + √3 s / a) = a² + √3 a s
         var = a**4 / (4.0 * a**3) + 3.0 * a * a / (4.0 * a)  # its stationary variance (P diagonal)
         out[:, c] = y * (sigma / math.sqrt(var))

@@ -12,7 +12,9 @@ def test_shipped_scenario_passes_its_assertions(path, capsys):
     out, err = capsys.readouterr()
     assert code == 0, out + err
     assert "FAIL" not in out
-    assert any(line.split()[:2] == ["crashed", "no"] for line in out.splitlines())
+    crash_expected = any(a["metric"] == "crashed" and a["equals"] and a["controller"] in ("proposed", "any")
+                         for a in scenario.load(path).cfg["assertions"])  # total_rotor_loss: a clean crash
+    assert any(line.split()[:2] == ["crashed", "yes" if crash_expected else "no"] for line in out.splitlines())
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)

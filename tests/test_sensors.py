@@ -52,3 +52,8 @@ def test_the_controller_sees_the_measurement_and_the_log_holds_both(delay: int) 
     meas = np.hstack([log.pos_meas[:n], log.vel_meas[:n], log.euler_meas[:n], log.rates_meas[:n]])[::every]
     np.testing.assert_array_equal(meas, delayed)
     assert not np.array_equal(meas[:, :3], truth[:, :3])
+
+
+def test_a_shorter_flight_gets_a_prefix_of_the_same_noise() -> None:
+    cfg = {**CFG, "attitude": {"std": 0.01, "bias": (0.0, 0.0, 0.0), "random_walk": 0.001}}
+    assert np.array_equal(Sensors(cfg, 300, 0.001, 1).table[:100], Sensors(cfg, 100, 0.001, 1).table)

@@ -106,3 +106,9 @@ def test_the_drag_acts_on_the_air_relative_velocity() -> None:
     calm = sim.simulate(sim.setup(scenario.load(case0, ["duration=4"])))
     np.testing.assert_allclose(log.pos[: log.n], same.pos[: same.n], rtol=0, atol=1e-9)
     assert np.abs(log.pos[: log.n] - calm.pos[: calm.n]).max() > 1e-5  # and it did act
+
+
+def test_a_shorter_flight_gets_a_prefix_of_the_same_wind() -> None:
+    a = wind.turbulence(3000, 0.001, H, W20, 3.0, seed=4)
+    b = wind.turbulence(1000, 0.001, H, W20, 3.0, seed=4)
+    np.testing.assert_allclose(a[:1000], b, rtol=0, atol=1e-12)  # the blocked sums may round differently

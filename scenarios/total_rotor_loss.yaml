@@ -1,0 +1,76 @@
+# Beyond the paper (docs/beyond_the_paper.md): Case 1 of [Z25] (hexagon, Table 3 disturbance, Table 4
+# model error), but rotor 2 is lost completely (omega = 0) from t > 40 s instead of the Table 5 drops.
+# A quadrotor that loses one rotor cannot keep its yaw and attitude with a controller that assumes four
+# (only a controller that gives up yaw, as [S21]'s does, can); every controller here is expected to
+# crash, and the run must report it cleanly: crash time, reason, metrics up to the crash.
+name: total_rotor_loss
+description: "Hexagon, Table 3 disturbance, Table 4 model error, rotor 2 lost (omega = 0) from t > 40 s"
+seed: 1
+duration: 80.0            # s
+
+sim:
+  timestep: 0.001         # s, 1 kHz physics
+  integrator: euler
+  control_rate_hz: 1000   # Hz, the controller runs every physics step
+
+vehicle:                  # nominal values the controller is given (Table 1; C_M and omega_max from [40])
+  mass: 0.41              # kg
+  inertia: [1.45e-3, 1.45e-3, 2.52e-3]   # kg m^2
+  arm_length: 0.145       # m
+  c_t: 1.9e-6             # N s^2
+  c_m: 1.92e-8            # N m s^2  (Table 1 prints 1.5e-3; see docs/model.md)
+  c_f: 5.6e-4             # N s/m
+  omega_max: 1200.0       # rad/s
+  gravity: 9.78           # m/s^2
+
+model_error:              # Table 4, in the plant only
+  mass: 0.0265            # kg
+  inertia: [8.725e-5, -8.725e-5, 0.0]    # kg m^2
+
+trajectory:
+  kind: hexagon           # eqs. 58-61, continuous reading
+  speed: 0.05             # m/s
+  altitude: 0.5           # m (the paper's NED z_ref = -0.5)
+  yaw_steps: [[0, 0.0], [20, 0.5], [60, 0.0]]   # [t s, yaw rad], eq. 61
+
+disturbance:              # Table 3, world-frame force in N
+  force:
+    x: {sine: {amplitude: 0.1, omega: 2.0}}
+    y: {sine: {amplitude: 0.2, omega: 2.0}}
+    z: 0.0
+
+faults:
+  onset: 40.0             # s
+  rotors:
+    - {rotor: 2, kind: total_loss}     # omega_2 = 0 for t > 40 s (the window starts at faults.onset)
+
+controller:
+  kind: proposed          # STATSMC (x, y) + TSMC (z) + STABATSMC (attitude)
+  position_xy: {A: 7, B: 5, beta: 0.5, K: 1.0, eta: 1.0, boundary: 0.05, nu_max: 5.0}
+  position_z: {A: 5, B: 3, beta: 0.05, k: 100.0, eta: 150.0, boundary: 2.0}
+  attitude: {A: 7, B: 5, beta: 0.05, K: 5.0, K1: 20.0, eta0: 5.0, a: 3.0, c: 0.01, beta0: 3.0, delta0: 2.0,
+             mu: 0.05, eta_max: 200.0, boundary: 0.05, nu_max: 500.0}
+  shaping: {max_tilt: 0.6, min_lift: 1.0, omega_n: 25.0, zeta: 1.0}
+
+assertions:               # measured (docs/beyond_the_paper.md): every controller crashes within 0.3 s of the loss
+  - {metric: crashed, equals: true, controller: proposed}
+  - {metric: crash_time, above: 40.0, below: 41.0, controller: proposed}   # s; measured 40.17 (tilt over 80 deg)
+  - {metric: rmse_pos, after: 10.0, before: 40.0, below: 0.15, controller: proposed}  # m; measured 0.109 (healthy)
+  - {metric: crashed, equals: true, controller: tsmc}
+  - {metric: crash_time, above: 40.0, below: 41.0, controller: tsmc}       # s; measured 40.18
+  - {metric: crashed, equals: true, controller: btsmc}
+  - {metric: crash_time, above: 40.0, below: 41.0, controller: btsmc}      # s; measured 40.26
+  - {metric: crashed, equals: true, controller: aibs}
+  - {metric: crash_time, above: 40.0, below: 41.0, controller: aibs}       # s; measured 40.22
+
+compare:                  # qsmc compare (docs/baselines.md); baselines fly their documented default gains
+  controllers: [proposed, tsmc, btsmc, aibs]
+  settle: 10.0            # s: the pre-fault window and the attitude RMSE start after the take-off
+  recovery_band: 0.2      # m: above every controller's pre-fault max error (the Table 3 disturbance alone
+                          # moves the proposed controller by up to 0.16 m), so recovery measures the fault
+  lost_band: 1.0          # m: "lost control" once the position error exceeds this
+  assertions: []
+
+output:
+  rrd: null               # default runs/<name>.rrd
+  log_rate_hz: 1000.0     # Hz of the rows sent to the .rrd (full rate)
