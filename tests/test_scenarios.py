@@ -14,7 +14,8 @@ def test_shipped_scenario_passes_its_assertions(path, capsys):
     assert "FAIL" not in out
     crash_expected = any(a["metric"] == "crashed" and a["equals"] and a["controller"] in ("proposed", "any")
                          for a in scenario.load(path).cfg["assertions"])  # total_rotor_loss: a clean crash
-    assert any(line.split()[:2] == ["crashed", "yes" if crash_expected else "no"] for line in out.splitlines())
+    assert any(line.replace(",", "").split()[:2] == ["crashed", "yes" if crash_expected else "no"]
+               for line in out.splitlines())
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
