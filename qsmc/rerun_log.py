@@ -93,7 +93,8 @@ def write_rrd(path: str | os.PathLike, flights: dict[str, FlightLog], *, scenari
             valid = [log for log in logs.values() if len(log.t)]
             t_range = (min((float(log.t[0]) for log in valid), default=0.0),
                        max((float(log.t[-1]) for log in valid), default=1.0))
-            rec.send_blueprint(_blueprint(list(logs), t_range, valid[0].pos[0] if valid else np.zeros(3)))
+            rec.send_blueprint(_blueprint(list(logs), t_range, valid[0].pos[0] if valid else np.zeros(3),
+                                          sum(4 for log in logs.values() if log.rotor_fault is not None)))
             _log_scenario(rec, scenario_text, params)
             first = next(iter(logs.values()))
             rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -170,6 +171,7 @@ def _log_flight(rec: rr.RecordingStream, name: str, log: FlightLog, colour: Colo
              hue(k, len(log.telemetry_names)), 1.2)
 
     _log_status(rec, name, log, t, ns)
+    _log_plant_effects(rec, name, log, ns, send)
     if _onset_in_flight(log, t):
         finite = err_norm[np.isfinite(err_norm)]
         _marker(rec, f"{name}/position_error/fault_onset", log.fault_onset, 0.0,
@@ -275,6 +277,53 @@ def _log_status(rec: rr.RecordingStream, name: str, log: FlightLog, t: np.ndarra
     rec.log(f"{name}/status/saturation", rr.StateConfiguration(
         values=["ok", "saturated"], labels=["", "saturated"],
         colors=[(90, 90, 90), (230, 120, 40)]), static=True)
+
+
+_FAULT_BITS = ((1, "speed offset"), (2, "loss of effectiveness"), (4, "stuck"), (8, "total loss"))  # rotor_faults.BIT
+WIND_ARROW_SCALE = 0.1  # m of arrow per m/s of wind
+
+
+def _log_plant_effects(rec: rr.RecordingStream, name: str, log: FlightLog, ns: np.ndarray, send) -> None:
+    """The effects beyond the paper (None when off): a fault lane per rotor, the wind (series and an arrow at the
+    drone in the 3-D view), the measurements beside the truth, the rotors' thrust fraction."""
+    if log.rotor_fault is not None:
+        bits = np.asarray(log.rotor_fault, dtype=np.int64)
+        for i in range(bits.shape[1]):
+            b = bits[:, i]
+            change = np.flatnonzero(np.concatenate(([True], b[1:] != b[:-1])))
+            words = {v: " + ".join(w for bit, w in _FAULT_BITS if v & bit) or "healthy" for v in np.unique(b)}
+            path = f"{name}/status/rotor{i + 1}"
+            rec.send_columns(path, indexes=[_duration_index(ns[change])],
+                             columns=rr.StateChange.columns(state=[words[v] for v in b[change]]))
+            names = sorted(set(words.values()), key=lambda w: (w != "healthy", w))
+            rec.log(path, rr.StateConfiguration(
+                values=names, labels=[f"rotor {i + 1}: {w}" if w != "healthy" else "" for w in names],
+                colors=[(70, 160, 90) if w == "healthy" else FAULT_COLOUR for w in names]), static=True)
+        eff = _rows(log.rotor_effectiveness)
+        for i in range(eff.shape[0]):
+            send(f"{name}/plant/effectiveness/{i + 1}", eff[i], f"{name} rotor {i + 1} thrust fraction",
+                 _component_colour((200, 80, 60), i, eff.shape[0], 1), 1.2)
+    if log.wind is not None:
+        wind = _rows(log.wind)
+        for k, ax in enumerate(AXES):
+            send(f"{name}/plant/wind/{ax}", wind[k], f"{name} wind {ax} [m/s]", _component_colour((60, 140, 220), k, 3, 1),
+                 1.2)
+        idx = _stride_indices(len(log.t), MAX_TRANSFORM_ROWS)
+        rec.send_columns(f"{name}/world/wind", indexes=[_duration_index(ns[idx])],
+                         columns=rr.Arrows3D.columns(origins=log.pos[idx].astype(np.float32),
+                                                     vectors=(WIND_ARROW_SCALE * log.wind[idx]).astype(np.float32)))
+        rec.log(f"{name}/world/wind", rr.Arrows3D.from_fields(colors=(60, 140, 220), radii=0.008,
+                                                               labels="wind", show_labels=False), static=True)
+    for series, truth, what, unit in (("pos_meas", log.pos, "position", "m"), ("vel_meas", log.vel, "velocity", "m/s"),
+                                      ("rates_meas", log.rates, "body_rates", "rad/s")):
+        meas = getattr(log, series)
+        if meas is None or truth is None:
+            continue
+        m, tr = _rows(meas), _rows(truth)
+        for k, ax in enumerate(AXES if series != "rates_meas" else ("p", "q", "r")):
+            send(f"{name}/plant/{what}_measured/{ax}", m[k], f"{name} {ax} meas [{unit}]", (120, 120, 120), 1.0)
+            if series != "pos_meas":  # the true position is logged already
+                send(f"{name}/plant/{what}/{ax}", tr[k], f"{name} {ax} [{unit}]", (40, 40, 40), 1.2)
 
 
 def _log_scenario(rec: rr.RecordingStream, scenario_text: str, params: dict) -> None:
@@ -436,7 +485,8 @@ def _component_colour(flight: Colour, k: int, n: int, n_flights: int) -> Colour:
     return _mix(flight, (255, 255, 255), 0.8 * w) if w > 0 else _mix(flight, (0, 0, 0), -0.8 * w)
 
 
-def _blueprint(names: Sequence[str], t_range: tuple[float, float], start: np.ndarray) -> rrb.Blueprint:
+def _blueprint(names: Sequence[str], t_range: tuple[float, float], start: np.ndarray,
+               rotor_lanes: int = 0) -> rrb.Blueprint:
     """3D world and scenario on the left; flights overlaid in the tracking tab, one actuation tab per flight."""
     axis = rrb.TimeAxis(link="Independent", view_range=rr.TimeRange(
         start=rr.TimeRangeBoundary.absolute(seconds=t_range[0]), end=rr.TimeRangeBoundary.absolute(seconds=t_range[1])))
@@ -482,7 +532,7 @@ def _blueprint(names: Sequence[str], t_range: tuple[float, float], start: np.nda
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(world, docs, row_shares=[3, 2]),
-            rrb.Vertical(rrb.Tabs(tracking, *actuation), status, row_shares=[10, 1 + 0.5 * len(names)]),
+            rrb.Vertical(rrb.Tabs(tracking, *actuation), status, row_shares=[10, 1 + 0.5 * len(names) + 0.4 * rotor_lanes]),
             column_shares=[2, 3],
         ),
         rrb.BlueprintPanel(state="collapsed"),

@@ -120,3 +120,22 @@ def test_bad_fault_values_are_one_line_errors(sets: list[str], message: str) -> 
     with pytest.raises(scenario.ScenarioError) as e:
         scenario.load(FAULT, sets)
     assert message in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_rrd_has_a_fault_lane_per_rotor_and_the_wind(tmp_path, capsys) -> None:
+    from qsmc import cli
+    from test_rerun_log import read_back
+
+    out = tmp_path / "f.rrd"
+    code = cli.main(["run", str(FAULT), "--quiet", "--out", str(out), "--set", "duration=2", "--set", "faults.onset=1",
+                     "--set", "faults.rotors=[{rotor: 3, kind: stuck}]", "--set", "wind.mean=[2, 1, 0]",
+                     "--set", "sensors.position.std=0.01", "--set", "assertions=[]"])
+    assert code == 0, capsys.readouterr()
+    rows, chunks, _ = read_back(out)
+    for entity in [f"/proposed/status/rotor{i}" for i in range(1, 5)] + [
+            "/proposed/world/wind", "/proposed/plant/wind/x", "/proposed/plant/effectiveness/3",
+            "/proposed/plant/position_measured/x", "/proposed/plant/velocity_measured/z",
+            "/proposed/plant/body_rates/p"]:
+        assert entity in chunks, entity
+    assert rows["/proposed/status/rotor3"] == 2  # healthy, then stuck from t > 1 s
+    assert rows["/proposed/status/rotor4"] == 1  # no fault on rotor 4: healthy throughout
