@@ -9,6 +9,9 @@
   (c) full run:   the same, writing the .rrd
   (d) comparison: `qsmc compare` with 4 controllers and --jobs 2 (a subprocess; skipped if the
                   command is not available), against the sum of the 4 single runs
+  (e) effects:    (b) with the plant effects beyond the paper switched on (EFFECTS: a 1/30 s motor lag,
+                  a 3 m/s mean wind with moderate Dryden turbulence, noise on every measured state), in
+                  whichever loop flies them; e/b is the cost of the effects (target: <= 1.3 in the compiled loop)
 
 Prints the median wall time over --repeat runs, the real-time factor, the ratios b/a and c/a,
 the peak RSS of one `qsmc run` and the .rrd size. (a), (b) and (c) run interleaved, one of each per
@@ -38,6 +41,9 @@ from qsmc import metrics, scenario, sim  # noqa: E402
 from qsmc.model import build_model  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "hexagon_fault.yaml"
+EFFECTS = ["vehicle.motor_tau=0.0333333333333333", "wind.mean=[3, 0, 0]", "wind.turbulence.intensity=moderate",
+           "sensors.position.std=0.005", "sensors.velocity.std=0.01", "sensors.attitude.std=0.002",
+           "sensors.body_rates.std=0.005", "sensors.body_rates.random_walk=1e-4"]
 
 
 def timed(fn) -> float:
@@ -115,6 +121,13 @@ def main() -> int:
         r = sim.run(scenario.load(args.scenario), None, loop="python")
         metrics.summarize(r.log)
 
+    effects_loop = set()
+
+    def effects() -> None:
+        r = sim.run(scenario.load(args.scenario, EFFECTS), None)
+        metrics.summarize(r.log)
+        effects_loop.add(r.log.loop if r.log.loop == "compiled" else f"python ({r.log.loop_note})")
+
     rrd = tmp / "bench.rrd"
 
     def full() -> None:
@@ -123,12 +136,15 @@ def main() -> int:
 
     no_log()  # warm-up: imports, first compile
     full()
-    times = interleaved({"a": floor, "a2": python_floor, "b": no_log, "c": full}, args.repeat)
+    effects()
+    times = interleaved({"a": floor, "a2": python_floor, "b": no_log, "c": full, "e": effects}, args.repeat)
     b_py = median_time(no_log_python, max(1, args.repeat // 2))
-    a, a2, b, c = (statistics.median(times[k]) for k in ("a", "a2", "b", "c"))
-    ratio = {k: statistics.median(x / y for x, y in zip(times[k], times["a"])) for k in ("b", "c")}
+    a, a2, b, c, e = (statistics.median(times[k]) for k in ("a", "a2", "b", "c", "e"))
+    ratio = {k: statistics.median(x / y for x, y in zip(times[k], times["a"])) for k in ("b", "c", "e")}
+    e_over_b = statistics.median(x / y for x, y in zip(times["e"], times["b"]))
     rows = [("(a) raw mj_step", a), ("    Python loop floor: state in, ctrl out", a2),
-            ("(b) closed loop, no .rrd", b), ("    the same in the Python loop", b_py), ("(c) closed loop + .rrd", c)]
+            ("(b) closed loop, no .rrd", b), ("    the same in the Python loop", b_py), ("(c) closed loop + .rrd", c),
+            ("(e) (b) + lag, wind, full sensor noise", e)]
 
     d = single_sum = None
     if not args.no_compare:
@@ -157,6 +173,8 @@ def main() -> int:
         print(f"{label:44} {t:9.3f} {duration / t:12.1f} {t / a:7.2f}")
     print(f"b/a = {ratio['b']:.2f}   c/a = {ratio['c']:.2f}   (medians of the per-round ratios; b, c flown in the "
           f"{', '.join(sorted(loops))} loop; Python loop / compiled loop = {b_py / b:.1f})")
+    print(f"e/b = {e_over_b:.2f}   (median of the per-round ratios; e flown in the {', '.join(sorted(effects_loop))} "
+          f"loop; target <= 1.3 in the compiled loop)")
     if d is not None:
         print(f"d / sum of 4 single runs = {d:.2f} / {single_sum:.2f}: {d_ratio:.2f} (median of the per-round ratios)")
     print(f"peak RSS of one `qsmc run` (a fresh process, .rrd written): {rss_mb:.0f} MB;  .rrd size: "
