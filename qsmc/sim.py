@@ -52,11 +52,16 @@ class Setup:
     noise: AttitudeNoise | None
     duration: float
     control_every: int
+    initial: InitialState = None  # type: ignore[assignment]  # at rest at the origin when None
     # Effects beyond the paper (docs/model.md); None = off, and then the loop pays nothing for them.
     motors: MotorLag | None = None  # rotor-speed lag (vehicle.motor_tau > 0)
     rotor_faults: FaultSet | None = None  # the fault library; replaces `faults` when faults.rotors is used
     wind: Wind | None = None  # mean wind + Dryden turbulence in the drag
     sensors: Sensors | None = None  # noise, bias, random walk and delay on every measured state
+
+    def __post_init__(self) -> None:
+        if self.initial is None:
+            self.initial = InitialState()
 
     @property
     def effects(self) -> tuple[str, ...]:
@@ -72,6 +77,39 @@ class Setup:
 
 
 EFFECTS = ("motors", "rotor_faults", "wind", "sensors")  # the Setup fields that hold them
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """The state at t = 0 (scenario key `initial`): world position and velocity, ZYX attitude, body rates."""
+
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m/s
+    attitude: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad: roll, pitch, yaw
+    rates: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad/s: p, q, r
+
+    @property
+    def airborne(self) -> bool:
+        """Above the take-off height at t = 0: floor contact from then on is a crash."""
+        return self.position[2] > TAKEOFF_HEIGHT
+
+    def apply(self, data: mujoco.MjData) -> None:
+        """Set the free joint's qpos/qvel (MuJoCo: linear velocity in the world frame, angular in the body frame)."""
+        if self == InitialState():
+            return  # MjData's own initial state, untouched (the pinned flights start from it)
+        data.qpos[:3] = self.position
+        data.qpos[3:7] = euler_to_quat(*self.attitude)
+        data.qvel[:3] = self.velocity
+        data.qvel[3:6] = self.rates
+
+
+def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z) body-to-world of ZYX Euler angles; inverse of `quat_to_euler`."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
 def setup(scenario: Scenario, controller: controllers.Controller | None = None) -> Setup:
@@ -114,8 +152,12 @@ def setup(scenario: Scenario, controller: controllers.Controller | None = None) 
     noise = AttitudeNoise(tuple(a["mean"] for a in axes), tuple(a["variance"] for a in axes),
                           tuple(profile_from_config(a["profile"]) for a in axes), nz["start"],
                           n_steps // every + 1, cfg["seed"]) if noisy else None
+    ini = cfg["initial"]
+    initial = InitialState(ini["position"], ini["velocity"], ini["attitude"], ini["rates"])
     v = cfg["vehicle"]
-    motors = MotorLag(v["motor_tau"], dt, v["motor_rate_max"]) if v["motor_tau"] > 0.0 else None
+    motors = None
+    if v["motor_tau"] > 0.0:  # a flight that starts in the air starts with its rotors at the plant's hover speed
+        motors = MotorLag(v["motor_tau"], dt, v["motor_rate_max"], plant.hover_omega if initial.airborne else 0.0)
     w = cfg["wind"]
     tb = w["turbulence"]
     w20 = tb["w20"] if tb["w20"] is not None else INTENSITY_W20.get(tb["intensity"])
@@ -125,8 +167,8 @@ def setup(scenario: Scenario, controller: controllers.Controller | None = None) 
     wind = Wind(w["mean"], n_steps, dt, turbulence, cfg["seed"]) if turbulence or any(w["mean"]) else None
     sensors = Sensors(cfg["sensors"], n_steps // every + 1, dt * every, cfg["seed"]) \
         if sensors_on(cfg["sensors"]) else None
-    return Setup(model, nominal, plant, allocator, ctrl, traj, faults, dist, noise, cfg["duration"], every,
-                 motors, fault_set, wind, sensors)
+    return Setup(model, nominal, plant, allocator, ctrl, traj, faults, dist, noise, cfg["duration"], every, initial,
+                 motors=motors, rotor_faults=fault_set, wind=wind, sensors=sensors)
 
 
 # MuJoCo warnings after which it has reset the state (auto-reset): the flight cannot go on.
@@ -189,6 +231,8 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
         raise ValueError(f"loop must be one of {LOOPS}, not {loop!r}")
     model = s.model
     data = mujoco.MjData(model)
+    s.initial.apply(data)
+    takeoff = -math.inf if s.initial.airborne else TAKEOFF_HEIGHT  # airborne from the first step
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BODY)
     width = ROW_WIDTH + len(s.controller.telemetry_names)
     with _mujoco_warnings() as mj_messages:
@@ -196,13 +240,13 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
         flown = None
         if why is None:
             try:
-                flown = kernel.simulate(s, data, body, width, TAKEOFF_HEIGHT, math.cos(MAX_TILT_CRASH), progress)
+                flown = kernel.simulate(s, data, body, width, takeoff, math.cos(MAX_TILT_CRASH), progress)
             except kernel.Unsupported as e:  # raised before the first step
                 why = str(e)
         if flown is None:
             if loop == "compiled":
                 raise kernel.Unsupported(why)
-            flown = _python_loop(s, data, body, progress)
+            flown = _python_loop(s, data, body, progress, takeoff)
     rows, crash = flown
     crash_time = crash_reason = None
     if crash is not None:
@@ -215,8 +259,8 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     return log
 
 
-def _python_loop(s: Setup, data: mujoco.MjData, body: int,
-                 progress: Callable[[float], None] | None) -> tuple[np.ndarray, Crash | None]:
+def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[float], None] | None,
+                 takeoff: float = TAKEOFF_HEIGHT) -> tuple[np.ndarray, Crash | None]:
     """The closed loop in Python: the reference for `kernel` (qsmc/_kernel.c mirrors it line by line)."""
     model = s.model
     ctrl, alloc, traj, faults, dist, noise = s.controller, s.allocator, s.trajectory, s.faults, s.disturbance, s.noise
@@ -261,7 +305,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int,
         if not math.isfinite(x + y + z + qw + qx + qy + qz + vx + vy + vz + p + q + r):
             crash = (t, "nonfinite", "")
             break
-        if not airborne and z > z0 + TAKEOFF_HEIGHT:
+        if not airborne and z > z0 + takeoff:
             airborne = True
         try:
             roll, pitch, yaw = quat_to_euler(qw, qx, qy, qz)

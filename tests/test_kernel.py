@@ -148,7 +148,7 @@ def test_a_mujoco_fatal_error_is_the_same_exception_in_both_loops(tmp_path, monk
 
     monkeypatch.chdir(tmp_path)  # MuJoCo's own handlers (the direct mj_step below) write MUJOCO_LOG.TXT here
 
-    spec = mujoco.MjSpec.from_file(str(ROOT / "models" / "quadrotor.xml"))
+    spec = mujoco.MjSpec.from_file(str(ROOT / "models" / "scene.xml"))
     spec.memory = 2000  # bytes: too small an arena for the first contact
     small = spec.compile()
     sc = scenario.load(FAULT, ["duration=1"])
@@ -196,7 +196,7 @@ def test_every_setup_field_is_known_to_the_compiled_loop() -> None:
     import dataclasses
 
     encoded = {"model", "nominal", "plant", "allocator", "controller", "trajectory", "faults", "disturbance",
-               "noise", "duration", "control_every"}
+               "noise", "duration", "control_every", "initial"}
     fields = {f.name for f in dataclasses.fields(sim.Setup)}
     assert fields == encoded | set(sim.EFFECTS)
     assert set(kernel._EFFECT_NAMES) == set(sim.EFFECTS)
