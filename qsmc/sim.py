@@ -296,7 +296,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[f
     wx = wy = wz = 0.0
     if fault_set is not None:
         fault_set.reset()
-    fault_state = effectiveness = (0.0,) * 4
+    fault_state, effectiveness = (0.0,) * 4, (1.0,) * 4
 
     for k in range(n_steps):
         t = data.time
