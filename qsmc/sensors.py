@@ -27,7 +27,7 @@ SEED_STREAM = 11
 class Sensors:
     """The noise table of every control step and the delay (see the module docstring)."""
 
-    __slots__ = ("table", "samples", "delay")
+    __slots__ = ("table", "delay")
 
     def __init__(self, cfg: dict, n_control: int, dt_ctrl: float, seed: int) -> None:
         table = np.zeros((n_control, 12))
@@ -44,13 +44,12 @@ class Sensors:
                 steps = c["random_walk"] * math.sqrt(dt_ctrl) * rng.standard_normal((n_control, 3))
                 steps[0] = 0.0
                 table[:, cols] += np.cumsum(steps, axis=0)
-        self.table = np.ascontiguousarray(table)
-        self.samples = self.table.tolist()
+        self.table = np.ascontiguousarray(table)  # the Python loop reads it as lists (table.tolist()), the C as is
         self.delay = int(cfg["delay_steps"])
 
     def __call__(self, j: int) -> list[float]:
         """The noise of control step j (12 values)."""
-        return self.samples[j]
+        return self.table[j].tolist()
 
 
 def any_on(cfg: dict) -> bool:

@@ -294,6 +294,8 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[f
     delayed = collections.deque(maxlen=sensors.delay + 1) if sensors is not None and sensors.delay else None
     meas = None
     wx = wy = wz = 0.0
+    wind_rows = wind.table.tolist() if wind is not None else None  # lists of floats: the fastest reads in Python
+    sensor_rows = sensors.table.tolist() if sensors is not None else None
     if fault_set is not None:
         fault_set.reset()
     fault_state, effectiveness = (0.0,) * 4, (1.0,) * 4
@@ -320,7 +322,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[f
                 if sensors is None:
                     cmd = ctrl.update(t, (x, y, z, vx, vy, vz, *meas_eul, p, q, r), ref, dt_ctrl)
                 else:  # every measured state with its noise, bias and random walk; then the delay
-                    e = sensors(k // every)
+                    e = sensor_rows[k // every]
                     meas = (x + e[0], y + e[1], z + e[2], vx + e[3], vy + e[4], vz + e[5], meas_eul[0] + e[6],
                             meas_eul[1] + e[7], meas_eul[2] + e[8], p + e[9], q + e[10], r + e[11])
                     if delayed is not None:
@@ -351,7 +353,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[f
             if wind is None:
                 xfrc[:] = (fx - c_f * vx, fy - c_f * vy, fz - c_f * vz, tx, ty, tz)
             else:  # eq. 7 on the air-relative velocity
-                wx, wy, wz = wind(k)
+                wx, wy, wz = wind_rows[k]
                 xfrc[:] = (fx - c_f * (vx - wx), fy - c_f * (vy - wy), fz - c_f * (vz - wz), tx, ty, tz)
         except (ArithmeticError, ValueError) as e:  # overflow, math domain error: the loop diverged
             crash = (t, "numeric", f"{type(e).__name__}: {e}")

@@ -73,7 +73,7 @@ def _second_order(n: int, a: float, dt: float, rng: np.random.Generator) -> np.n
     return _recursion(phi, w, x0)
 
 
-def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256) -> np.ndarray:
+def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 32) -> np.ndarray:
     """x_0 = x0, x_{k+1} = Φ x_k + w_k, in blocks: inside one, x_{s+i+1} = Φ^{i+1} x_s + Σ_{j<=i} Φ^{i-j} w_{s+j}.
 
     The sums of every block are one matrix product; only the block starts x_s run in sequence."""
@@ -122,7 +122,7 @@ def turbulence(n: int, dt: float, altitude: float, w20: float, airspeed: float, 
 class Wind:
     """The wind velocity (world frame, m/s) at each physics step: mean plus turbulence, as one table."""
 
-    __slots__ = ("mean", "turbulent", "table", "samples")
+    __slots__ = ("mean", "turbulent", "table")
 
     def __init__(self, mean: tuple[float, float, float], n_steps: int, dt: float, turbulence_cfg: dict | None,
                  seed: int) -> None:
@@ -138,8 +138,9 @@ class Wind:
             table[:, 1] += sh * uvw[:, 0] + ch * uvw[:, 1]
             table[:, 2] += uvw[:, 2]
         self.mean = mean
-        self.table = np.ascontiguousarray(table)
-        self.samples = self.table.tolist()  # the Python loop reads rows of floats
+        self.table = np.ascontiguousarray(table)  # the Python loop reads it as lists (table.tolist()), the C as is
 
-    def __call__(self, k: int) -> list[float]:
-        return self.samples[k]
+    def __call__(self, k: int) -> tuple[float, float, float]:
+        """The wind at physics step k (m/s, world frame)."""
+        wx, wy, wz = self.table[k].tolist()
+        return wx, wy, wz
