@@ -73,7 +73,7 @@ def _second_order(n: int, a: float, dt: float, rng: np.random.Generator) -> np.n
     return _recursion(phi, w, x0)
 
 
-def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 32) -> np.ndarray:
+def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256) -> np.ndarray:
     """x_0 = x0, x_{k+1} = Φ x_k + w_k, in blocks: inside one, x_{s+i+1} = Φ^{i+1} x_s + Σ_{j<=i} Φ^{i-j} w_{s+j}.
 
     The sums of every block are one matrix product; only the block starts x_s run in sequence."""
