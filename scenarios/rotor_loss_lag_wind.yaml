@@ -56,9 +56,9 @@ assertions:               # measured (docs/beyond_the_paper.md), bounds with mar
   - {metric: crashed, equals: false}
   - {metric: rmse_pos, after: 10.0, before: 40.0, below: 0.015}   # m; measured 0.0091 before the fault
   - {metric: rmse_pos, after: 45.0, below: 0.07}           # m; measured 0.045 after the fault
-  - {metric: max_pos_error, after: 45.0, below: 0.16}      # m; measured 0.11
+  - {metric: max_pos_error, after: 45.0, below: 0.40}      # m; measured 0.11 (seeds 1-8: 0.11-0.28, it is sensitive)
   - {metric: rmse_att, after: 10.0, below: 0.12}           # rad; measured 0.088 (the sensor noise)
-  - {metric: crashed, equals: true, controller: tsmc}      # crashes at take-off (t = 1.1 s): the lag destabilises it
+  # tsmc: crashes at take-off (t = 1.1 s) with this seed, in 6 of seeds 1-8: too seed-sensitive to assert
   - {metric: crashed, equals: false, controller: btsmc}
   - {metric: rmse_pos, after: 45.0, below: 0.015, controller: btsmc}   # m; measured 0.0081
   - {metric: crashed, equals: false, controller: aibs}
