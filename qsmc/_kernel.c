@@ -247,6 +247,15 @@ typedef struct {
   double euler_ref[3], cmd[4], omega_cmd[4], ref[11], meas_eul[3], z0;
   double fx, fy, fz, tx, ty, tz, mx, my, mz; /* disturbance: force (world), torque (world; body: m*) */
   long k;
+  /* the effects beyond the paper (sim.EFFECTS) */
+  double motor[4];                        /* motor.MotorLag.omega */
+  double frozen[MAX_FAULTS];              /* rotor_faults.FaultSet.frozen (valid where is_frozen) */
+  int is_frozen[MAX_FAULTS];
+  double fault_state[4], effectiveness[4]; /* FaultSet.state, .effectiveness as last logged */
+  double wind[3];                         /* the wind of this step (0 without wind) */
+  int has_meas;                           /* sensors: meas holds the controller's last measurement */
+  double meas[12];
+  double ring[(MAX_DELAY + 1) * 12];      /* the sensors' delay line (collections.deque(maxlen=delay + 1)) */
 } Flight;
 
 /* command_filter.CommandFilter.step */
@@ -393,6 +402,66 @@ static void rotate(double w, double x, double y, double z, double *v) {
   v[2] = vz + w * tz + x * ty - y * tx;
 }
 
+/* rotor_faults.FaultSet.apply: each record is rotor, kind, start, end, program length, program (Δω or k).
+ * Also motor.MotorLag.set for a stuck or lost rotor, as sim._python_loop does after apply. Returns 1 on an error. */
+static int fault_set_apply(Flight *F, double t, const double *omega_m, double *omega, double *u, int *err) {
+  const Params *P = &F->P;
+  const double *first = F->tab + (long)P->fs_off;
+  long n = (long)P->fs_n;
+  double hi = P->omega_max;
+  for (int i = 0; i < 4; i++) {
+    double w = omega_m[i];
+    int any = 0;
+    const double *rec = first;
+    for (long j = 0; j < n; j++, rec += 5 + (long)rec[4]) any |= (int)rec[0] == i;
+    if (!any) {
+      w = w < 0.0 ? 0.0 : w > hi ? hi : w;
+      omega[i] = w; u[i] = w * w;
+      F->fault_state[i] = 0.0; F->effectiveness[i] = 1.0;
+      continue;
+    }
+    int bits = 0, offset = 0, over = 0;
+    rec = first;
+    for (long j = 0; j < n; j++, rec += 5 + (long)rec[4]) /* 2. speed offsets */
+      if ((int)rec[0] == i && (int)rec[1] == FAULT_SPEED_OFFSET && rec[2] < t && t < rec[3]) {
+        const double *pc = rec + 5;
+        w = w + profile(&pc, t, err);
+        offset = 1;
+        bits |= 1;
+      }
+    if (offset || w > hi || w < 0.0) w = w < 0.0 ? 0.0 : w > hi ? hi : w;
+    rec = first;
+    for (long j = 0; j < n; j++, rec += 5 + (long)rec[4]) { /* 3. stuck */
+      if ((int)rec[0] != i || (int)rec[1] != FAULT_STUCK) continue;
+      if (rec[2] < t && t < rec[3]) {
+        if (!F->is_frozen[j]) { F->frozen[j] = w; F->is_frozen[j] = 1; }
+        if (!over) { w = F->frozen[j]; over = 1; }
+        bits |= 4;
+      } else {
+        F->is_frozen[j] = 0;
+      }
+    }
+    rec = first;
+    for (long j = 0; j < n; j++, rec += 5 + (long)rec[4]) /* 4. total loss */
+      if ((int)rec[0] == i && (int)rec[1] == FAULT_TOTAL_LOSS && rec[2] < t && t < rec[3]) {
+        w = 0.0; over = 1; bits |= 8;
+      }
+    double e = 1.0;
+    rec = first;
+    for (long j = 0; j < n; j++, rec += 5 + (long)rec[4]) /* 5. loss of effectiveness */
+      if ((int)rec[0] == i && (int)rec[1] == FAULT_LOSS_OF_EFFECTIVENESS && rec[2] < t && t < rec[3]) {
+        const double *pc = rec + 5;
+        e = e * (1.0 - profile(&pc, t, err));
+        bits |= 2;
+      }
+    omega[i] = w;
+    u[i] = e == 1.0 ? w * w : e * (w * w);
+    F->fault_state[i] = (double)bits; F->effectiveness[i] = e;
+    if (over && P->motor_on != 0.0) F->motor[i] = w;
+  }
+  return *err != 0;
+}
+
 /* One step of sim.simulate's loop. Returns an exit code (EXIT_*); *err says which failure for EXIT_NUMERIC. */
 static int one_step(Flight *F, int *err) {
   const Params *P = &F->P;
@@ -428,6 +497,19 @@ static int one_step(Flight *F, int *err) {
     }
     if (*err) return EXIT_NUMERIC;
     double ms[12] = {x, y, z, vx, vy, vz, F->meas_eul[0], F->meas_eul[1], F->meas_eul[2], p, q, r};
+    if (P->sens_on != 0.0) { /* sensors.Sensors: truth + the noise row of this control step, then the delay */
+      long j = k / every, dl = (long)P->sens_delay;
+      const double *e = tab + (long)P->sens_off + 12 * j;
+      for (int i = 0; i < 12; i++) ms[i] = ms[i] + e[i];
+      if (dl > 0) {
+        memcpy(F->ring + 12 * (j % (dl + 1)), ms, sizeof ms);
+        long oldest = j - dl > 0 ? j - dl : 0;
+        memcpy(ms, F->ring + 12 * (oldest % (dl + 1)), sizeof ms);
+      }
+      memcpy(F->meas, ms, sizeof ms);
+      F->has_meas = 1;
+      F->meas_eul[0] = ms[6]; F->meas_eul[1] = ms[7]; F->meas_eul[2] = ms[8];
+    }
     control(F, ms, P->dt_ctrl, err);
     if (*err) return EXIT_NUMERIC;
     double u[4];
@@ -436,19 +518,43 @@ static int one_step(Flight *F, int *err) {
     for (int i = 0; i < 4; i++) F->omega_cmd[i] = sqrt(u[i]);
   }
 
-  /* plant.RotorFaults.apply */
-  double omega[4], hi = P->omega_max;
-  if (t <= P->onset) {
-    for (int i = 0; i < 4; i++) omega[i] = F->omega_cmd[i] > hi ? hi : F->omega_cmd[i];
-  } else {
-    const double offs[4] = {P->fault0, P->fault1, P->fault2, P->fault3};
+  /* motor.MotorLag.step: the speeds now, then the state one step on */
+  double omega_m[4];
+  if (P->motor_on != 0.0) {
+    double a = P->motor_decay, lim = P->motor_max_step;
     for (int i = 0; i < 4; i++) {
-      double w = F->omega_cmd[i] + eval_profile(tab, (long)offs[i], t, err);
-      omega[i] = w < 0.0 ? 0.0 : w > hi ? hi : w;
+      double w = F->motor[i], c = F->omega_cmd[i];
+      double v = c + (w - c) * a;
+      if (!isinf(lim)) {
+        double dv = v - w;
+        if (dv > lim) v = w + lim;
+        else if (dv < -lim) v = w - lim;
+      }
+      omega_m[i] = w;
+      F->motor[i] = v;
     }
+  } else {
+    for (int i = 0; i < 4; i++) omega_m[i] = F->omega_cmd[i];
   }
-  if (*err) return EXIT_NUMERIC;
-  for (int i = 0; i < 4; i++) d->ctrl[i] = omega[i] * omega[i];
+
+  double omega[4], u_act[4], hi = P->omega_max;
+  if (P->fs_on != 0.0) {
+    if (fault_set_apply(F, t, omega_m, omega, u_act, err)) return EXIT_NUMERIC;
+  } else {
+    /* plant.RotorFaults.apply */
+    if (t <= P->onset) {
+      for (int i = 0; i < 4; i++) omega[i] = omega_m[i] > hi ? hi : omega_m[i];
+    } else {
+      const double offs[4] = {P->fault0, P->fault1, P->fault2, P->fault3};
+      for (int i = 0; i < 4; i++) {
+        double w = omega_m[i] + eval_profile(tab, (long)offs[i], t, err);
+        omega[i] = w < 0.0 ? 0.0 : w > hi ? hi : w;
+      }
+    }
+    if (*err) return EXIT_NUMERIC;
+    for (int i = 0; i < 4; i++) u_act[i] = omega[i] * omega[i];
+  }
+  for (int i = 0; i < 4; i++) d->ctrl[i] = u_act[i];
   if (P->has_force != 0.0) { /* plant.Disturbance.__call__ */
     F->fx = eval_profile(tab, (long)P->force0, t, err);
     F->fy = eval_profile(tab, (long)P->force1, t, err);
@@ -460,7 +566,14 @@ static int one_step(Flight *F, int *err) {
     if (P->has_torque != 0.0) rotate(qw, qx, qy, qz, m); /* body to world */
     F->tx = m[0]; F->ty = m[1]; F->tz = m[2];
   }
-  double drag[3] = {-P->c_f * vx, -P->c_f * vy, -P->c_f * vz}; /* eq. 7 */
+  double drag[3];
+  if (P->wind_on != 0.0) { /* eq. 7 on the air-relative velocity; wind.Wind.__call__(k) */
+    const double *w = tab + (long)P->wind_off + 3 * k;
+    F->wind[0] = w[0]; F->wind[1] = w[1]; F->wind[2] = w[2];
+    drag[0] = -P->c_f * (vx - w[0]); drag[1] = -P->c_f * (vy - w[1]); drag[2] = -P->c_f * (vz - w[2]);
+  } else {
+    drag[0] = -P->c_f * vx; drag[1] = -P->c_f * vy; drag[2] = -P->c_f * vz; /* eq. 7 */
+  }
   mjtNum *xf = d->xfrc_applied + 6 * (long)P->body;
   xf[0] = F->fx + drag[0]; xf[1] = F->fy + drag[1]; xf[2] = F->fz + drag[2];
   xf[3] = F->tx; xf[4] = F->ty; xf[5] = F->tz;
@@ -485,6 +598,25 @@ static int one_step(Flight *F, int *err) {
   const double *tel = tab + (long)P->tel_off; /* (slot, state index) pairs */
   for (long i = 0; i < (long)P->tel_n; i++)
     o[COL_TELEMETRY + i] = F->axis[(int)tel[2 * i]].s[(int)tel[2 * i + 1]];
+  if (P->extra != 0.0) { /* flightlog.EXTRA_LAYOUT, after the telemetry */
+    double *e = o + COL_TELEMETRY + (long)P->tel_n;
+    put3(e + XCOL_WIND, F->wind[0], F->wind[1], F->wind[2]);
+    put3(e + XCOL_RATES, p, q, r);
+    if (F->has_meas) {
+      const double *m = F->meas;
+      put3(e + XCOL_POS_MEAS, m[0], m[1], m[2]);
+      put3(e + XCOL_VEL_MEAS, m[3], m[4], m[5]);
+      put3(e + XCOL_RATES_MEAS, m[9], m[10], m[11]);
+    } else {
+      put3(e + XCOL_POS_MEAS, x, y, z);
+      put3(e + XCOL_VEL_MEAS, vx, vy, vz);
+      put3(e + XCOL_RATES_MEAS, p, q, r);
+    }
+    for (int i = 0; i < 4; i++) {
+      e[XCOL_ROTOR_FAULT + i] = F->fault_state[i];
+      e[XCOL_ROTOR_EFFECTIVENESS + i] = F->effectiveness[i];
+    }
+  }
 
   F->mj_step(F->m, d);
 
@@ -525,6 +657,8 @@ static PyObject *py_init(PyObject *self, PyObject *args) {
   F->filt[2].x = F->P.yaw0;
   F->euler_ref[2] = F->P.yaw0;
   F->z0 = F->d->qpos[2];
+  if (F->P.motor_on != 0.0) memcpy(F->motor, F->tab + (long)F->P.motor_off, sizeof F->motor);
+  for (int i = 0; i < 4; i++) F->effectiveness[i] = 1.0;
   Py_RETURN_NONE;
 }
 

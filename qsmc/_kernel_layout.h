@@ -11,7 +11,9 @@
   X(jx) X(jy) X(jz) X(gx) X(gy) X(gz) X(hi) X(t_max) \
   X(minv_off) X(onset) X(omega_max) X(fault0) X(fault1) X(fault2) X(fault3) X(force0) \
   X(force1) X(force2) X(torque0) X(torque1) X(torque2) X(noisy) X(noise_start) X(noise0) \
-  X(noise1) X(noise2) X(axes_off) X(tel_n) X(tel_off)
+  X(noise1) X(noise2) X(axes_off) X(tel_n) X(tel_off) X(extra) X(motor_on) X(motor_decay) \
+  X(motor_max_step) X(motor_off) X(fs_on) X(fs_n) X(fs_off) X(wind_on) X(wind_off) X(sens_on) \
+  X(sens_off) X(sens_delay)
 
 /* the columns of a log row (flightlog.ROW_LAYOUT); the controller's telemetry follows */
 #define COL_T 0
@@ -30,6 +32,23 @@
 #define COL_DIST_TORQUE 39 /* 3 values */
 #define COL_DRAG_FORCE 42 /* 3 values */
 #define COL_TELEMETRY 45
+
+/* with an effect beyond the paper: these columns follow the telemetry (flightlog.EXTRA_LAYOUT) */
+#define XCOL_WIND 0 /* 3 values */
+#define XCOL_RATES 3 /* 3 values */
+#define XCOL_POS_MEAS 6 /* 3 values */
+#define XCOL_VEL_MEAS 9 /* 3 values */
+#define XCOL_RATES_MEAS 12 /* 3 values */
+#define XCOL_ROTOR_FAULT 15 /* 4 values */
+#define XCOL_ROTOR_EFFECTIVENESS 19 /* 4 values */
+
+/* rotor fault kinds (rotor_faults.KINDS) and the compiled loop's limits */
+#define FAULT_SPEED_OFFSET 0
+#define FAULT_LOSS_OF_EFFECTIVENESS 1
+#define FAULT_STUCK 2
+#define FAULT_TOTAL_LOSS 3
+#define MAX_FAULTS 64
+#define MAX_DELAY 1000
 
 /* how a flight ends (flightlog.ExitStatus); KERNEL_FATAL: mju_error inside mj_step */
 #define EXIT_COMPLETE 0
@@ -134,6 +153,6 @@
 #define ABFNITSM_S_s 2
 
 /* checked at import against the declarations (kernel.unavailable) */
-#define QSMC_LAYOUT "3747704656951975"
+#define QSMC_LAYOUT "ebb3cac66be524e7"
 
 #endif

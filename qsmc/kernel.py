@@ -32,9 +32,13 @@ from . import controllers, trajectories
 from .controllers.cascade import Cascade
 from .controllers.command_filter import CommandFilter
 from .controllers.reference import AttitudeReference
-from .flightlog import ROW_LAYOUT, ROW_WIDTH, ExitStatus, NumericError
+from .flightlog import EXTRA_LAYOUT, ROW_LAYOUT, ROW_WIDTH, ExitStatus, NumericError
 from .model import Allocator, VehicleParams
+from .motor import MotorLag
 from .plant import AttitudeNoise, Constant, Disturbance, Profile, RotorFaults, Sine, Sum, Window
+from .rotor_faults import KINDS as FAULT_KINDS, FaultSet, RotorFault
+from .sensors import Sensors
+from .wind import Wind
 
 try:
     from . import _kernel
@@ -60,7 +64,15 @@ ENCODED: dict[type, tuple[str, ...]] = {
     trajectories.Waypoints: ("times", "points"), trajectories.YawSteps: ("times", "values"),
     AttitudeReference: ("m", "g", "tan_tilt", "min_lift", "f_roll", "f_pitch", "f_yaw"),
     CommandFilter: ("wn2", "two_zeta_wn", "x", "v", "a"),
+    # the effects beyond the paper (sim.EFFECTS)
+    MotorLag: ("tau", "rate_max", "dt", "decay", "max_step", "omega"),  # tau, rate_max, dt: as decay and max_step
+    FaultSet: ("faults", "omega_max", "by_rotor", "frozen", "state", "effectiveness", "overridden"),  # state: per step
+    RotorFault: ("rotor", "kind", "start", "end", "value"),
+    Wind: ("mean", "turbulent", "table", "samples"),  # table: what the loop reads; samples: its rows as lists
+    Sensors: ("table", "samples", "delay"),
 }
+MAX_FAULTS = 64  # rotor faults the compiled loop holds (their stuck speeds live in its state)
+MAX_DELAY = 1000  # sensors.delay_steps, as the schema bounds it
 # A Cascade controller's own fields besides its axis laws (Cascade.AXES), and sim.Setup's fields
 CASCADE_FIELDS = ("jx", "jy", "jz", "gx", "gy", "gz", "shaper", "hold_pos", "hold_att", "euler_ref", "telemetry")
 SETUP_FIELDS = ("model", "nominal", "plant", "allocator", "controller", "trajectory", "faults", "disturbance", "noise",
@@ -77,6 +89,8 @@ PARAMS = (  # the scalar parameter block, by name (offsets point into the table 
     "hi", "t_max", "minv_off", "onset", "omega_max", "fault0", "fault1", "fault2", "fault3",
     "force0", "force1", "force2", "torque0", "torque1", "torque2", "noisy", "noise_start", "noise0", "noise1", "noise2",
     "axes_off", "tel_n", "tel_off",
+    "extra", "motor_on", "motor_decay", "motor_max_step", "motor_off", "fs_on", "fs_n", "fs_off",
+    "wind_on", "wind_off", "sens_on", "sens_off", "sens_delay",
 )
 PROFILE_OPS = {Constant: 0, Sine: 1, Window: 2, Sum: 3}  # profile() in _kernel.c: the prefix program's ops
 TRAJECTORIES = {trajectories.Hexagon: 0, trajectories.Spiral: 1, trajectories.Waypoints: 2}
@@ -127,6 +141,14 @@ def layout_header() -> str:
         out.append(_define(f"COL_{name.upper()}", col) + (f" /* {width} values */" if width > 1 else ""))
         col += width
     out += [_define("COL_TELEMETRY", ROW_WIDTH), "",
+            "/* with an effect beyond the paper: these columns follow the telemetry (flightlog.EXTRA_LAYOUT) */"]
+    col = 0
+    for name, width in EXTRA_LAYOUT:
+        out.append(_define(f"XCOL_{name.upper()}", col) + (f" /* {width} values */" if width > 1 else ""))
+        col += width
+    out += ["", "/* rotor fault kinds (rotor_faults.KINDS) and the compiled loop's limits */"]
+    out += [_define(f"FAULT_{k.upper()}", i) for i, k in enumerate(FAULT_KINDS)]
+    out += [_define("MAX_FAULTS", MAX_FAULTS), _define("MAX_DELAY", MAX_DELAY), "",
             "/* how a flight ends (flightlog.ExitStatus); KERNEL_FATAL: mju_error inside mj_step */"]
     out += [_define(f"EXIT_{e.name}", e.value) for e in ExitStatus] + [_define("KERNEL_FATAL", FATAL), ""]
     out += ["/* numerical failures in the control loop, by kind (flightlog.NumericError) */", _define("ERR_NONE", 0)]
@@ -246,6 +268,7 @@ def _program(p: Profile) -> list[float]:
 class _Table:
     def __init__(self) -> None:
         self.values: list[float] = []
+        self.arrays: list[tuple[str, np.ndarray]] = []  # (parameter naming its offset, big table): after the values
 
     def add(self, values: list[float]) -> float:
         """Append values; returns their offset (as a double, for the parameter block)."""
@@ -266,7 +289,7 @@ def _telemetry_picks(ctrl) -> list[tuple[int, int]]:
 
 
 # The optional plant effects (sim.Setup.effects) this loop encodes; any other one makes it refuse the flight.
-_EFFECTS: frozenset[str] = frozenset()
+_EFFECTS: frozenset[str] = frozenset({"motors", "rotor_faults", "wind", "sensors"})
 _EFFECT_NAMES = {"motors": "motor dynamics (vehicle.motor_tau)", "rotor_faults": "the rotor fault library (faults.rotors)",
                  "wind": "wind (wind.mean, wind.turbulence)", "sensors": "sensor noise and delay (sensors)"}
 
@@ -360,8 +383,47 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
     p["axes_off"] = tab.add(axes)
     picks = _telemetry_picks(ctrl)
     p.update(tel_n=float(len(picks)), tel_off=tab.add([v for pick in picks for v in pick]))
+    _encode_effects(s, p, tab, n_steps, n_samples)
     samples = np.ascontiguousarray(noise.samples, dtype=float) if noise is not None else None
     return p, tab, samples
+
+
+def _encode_effects(s, p: dict[str, float], tab: "_Table", n_steps: int, n_samples: int) -> None:
+    """The effects beyond the paper: scalars into `p`, fault programs into the table, the wind and sensor tables
+    after it (tab.arrays)."""
+    motors, fs, wind, sensors = s.motors, s.rotor_faults, s.wind, s.sensors
+    p.update(extra=float(bool(s.effects)), motor_on=0.0, motor_decay=0.0, motor_max_step=0.0, motor_off=0.0,
+             fs_on=0.0, fs_n=0.0, fs_off=0.0, wind_on=0.0, wind_off=0.0, sens_on=0.0, sens_off=0.0, sens_delay=0.0)
+    if motors is not None:
+        _check(motors, "motor model")
+        if len(motors.omega) != 4:
+            raise Unsupported("the sizes of the motor model")
+        p.update(motor_on=1.0, motor_decay=motors.decay, motor_max_step=motors.max_step,
+                 motor_off=tab.add(motors.omega))
+    if fs is not None:
+        _check(fs, "rotor faults")
+        if len(fs.faults) > MAX_FAULTS or any(v is not None for v in fs.frozen):
+            raise Unsupported(f"more than {MAX_FAULTS} rotor faults, or a fault set that has flown already")
+        prog: list[float] = []
+        for f in fs.faults:
+            _check(f, "rotor fault")
+            if f.kind not in FAULT_KINDS or not 0 <= f.rotor < 4:
+                raise Unsupported(f"rotor fault {f.kind!r} on rotor {f.rotor}")
+            body = _program(f.value) if f.value is not None else []
+            prog += [float(f.rotor), float(FAULT_KINDS.index(f.kind)), f.start, f.end, float(len(body)), *body]
+        p.update(fs_on=1.0, fs_n=float(len(fs.faults)), fs_off=tab.add(prog))
+    if wind is not None:
+        _check(wind, "wind")
+        if wind.table.shape != (n_steps + 1, 3):
+            raise Unsupported("the size of the wind table")
+        p["wind_on"] = 1.0
+        tab.arrays.append(("wind_off", wind.table))
+    if sensors is not None:
+        _check(sensors, "sensors")
+        if sensors.table.shape[1] != 12 or len(sensors.table) < n_samples or not 0 <= sensors.delay <= MAX_DELAY:
+            raise Unsupported("the size of the sensor table or its delay")
+        p.update(sens_on=1.0, sens_delay=float(sensors.delay))
+        tab.arrays.append(("sens_off", sensors.table))
 
 
 def simulate(s, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_crash: float,
@@ -374,8 +436,13 @@ def simulate(s, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_
     model = s.model
     params, tab, samples = _encode(s, model, body, takeoff, cos_crash)
     assert set(params) == set(PARAMS), set(params) ^ set(PARAMS)
+    parts, off = [np.array(tab.values if tab.values else [0.0], dtype=float)], max(1, len(tab.values))
+    for name, arr in tab.arrays:  # the wind and sensor tables, as they are (no list of floats on the way)
+        params[name] = float(off)
+        parts.append(np.ascontiguousarray(arr, dtype=float).ravel())
+        off += arr.size
     block = np.array([params[name] for name in PARAMS], dtype=float)
-    table = np.array(tab.values if tab.values else [0.0], dtype=float)
+    table = np.concatenate(parts) if len(parts) > 1 else parts[0]
     n_steps = int(params["n_steps"])
     rows = np.empty((n_steps, width), dtype=float)
     flight = np.zeros(_kernel.FLIGHT_SIZE, dtype=np.uint8)

@@ -42,6 +42,8 @@ class RotorFault:
 class FaultSet:
     """All rotor faults of a flight; `apply` maps the motors' speeds to (actual speeds, ctrl = thrust-scaled ω²)."""
 
+    __slots__ = ("faults", "omega_max", "by_rotor", "frozen", "state", "effectiveness", "overridden")
+
     def __init__(self, faults: list[RotorFault], omega_max: float) -> None:
         self.faults = tuple(faults)
         self.omega_max = float(omega_max)

@@ -25,6 +25,10 @@ SEED_STREAM = 11
 
 
 class Sensors:
+    """The noise table of every control step and the delay (see the module docstring)."""
+
+    __slots__ = ("table", "samples", "delay")
+
     def __init__(self, cfg: dict, n_control: int, dt_ctrl: float, seed: int) -> None:
         table = np.zeros((n_control, 12))
         for g, name in enumerate(GROUPS):

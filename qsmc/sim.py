@@ -232,7 +232,7 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     s.initial.apply(data)
     takeoff = -math.inf if s.initial.airborne else TAKEOFF_HEIGHT  # airborne from the first step
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BODY)
-    width = ROW_WIDTH + len(s.controller.telemetry_names)
+    width = ROW_WIDTH + len(s.controller.telemetry_names) + (EXTRA_WIDTH if s.effects else 0)
     with _mujoco_warnings() as mj_messages:
         why = "loop=python" if loop == "python" else kernel.unavailable()
         flown = None
@@ -294,7 +294,7 @@ def _python_loop(s: Setup, data: mujoco.MjData, body: int, progress: Callable[[f
     wx = wy = wz = 0.0
     if fault_set is not None:
         fault_set.reset()
-    fault_state = effectiveness = (0.0,) * 4
+    fault_state, effectiveness = (0.0,) * 4, (1.0,) * 4
 
     for k in range(n_steps):
         t = data.time

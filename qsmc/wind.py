@@ -122,6 +122,8 @@ def turbulence(n: int, dt: float, altitude: float, w20: float, airspeed: float, 
 class Wind:
     """The wind velocity (world frame, m/s) at each physics step: mean plus turbulence, as one table."""
 
+    __slots__ = ("mean", "turbulent", "table", "samples")
+
     def __init__(self, mean: tuple[float, float, float], n_steps: int, dt: float, turbulence_cfg: dict | None,
                  seed: int) -> None:
         mean = tuple(float(v) for v in mean)

@@ -37,6 +37,11 @@ def assert_identical(a: FlightLog, b: FlightLog) -> None:
     for name in FlightLog.SERIES:
         x, y = getattr(a, name)[: a.n], getattr(b, name)[: b.n]
         assert x.shape == y.shape and np.ascontiguousarray(x).tobytes() == np.ascontiguousarray(y).tobytes(), name
+    for name in FlightLog.OPTIONAL_SERIES:  # the effects' columns: in both or in neither
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None) == (y is None), name
+        if x is not None:
+            assert x[: a.n].tobytes() == y[: b.n].tobytes(), name
 
 
 needs_kernel = pytest.mark.skipif(kernel.unavailable() is not None, reason=str(kernel.unavailable()))
@@ -69,6 +74,29 @@ CASES = {  # name: (scenario, overrides, controller)
                                             "duration=3"], "proposed"),
     "crash_round_inf": ("hexagon_noise", ["noise.yaw.profile={window: {start: 1.5, value: {sum: [1e308, 1e308]}}}",
                                           "duration=3"], "tsmc"),
+    # the effects beyond the paper (docs/model.md), each alone and all together
+    "motor_lag": ("hexagon_fault", ["duration=44", "vehicle.motor_tau=0.0333333333333333"], "proposed"),
+    "motor_rate_limit": ("hexagon_fault", ["duration=6", "vehicle.motor_tau=0.02", "vehicle.motor_rate_max=20000"],
+                         "aibs"),
+    "motor_from_hover": ("case0_hexagon_nofault", ["duration=4", "initial.position=[0, 0, 0.5]",
+                                                   "vehicle.motor_tau=0.05"], "btsmc"),
+    "fault_library": ("hexagon_fault", [
+        "duration=12", "faults.onset=2", "vehicle.motor_tau=0.02",
+        "faults.rotors=[{rotor: 2, kind: loss_of_effectiveness, k: {sum: [0.3, {window: {start: 5, end: 6, value: 0.5}}]}},"
+        " {rotor: 3, kind: stuck, start: 4, end: 5}, {rotor: 3, kind: stuck, start: 4.5, end: 7},"
+        " {rotor: 4, kind: speed_offset, start: 3, end: 9, delta: {sine: {amplitude: -80, omega: 2}}},"
+        " {rotor: 4, kind: total_loss, start: 10.5, end: 10.52}, {rotor: 1, kind: loss_of_effectiveness, k: 0.0}]"],
+        "proposed"),
+    "total_loss_crash": ("total_rotor_loss", ["duration=41"], "tsmc"),
+    "wind_mean": ("hexagon_fault", ["duration=10", "wind.mean=[3, -1, 0.5]"], "btsmc"),
+    "wind_turbulence": ("hexagon_fault", ["duration=10", "wind.mean=[2, 2, 0]", "wind.turbulence.intensity=severe",
+                                          "sim.control_rate_hz=250"], "proposed"),
+    "sensors_noise": ("hexagon_noise", ["duration=8", "sensors.position.std=0.005", "sensors.velocity.bias=[0.02, 0, 0]",
+                                        "sensors.attitude.std=0.001", "sensors.body_rates.random_walk=1e-3"], "aibs"),
+    "sensors_delay_250hz": ("hexagon_fault", ["duration=6", "sim.control_rate_hz=250", "sensors.delay_steps=2",
+                                              "sensors.body_rates.std=0.002"], "tsmc"),
+    "all_effects": ("rotor_loss_lag_wind", ["duration=44"], "proposed"),
+    "all_effects_x_rk4": ("rotor_loss_lag_wind", ["duration=8", "vehicle.layout=x", "sim.integrator=rk4"], "btsmc"),
 }
 
 
@@ -401,29 +429,35 @@ def test_telemetry_is_declared_once_and_record_logs_it() -> None:
                                   for p in c.TELEMETRY.values()]
 
 
-# The effects beyond the paper: until _kernel.c encodes one, the compiled loop refuses every flight using it
-# (naming it), and "auto" flies it in the Python loop. It must never fly one while ignoring it.
+# The effects beyond the paper: _kernel.c encodes them all (parity cases above). A loop that does not know one
+# must refuse the flight, naming it, and "auto" flies it in the Python loop: never one flown while ignored.
 EFFECT_SETS = {
     "motors": ["vehicle.motor_tau=0.03"],
     "rotor_faults": ["faults.rotors=[{rotor: 2, kind: stuck, start: 1}]"],
     "wind": ["wind.mean=[2, 0, 0]"],
-    "turbulence": ["wind.turbulence.intensity=light", "wind.turbulence.airspeed=3"],
-    "sensors": ["sensors.velocity.std=0.01"],
-    "sensor_delay": ["sensors.delay_steps=1"],
+    "sensors": ["sensors.delay_steps=1"],
 }
 
 
 @needs_kernel
 @pytest.mark.parametrize("case", sorted(EFFECT_SETS))
-def test_the_compiled_loop_refuses_what_it_does_not_encode(case: str) -> None:
+def test_an_effect_the_compiled_loop_does_not_know_is_refused(case: str, monkeypatch) -> None:
     sc = scenario.load(FAULT, ["duration=0.5", *EFFECT_SETS[case]])
-    s = sim.setup(sc)
-    unknown = [e for e in s.effects if e not in kernel._EFFECTS]
-    assert unknown, "this effect is encoded now: give it a parity case in CASES instead"
+    assert sim.setup(sc).effects == (case,)
+    assert sim.simulate(sim.setup(sc)).loop == "compiled"
+    monkeypatch.setattr(kernel, "_EFFECTS", kernel._EFFECTS - {case})
     with pytest.raises(kernel.Unsupported, match="not in the compiled loop"):
-        sim.simulate(s, loop="compiled")
+        sim.simulate(sim.setup(sc), loop="compiled")
     log = sim.simulate(sim.setup(sc))
-    assert log.loop == "python" and kernel._EFFECT_NAMES[unknown[0]] in log.loop_note
+    assert log.loop == "python" and kernel._EFFECT_NAMES[case] in log.loop_note
+
+
+@needs_kernel
+def test_the_effects_columns_are_the_python_ones_in_the_compiled_loop() -> None:
+    a, b = flights(SCEN["rotor_loss_lag_wind"], ["duration=3"])
+    for name in FlightLog.OPTIONAL_SERIES:
+        x, y = getattr(a, name), getattr(b, name)
+        assert x is not None and x[: a.n].tobytes() == y[: b.n].tobytes(), name
 
 
 def test_every_setup_field_is_known_to_the_compiled_loop() -> None:
