@@ -68,8 +68,8 @@ ENCODED: dict[type, tuple[str, ...]] = {
     MotorLag: ("tau", "rate_max", "dt", "decay", "max_step", "omega"),  # tau, rate_max, dt: as decay and max_step
     FaultSet: ("faults", "omega_max", "by_rotor", "frozen", "state", "effectiveness", "overridden"),  # state: per step
     RotorFault: ("rotor", "kind", "start", "end", "value"),
-    Wind: ("mean", "turbulent", "table", "samples"),  # table: what the loop reads; samples: its rows as lists
-    Sensors: ("table", "samples", "delay"),
+    Wind: ("mean", "turbulent", "table"),
+    Sensors: ("table", "delay"),
 }
 MAX_FAULTS = 64  # rotor faults the compiled loop holds (their stuck speeds live in its state)
 MAX_DELAY = 1000  # sensors.delay_steps, as the schema bounds it
