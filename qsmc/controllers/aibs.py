@@ -73,7 +73,10 @@ ATTITUDE = block(  # ABFNITSM (reconstruction of [J24])
 class AIBSAxis:
     """Adaptive integral backstepping for one position axis; returns the commanded acceleration."""
 
-    __slots__ = ("c1", "c2", "lam", "gamma", "sigma", "d_max", "phi", "chi", "d_hat", "z2")
+    LAW_ID = 4  # its number in qsmc/_kernel.c (the compiled loop)
+    PARAMS = ("c1", "c2", "lam", "gamma", "sigma", "d_max", "phi")  # gains, fixed in flight
+    STATE = ("chi", "d_hat", "z2")  # what step() changes
+    __slots__ = PARAMS + STATE
 
     def __init__(self, c1: float, c2: float, lam: float, gamma: float, sigma: float, D0: float, D_max: float,
                  boundary: float) -> None:
@@ -100,8 +103,10 @@ class AIBSAxis:
 class ABFNITSMAxis:
     """Adaptive backstepping fast non-singular integral TSM for one attitude axis; returns J·u."""
 
-    __slots__ = ("c1", "k1", "k2", "gam", "k3", "gamma_rho", "sigma", "rho_max", "phi", "J", "integral",
-                 "rho", "s")
+    LAW_ID = 5  # its number in qsmc/_kernel.c (the compiled loop)
+    PARAMS = ("c1", "k1", "k2", "gam", "k3", "gamma_rho", "sigma", "rho_max", "phi", "J")  # gains, fixed in flight
+    STATE = ("integral", "rho", "s")  # what step() changes
+    __slots__ = PARAMS + STATE
 
     def __init__(self, c1: float, k1: float, k2: float, gamma_exp: float, k3: float, rho0: float, gamma_rho: float,
                  sigma: float, rho_max: float, boundary: float, J: float) -> None:
@@ -131,8 +136,10 @@ class AIBS(Cascade):
     """AIBS position loop and ABFNITSM attitude loop (reconstruction of [J24])."""
 
     name = "aibs"
-    telemetry_names = ("z2_x", "z2_y", "z2_z", "D_hat_x", "D_hat_y", "D_hat_z", "s_roll", "s_pitch", "s_yaw",
-                       "rho_roll", "rho_pitch", "rho_yaw")
+    LAWS = (AIBSAxis,) * 3 + (ABFNITSMAxis,) * 3  # Cascade.AXES
+    TELEMETRY = {"z2_x": "px.z2", "z2_y": "py.z2", "z2_z": "pz.z2", "D_hat_x": "px.d_hat", "D_hat_y": "py.d_hat",
+                 "D_hat_z": "pz.d_hat", "s_roll": "ax.s", "s_pitch": "ay.s", "s_yaw": "az.s", "rho_roll": "ax.rho",
+                 "rho_pitch": "ay.rho", "rho_yaw": "az.rho"}
 
     def __init__(self, vehicle: VehicleParams, xy: dict, z: dict, attitude: dict, shaping: dict,
                  yaw0: float = 0.0) -> None:
@@ -141,13 +148,6 @@ class AIBS(Cascade):
         self.ax = ABFNITSMAxis(J=self.jx, **attitude)
         self.ay = ABFNITSMAxis(J=self.jy, **attitude)
         self.az = ABFNITSMAxis(J=self.jz, **attitude)
-
-    def record(self) -> None:
-        tl = self.telemetry
-        tl[0], tl[1], tl[2] = self.px.z2, self.py.z2, self.pz.z2
-        tl[3], tl[4], tl[5] = self.px.d_hat, self.py.d_hat, self.pz.d_hat
-        tl[6], tl[7], tl[8] = self.ax.s, self.ay.s, self.az.s
-        tl[9], tl[10], tl[11] = self.ax.rho, self.ay.rho, self.az.rho
 
 
 ENTRY = register(Entry(
