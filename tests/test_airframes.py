@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import dataclasses
 import math
 
@@ -11,7 +13,7 @@ import pytest
 from qsmc import airframes, kernel, scenario, sim
 from qsmc.model import VehicleParams, allocation_matrix, build_model
 
-from conftest import ROOT
+ROOT = Path(__file__).resolve().parent.parent
 
 P = VehicleParams()
 

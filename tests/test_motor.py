@@ -3,6 +3,8 @@ MuJoCo's own actuator filter is not used (it lags ctrl = ω², not ω; docs/mode
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import math
 
 import mujoco
@@ -13,7 +15,7 @@ from qsmc import scenario, sim
 from qsmc.model import INTEGRATORS, VehicleParams, build_model, build_spec
 from qsmc.motor import MotorLag
 
-from conftest import ROOT
+ROOT = Path(__file__).resolve().parent.parent
 
 P = VehicleParams()
 DT = 0.001

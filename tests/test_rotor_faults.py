@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import math
 import random
 
@@ -12,7 +14,7 @@ from qsmc import scenario, sim
 from qsmc.plant import Constant, RotorFaults, Sine, Sum, Window
 from qsmc.rotor_faults import FaultSet, RotorFault, bounds
 
-from conftest import ROOT
+ROOT = Path(__file__).resolve().parent.parent
 
 FAULT = ROOT / "scenarios" / "hexagon_fault.yaml"
 W = [700.0, 710.0, 720.0, 730.0]

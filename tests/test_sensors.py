@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import math
 
 import numpy as np
@@ -10,7 +12,7 @@ import pytest
 from qsmc import scenario, sim
 from qsmc.sensors import Sensors
 
-from conftest import ROOT
+ROOT = Path(__file__).resolve().parent.parent
 
 CFG = {"delay_steps": 0, **{g: {"std": 0.0, "bias": (0.0, 0.0, 0.0), "random_walk": 0.0}
                             for g in ("position", "velocity", "attitude", "body_rates")}}

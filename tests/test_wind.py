@@ -10,6 +10,8 @@ each estimator, computed from the sample length:
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import math
 
 import numpy as np
@@ -17,7 +19,7 @@ import pytest
 
 from qsmc import scenario, sim, wind
 
-from conftest import ROOT
+ROOT = Path(__file__).resolve().parent.parent
 
 N, DT, V, H = 2**21, 0.01, 10.0, 3.048
 W20 = wind.INTENSITY_W20["moderate"]
