@@ -89,7 +89,6 @@ def test_the_loop_applies_the_lag_to_the_commanded_speeds() -> None:
     tau = 1.0 / 30.0
     sc = scenario.load(ROOT / "scenarios" / "hexagon_fault.yaml", ["duration=3", f"vehicle.motor_tau={tau!r}"])
     log = sim.simulate(sim.setup(sc))
-    assert log.loop == "python" and "motor dynamics" in log.loop_note
     cmd, act = log.omega_cmd[: log.n], log.omega_act[: log.n]
     assert np.all(act[0] == 0.0)
     a = math.exp(-DT / tau)

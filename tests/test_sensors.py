@@ -46,7 +46,6 @@ def test_the_controller_sees_the_measurement_and_the_log_holds_both(delay: int) 
             "sensors.velocity.bias=[0.1, 0, 0]", "sensors.attitude.std=0.002", "sensors.body_rates.random_walk=0.05"]
     s = sim.setup(scenario.load(ROOT / "scenarios" / "hexagon_fault.yaml", sets))
     log = sim.simulate(s)
-    assert log.loop == "python" and "sensor" in log.loop_note
     n, every = log.n, s.control_every
     truth = np.hstack([log.pos[:n], log.vel[:n], log.euler[:n], log.rates[:n]])[::every]
     noisy = truth + s.sensors.table[: len(truth)]

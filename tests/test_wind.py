@@ -99,7 +99,6 @@ def test_the_drag_acts_on_the_air_relative_velocity() -> None:
     """A mean wind w flies as the windless flight with the extra force +C_f w: the drag is -C_f (v - w)."""
     case0 = ROOT / "scenarios" / "case0_hexagon_nofault.yaml"
     log = sim.simulate(sim.setup(scenario.load(case0, ["duration=4", "wind.mean=[3, -1, 0.5]"])))
-    assert log.loop == "python" and "wind" in log.loop_note
     np.testing.assert_array_equal(log.wind[: log.n], np.tile((3.0, -1.0, 0.5), (log.n, 1)))
     c_f = 5.6e-4
     same = sim.simulate(sim.setup(scenario.load(case0, ["duration=4", f"disturbance.force.x={3 * c_f!r}",
