@@ -52,23 +52,27 @@ controller:
              mu: 0.05, eta_max: 200.0, boundary: 0.05, nu_max: 500.0}
   shaping: {max_tilt: 0.6, min_lift: 1.0, omega_n: 25.0, zeta: 1.0}
 
-assertions:               # measured (docs/beyond_the_paper.md), bounds with margin; `qsmc compare` checks all four
-  - {metric: crashed, equals: false}
-  - {metric: rmse_pos, after: 10.0, before: 40.0, below: 0.015}   # m; measured 0.0091 before the fault
-  - {metric: rmse_pos, after: 45.0, below: 0.07}           # m; measured 0.045 after the fault
-  - {metric: max_pos_error, after: 45.0, below: 0.40}      # m; measured 0.11 (seeds 1-8: 0.11-0.28, it is sensitive)
-  - {metric: rmse_att, after: 10.0, below: 0.12}           # rad; measured 0.088 (the sensor noise)
+assertions:               # measured (docs/beyond_the_paper.md), bounds with margin; each for the kind it names
+  - {metric: crashed, equals: false, controller: proposed}
+  - {metric: rmse_pos, after: 10.0, before: 40.0, below: 0.015, controller: proposed}   # m; measured 0.0091
+  - {metric: rmse_pos, after: 45.0, below: 0.07, controller: proposed}    # m; measured 0.045 (seeds 1-8: 0.044-0.055)
+  - {metric: max_pos_error, after: 45.0, below: 0.40, controller: proposed}   # m; measured 0.11 (seeds 1-8: 0.11-0.28)
+  - {metric: rmse_att, after: 10.0, below: 0.12, controller: proposed}    # rad; measured 0.088 (the sensor noise)
   # tsmc: crashes at take-off (t = 1.1 s) with this seed, in 6 of seeds 1-8: too seed-sensitive to assert
   - {metric: crashed, equals: false, controller: btsmc}
-  - {metric: rmse_pos, after: 45.0, below: 0.015, controller: btsmc}   # m; measured 0.0081
+  - {metric: rmse_pos, after: 45.0, below: 0.015, controller: btsmc}     # m; measured 0.0081
   - {metric: crashed, equals: false, controller: aibs}
-  - {metric: rmse_pos, after: 45.0, below: 0.015, controller: aibs}    # m; measured 0.0088
+  - {metric: rmse_pos, after: 45.0, below: 0.015, controller: aibs}      # m; measured 0.0088
+
+metrics:                  # how every metric is defined, for qsmc run, the assertions and qsmc compare alike
+  settle: 10.0            # s: the take-off ends; the tracking (t >= 10 s) and pre-fault (10-40 s) windows start here
+  recovery:
+    band: 0.2             # m: recovered once |e_p| stays below this after the fault
+    hold: 5.0             # s: recovered only if in the band from then to the end, for at least this long
+  lost_band: 1.0          # m: "lost control" once the position error exceeds this
 
 compare:                  # qsmc compare (docs/baselines.md); baselines fly their documented default gains
   controllers: [proposed, tsmc, btsmc, aibs]
-  settle: 10.0            # s: the pre-fault window and the attitude RMSE start after the take-off
-  recovery_band: 0.2      # m: recovery once |e_p| stays below this after the fault
-  lost_band: 1.0          # m: "lost control" once the position error exceeds this
   assertions: []          # the paper's claims are about Case 1; here the per-flight assertions above hold
 
 output:

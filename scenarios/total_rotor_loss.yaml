@@ -52,23 +52,20 @@ controller:
              mu: 0.05, eta_max: 200.0, boundary: 0.05, nu_max: 500.0}
   shaping: {max_tilt: 0.6, min_lift: 1.0, omega_n: 25.0, zeta: 1.0}
 
-assertions:               # measured (docs/beyond_the_paper.md): every controller crashes within 0.3 s of the loss
-  - {metric: crashed, equals: true, controller: proposed}
-  - {metric: crash_time, above: 40.0, below: 41.0, controller: proposed}   # s; measured 40.17 (tilt over 80 deg)
-  - {metric: rmse_pos, after: 10.0, before: 40.0, below: 0.15, controller: proposed}  # m; measured 0.109 (healthy)
-  - {metric: crashed, equals: true, controller: tsmc}
-  - {metric: crash_time, above: 40.0, below: 41.0, controller: tsmc}       # s; measured 40.18
-  - {metric: crashed, equals: true, controller: btsmc}
-  - {metric: crash_time, above: 40.0, below: 41.0, controller: btsmc}      # s; measured 40.26
-  - {metric: crashed, equals: true, controller: aibs}
-  - {metric: crash_time, above: 40.0, below: 41.0, controller: aibs}       # s; measured 40.22
+assertions:               # every flight, whichever controller flies (measured: docs/beyond_the_paper.md)
+  - {metric: crashed, equals: true}                        # all four flip over within 0.26 s of the loss
+  - {metric: crash_time, above: 40.0, below: 41.0}         # s; measured 40.17, 40.18, 40.26, 40.22
+  - {metric: rmse_pos, after: 10.0, before: 40.0, below: 0.15}   # m; measured 0.004-0.109 before the loss
+
+metrics:                  # how every metric is defined, for qsmc run, the assertions and qsmc compare alike
+  settle: 10.0            # s: the take-off ends; the tracking (t >= 10 s) and pre-fault (10-40 s) windows start here
+  recovery:
+    band: 0.2             # m: recovered once |e_p| stays below this after the fault
+    hold: 5.0             # s: recovered only if in the band from then to the end, for at least this long
+  lost_band: 1.0          # m: "lost control" once the position error exceeds this
 
 compare:                  # qsmc compare (docs/baselines.md); baselines fly their documented default gains
   controllers: [proposed, tsmc, btsmc, aibs]
-  settle: 10.0            # s: the pre-fault window and the attitude RMSE start after the take-off
-  recovery_band: 0.2      # m: above every controller's pre-fault max error (the Table 3 disturbance alone
-                          # moves the proposed controller by up to 0.16 m), so recovery measures the fault
-  lost_band: 1.0          # m: "lost control" once the position error exceeds this
   assertions: []
 
 output:
