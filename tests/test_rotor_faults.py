@@ -131,7 +131,7 @@ def test_the_rrd_has_a_fault_lane_per_rotor_and_the_wind(tmp_path, capsys) -> No
     out = tmp_path / "f.rrd"
     code = cli.main(["run", str(FAULT), "--quiet", "--out", str(out), "--set", "duration=2", "--set", "faults.onset=1",
                      "--set", "faults.rotors=[{rotor: 3, kind: stuck}]", "--set", "wind.mean=[2, 1, 0]",
-                     "--set", "sensors.position.std=0.01", "--set", "assertions=[]"])
+                     "--set", "sensors.position.std=0.01", "--set", "assertions=[{metric: max_tilt, below: 10}]"])
     assert code == 0, capsys.readouterr()
     rows, chunks, _ = read_back(out)
     for entity in [f"/proposed/status/rotor{i}" for i in range(1, 5)] + [
