@@ -130,8 +130,9 @@ def test_the_rrd_has_a_fault_lane_per_rotor_and_the_wind(tmp_path, capsys) -> No
 
     out = tmp_path / "f.rrd"
     code = cli.main(["run", str(FAULT), "--quiet", "--out", str(out), "--set", "duration=2", "--set", "faults.onset=1",
-                     "--set", "faults.rotors=[{rotor: 3, kind: stuck}]", "--set", "wind.mean=[2, 1, 0]",
-                     "--set", "sensors.position.std=0.01", "--set", "assertions=[{metric: max_tilt, below: 10}]"])
+                     "--set", "faults.rotor_speed=[]", "--set", "faults.rotors=[{rotor: 3, kind: stuck, end: 1.05}]",
+                     "--set", "wind.mean=[2, 1, 0]", "--set", "sensors.position.std=0.01",
+                     "--set", "assertions=[{metric: crashed, equals: false}]"])
     assert code == 0, capsys.readouterr()
     rows, chunks, _ = read_back(out)
     for entity in [f"/proposed/status/rotor{i}" for i in range(1, 5)] + [
@@ -139,5 +140,5 @@ def test_the_rrd_has_a_fault_lane_per_rotor_and_the_wind(tmp_path, capsys) -> No
             "/proposed/plant/position_measured/x", "/proposed/plant/velocity_measured/z",
             "/proposed/plant/body_rates/p"]:
         assert entity in chunks, entity
-    assert rows["/proposed/status/rotor3"] == 2  # healthy, then stuck from t > 1 s
+    assert rows["/proposed/status/rotor3"] == 3  # healthy, stuck for 1 < t < 1.05 s, healthy
     assert rows["/proposed/status/rotor4"] == 1  # no fault on rotor 4: healthy throughout
