@@ -1,6 +1,6 @@
-"""Command line: ``qsmc run SCENARIO``, ``qsmc compare SCENARIO``, ``qsmc export SOURCE``. Exit status 0 = assertions
-hold, 1 = one failed, 2 = bad input, 3 = an output file could not be written, 5 = flown but no assertion applied
-(nothing was checked; as pytest's 5 for "no tests collected"), 130 = interrupted."""
+"""Command line: ``qsmc run SCENARIO``, ``qsmc compare SCENARIO``, ``qsmc export SOURCE``, ``qsmc sweep SWEEP``.
+Exit status 0 = assertions hold, 1 = one failed, 2 = bad input, 3 = an output file could not be written, 5 = flown
+but no assertion applied (nothing was checked; as pytest's 5 for "no tests collected"), 130 = interrupted."""
 
 from __future__ import annotations
 
@@ -84,6 +84,25 @@ def _parser() -> argparse.ArgumentParser:
                    help="scenario only: override a scenario value (repeatable)")
     e.add_argument("--controller", metavar="KIND", help="scenario only: fly this controller instead")
     e.add_argument("--flight", metavar="NAME", help=".rrd only: which flight of a compare.rrd (e.g. tsmc)")
+
+    w = sub.add_parser("sweep", help="fly a campaign: grids and random draws over any scenario key",
+                       description="Fly every flight of a sweep file (docs/sweeps.md) without .rrd files, resuming "
+                                   "from the output directory's journal; write the rows (Parquet, CSV), a summary, "
+                                   "envelope figures and an .rrd of the worst flights. Exit 0 if every assertion "
+                                   "holds, 1 if one fails or a flight raised, 2 on bad input (nothing flown), 3 if an "
+                                   "output file cannot be written.")
+    w.add_argument("sweep", help="sweep YAML file, e.g. sweeps/fault_envelope.yaml")
+    w.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="override a value of the base scenario for every flight, e.g. --set duration=5 (repeatable)")
+    w.add_argument("--out", metavar="DIR", help="output directory (default: runs/<sweep name>/)")
+    w.add_argument("--jobs", type=int, metavar="N", help="worker processes (local) or CPUs of a new Ray instance "
+                                                         "(default: the CPU count)")
+    w.add_argument("--engine", choices=("local", "ray"), default="local", help="local process pool (default) or Ray")
+    w.add_argument("--address", help="Ray cluster address (e.g. auto, 10.0.0.1:6379); default: start Ray here")
+    w.add_argument("--dry-run", action="store_true", help="check the file, print the flight count and a time estimate")
+    w.add_argument("--retry-errors", action="store_true", help="fly again the flights whose rows are errors")
+    w.add_argument("--no-rrd", action="store_true", help="do not fly the worst flights again into .rrd files")
+    w.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
     return p
 
 
@@ -351,6 +370,10 @@ def main(argv: list[str] | None = None) -> int:
                 from .scenario import ScenarioError, one_line
 
                 try:
+                    if args.command == "sweep":
+                        from .campaign import cmd_sweep
+
+                        return cmd_sweep(args)
                     return {"run": cmd_run, "compare": cmd_compare, "export": cmd_export}[args.command](args)
                 except (ScenarioError, BadInput) as e:
                     print(f"qsmc: {one_line(str(e))}", file=sys.stderr)
