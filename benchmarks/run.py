@@ -46,7 +46,7 @@ sys.path.insert(0, str(ROOT))
 import mujoco  # noqa: E402
 
 from qsmc import metrics, scenario, sim  # noqa: E402
-from qsmc.model import build_model  # noqa: E402
+from qsmc.plant import build_model  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "hexagon_fault.yaml"
 EFFECTS = ["vehicle.motor_tau=0.0333333333333333", "wind.mean=[3, 0, 0]", "wind.turbulence.intensity=moderate",

@@ -11,7 +11,7 @@ Sources:
   [F15]  Förster, "System Identification of the Crazyflie 2.0 Nano Quadrocopter", ETH Zürich, 2015,
          as RotorPy transcribes it (rotorpy/vehicles/crazyflie_params.py, spencerfolk/rotorpy).
 
-This module imports nothing from qsmc: the schema (scenario.py) and the model (model.py) both read it.
+This module imports nothing from qsmc: the schema (scenario.py) and the plant (plant.py) both read it.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import math
 
 _S = math.sqrt(0.5)
 # Unit arm directions in the body frame (x forward, y left), rotor 1 first. The spin pattern
-# (model.ROTOR_SPIN: rotors 1 and 3 clockwise) is the same in both: opposite rotors spin alike.
+# (plant.ROTOR_SPIN: rotors 1 and 3 clockwise) is the same in both: opposite rotors spin alike.
 LAYOUTS: dict[str, tuple[tuple[float, float], ...]] = {
     "+": ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)),  # [Z25]: rotor 1 at +x, 2 at +y, 3 at -x, 4 at -y
     "x": ((_S, _S), (-_S, _S), (-_S, -_S), (_S, -_S)),  # "+" turned 45 deg: 1 front-left, 2 rear-left, ...

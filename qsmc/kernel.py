@@ -33,9 +33,12 @@ from .controllers.cascade import Cascade
 from .controllers.command_filter import CommandFilter
 from .controllers.shaping import AttitudeReference
 from .flightlog import EXTRA_LAYOUT, ROW_LAYOUT, ROW_WIDTH, ExitStatus, NumericError
-from .model import Allocator, VehicleParams
+from .plant import Allocator, VehicleParams
 from .motor import MotorLag
-from .plant import AttitudeNoise, Constant, Disturbance, Profile, RotorFaults, Sine, Sum, Window
+from .disturbance import Disturbance
+from .profiles import Constant, Profile, Sine, Sum, Window
+from .rotor_faults import RotorFaults
+from .sensors import AttitudeNoise
 from .rotor_faults import KINDS as FAULT_KINDS, FaultSet, RotorFault
 from .sensors import Sensors
 from .wind import Wind

@@ -1,157 +1,156 @@
-"""What acts on the plant besides the controller: rotor-speed faults, disturbance forces, sensor noise.
+"""The MuJoCo plant: MJCF loading, scenario overrides through `mujoco.MjSpec`, and the allocation M_c.
 
-Time profiles are structured YAML terms, never code: a number (constant), or a mapping with exactly
-one of ``constant``, ``sine``, ``window``, ``sum`` (see docs/scenarios.md).
+Paper: Zhang et al., Drones 2025, 9, 82 ([Z25]); M_c is eqs. 56-57, derived here from the compiled
+model (site positions and actuator gears) so the allocation and the physics cannot disagree in sign.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from pathlib import Path
 
+import mujoco
 import numpy as np
 
+from .airframes import LAYOUTS
+from .vehicle import VehicleParams
 
-class Profile:
-    """f(t) built from structured terms; evaluation is plain float arithmetic."""
+MODELS = Path(__file__).resolve().parent.parent / "models"  # a checkout (or an editable install)
+if not (MODELS / "scene.xml").exists():  # an installed wheel: setup.py copies models/ into the package
+    MODELS = Path(__file__).resolve().parent / "models"
+SCENE_XML = MODELS / "scene.xml"  # the floor and light; includes the vehicle, quadrotor.xml
+MODEL_XML = SCENE_XML  # what qsmc flies
+HOVER_KEY = "hover"
 
-    __slots__ = ()
-
-    def __call__(self, t: float) -> float:  # pragma: no cover - interface
-        raise NotImplementedError
-
-
-class Constant(Profile):
-    __slots__ = ("value",)
-
-    def __init__(self, value: float) -> None:
-        self.value = float(value)
-
-    def __call__(self, t: float) -> float:
-        return self.value
-
-
-class Sine(Profile):
-    """amplitude * sin(omega * t + phase) + offset; omega in rad/s."""
-
-    __slots__ = ("amplitude", "omega", "phase", "offset")
-
-    def __init__(self, amplitude: float, omega: float, phase: float = 0.0, offset: float = 0.0) -> None:
-        self.amplitude, self.omega, self.phase, self.offset = float(amplitude), float(omega), float(phase), float(offset)
-
-    def __call__(self, t: float) -> float:
-        return self.amplitude * math.sin(self.omega * t + self.phase) + self.offset
+BODY = "quadrotor"
+ROTOR_DIRS = LAYOUTS["+"]  # "+" layout (the paper's), unit arm directions; airframes.LAYOUTS has "x" too
+ROTOR_SPIN = (1, -1, 1, -1)  # sign of the reaction torque about body z (rotors 1, 3 spin clockwise)
+INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
 
 
-class Window(Profile):
-    """``value(t)`` for start <= t < end, else 0 (a step when end is infinite)."""
-
-    __slots__ = ("start", "end", "value")
-
-    def __init__(self, start: float, end: float, value: Profile) -> None:
-        self.start, self.end, self.value = float(start), float(end), value
-
-    def __call__(self, t: float) -> float:
-        return self.value(t) if self.start <= t < self.end else 0.0
-
-
-class Sum(Profile):
-    __slots__ = ("terms",)
-
-    def __init__(self, terms: list[Profile]) -> None:
-        self.terms = tuple(terms)
-
-    def __call__(self, t: float) -> float:
-        total = 0.0
-        for f in self.terms:
-            total += f(t)
-        return total
-
-
-def profile_from_config(cfg: object) -> Profile:
-    """Build a Profile from a validated profile term (see scenario schema)."""
-    if isinstance(cfg, (int, float)):
-        return Constant(cfg)
-    assert isinstance(cfg, dict) and len(cfg) == 1, cfg
-    (kind, arg), = cfg.items()
-    if kind == "constant":
-        return Constant(arg)
-    if kind == "sine":
-        omega = arg["omega"] if arg.get("omega") is not None else 2.0 * math.pi * arg["frequency_hz"]
-        return Sine(arg["amplitude"], omega, arg.get("phase", 0.0), arg.get("offset", 0.0))
-    if kind == "window":
-        return Window(arg["start"], arg.get("end", math.inf), profile_from_config(arg["value"]))
-    if kind == "sum":
-        return Sum([profile_from_config(c) for c in arg])
-    raise ValueError(f"unknown profile term {kind!r}")
+def build_spec(p: VehicleParams, timestep: float = 0.001, integrator: str = "euler",
+               xml_path: Path | str = MODEL_XML) -> mujoco.MjSpec:
+    """Load the MJCF and apply `p`, the timestep and the integrator through MjSpec."""
+    spec = mujoco.MjSpec.from_file(str(xml_path))
+    body = spec.body(BODY)
+    body.mass = p.mass
+    body.inertia = list(p.inertia)
+    d = p.arm_length
+    for i, (cx, cy) in enumerate(LAYOUTS[p.layout], start=1):
+        spec.site(f"rotor{i}").pos = [cx * d, cy * d, 0.0]
+        spec.geom(f"arm{i}").fromto = [0.0, 0.0, 0.0, cx * d, cy * d, 0.0]
+        spec.geom(f"prop{i}").pos = [cx * d, cy * d, 0.01]
+        act = spec.actuator(f"rotor{i}")
+        act.gear = [0.0, 0.0, p.c_t, 0.0, 0.0, ROTOR_SPIN[i - 1] * p.c_m]
+        act.ctrlrange = [0.0, p.omega_max**2]
+    spec.option.timestep = timestep
+    spec.option.integrator = INTEGRATORS[integrator]
+    spec.option.gravity = [0.0, 0.0, -p.gravity]
+    hover = spec.key(HOVER_KEY)
+    if hover is not None:  # the keyframe holds this vehicle's hover, whatever the overrides
+        hover.ctrl = [p.mass * p.gravity / (4.0 * p.c_t)] * 4
+    return spec
 
 
-def _is_zero(p: Profile) -> bool:
-    return isinstance(p, Constant) and p.value == 0.0
+def build_model(p: VehicleParams, timestep: float = 0.001, integrator: str = "euler",
+                xml_path: Path | str = MODEL_XML) -> mujoco.MjModel:
+    return build_spec(p, timestep, integrator, xml_path).compile()
 
 
-@dataclass
-class RotorFaults:
-    """[Z25] Table 5: ω_actual = clip(ω_cmd + Δω_i(t), 0, ω_max) for t > onset. The controller never sees Δω."""
+def allocation_matrix(model: mujoco.MjModel) -> np.ndarray:
+    """M_c (eq. 57) from the compiled model: column i is the body wrench [T, Mx, My, Mz] per unit ctrl_i.
 
-    onset: float  # s; faults act for t > onset
-    delta: tuple[Profile, Profile, Profile, Profile]  # rad/s per rotor
-    omega_max: float  # rad/s
-
-    def apply(self, t: float, omega_cmd: list[float]) -> list[float]:
-        hi = self.omega_max
-        if t <= self.onset:
-            return [hi if w > hi else w for w in omega_cmd]
-        out = []
-        for w, d in zip(omega_cmd, self.delta):
-            w = w + d(t)
-            out.append(0.0 if w < 0.0 else hi if w > hi else w)
-        return out
-
-
-@dataclass
-class Disturbance:
-    """[Z25] Table 3: external force in the world frame (N) and torque in the body frame (N m)."""
-
-    force: tuple[Profile, Profile, Profile]
-    torque: tuple[Profile, Profile, Profile]
-
-    @property
-    def has_torque(self) -> bool:
-        """Some torque profile is not the constant 0 (the loop then rotates it to the world frame)."""
-        return any(not _is_zero(p) for p in self.torque)
-
-    @property
-    def has_force(self) -> bool:
-        """Anything acts at all (force or torque): else the loop skips evaluating the profiles."""
-        return self.has_torque or any(not _is_zero(p) for p in self.force)
-
-    def __call__(self, t: float) -> tuple[float, float, float, float, float, float]:
-        f, m = self.force, self.torque
-        return (f[0](t), f[1](t), f[2](t), m[0](t), m[1](t), m[2](t))
+    The wrench is taken about the body's centre of mass in body axes, from each actuator's site
+    position and orientation and its gear; this is what MuJoCo applies for a site transmission.
+    """
+    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BODY)
+    com = model.body_ipos[bid]
+    mc = np.zeros((4, model.nu))
+    for a in range(model.nu):
+        sid = model.actuator_trnid[a, 0]
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, model.site_quat[sid])
+        rot = rot.reshape(3, 3)
+        gear = model.actuator_gear[a]
+        force = rot @ gear[:3]
+        torque = rot @ gear[3:] + np.cross(model.site_pos[sid] - com, force)
+        mc[:, a] = (force[2], torque[0], torque[1], torque[2])
+    return mc
 
 
-class AttitudeNoise:
-    """[Z25] Case 3: noise added to the roll, pitch and yaw the controller measures (rad).
+def rotor_positions(model: mujoco.MjModel) -> np.ndarray:
+    """(nu, 3) rotor site positions in the body frame, m."""
+    return np.array([model.site_pos[model.actuator_trnid[a, 0]] for a in range(model.nu)])
 
-    Each channel is Gaussian(mean, variance) from a seeded generator plus a deterministic profile,
-    active for t >= start. Samples are drawn up front, one per control step, so runs are reproducible.
+
+class Allocator:
+    """Maps a wrench command [T, Mx, My, Mz] to rotor ω² in [0, ω_max²] (eq. 56) with priorities.
+
+    Priority under saturation: thrust first (clipped to [0, 4 C_T ω_max²]), then roll/pitch moments
+    (scaled down together, keeping their direction, only if they do not fit around the thrust), and
+    yaw is given up first (scaled down to what still fits). Non-finite commands give all rotors 0.
     """
 
-    __slots__ = ("samples", "profile", "start")
+    __slots__ = ("mc", "minv", "hi", "t_max")
 
-    def __init__(self, mean: tuple[float, float, float], variance: tuple[float, float, float],
-                 profile: tuple[Profile, Profile, Profile], start: float, n_steps: int, seed: int) -> None:
-        rng = np.random.default_rng(seed)
-        std = np.sqrt(np.asarray(variance, dtype=float))
-        draws = rng.standard_normal((n_steps, 3)) * std + np.asarray(mean, dtype=float)
-        self.samples = draws.tolist()
-        self.profile = profile
-        self.start = float(start)
+    def __init__(self, mc: np.ndarray, omega_max: float) -> None:
+        inv = np.linalg.inv(mc)
+        self.mc = tuple(tuple(float(v) for v in row) for row in mc)
+        self.minv = tuple(tuple(float(v) for v in row) for row in inv)
+        self.hi = omega_max**2
+        self.t_max = float(sum(mc[0])) * self.hi
 
-    def __call__(self, k: int, t: float) -> tuple[float, float, float]:
-        if t < self.start:
-            return (0.0, 0.0, 0.0)
-        g = self.samples[k]
-        p = self.profile
-        return (g[0] + p[0](t), g[1] + p[1](t), g[2] + p[2](t))
+    @staticmethod
+    def _fit(base: list[float], dirn: list[float], hi: float) -> float:
+        """Largest a in [0, 1] with 0 <= base + a*dirn <= hi."""
+        a = 1.0
+        for b, v in zip(base, dirn):
+            if v > 1e-12:
+                c = (hi - b) / v
+            elif v < -1e-12:
+                c = -b / v
+            else:
+                continue
+            if c < a:
+                a = c
+        return a if a > 0.0 else 0.0
+
+    def allocate(self, thrust: float, mx: float, my: float, mz: float) -> tuple[list[float], bool]:
+        """Return (ω² per rotor, saturated)."""
+        if not (math.isfinite(thrust) and math.isfinite(mx) and math.isfinite(my) and math.isfinite(mz)):
+            return [0.0, 0.0, 0.0, 0.0], True
+        hi = self.hi
+        sat = False
+        if thrust < 0.0:
+            thrust, sat = 0.0, True
+        elif thrust > self.t_max:
+            thrust, sat = self.t_max, True
+        m = self.minv
+        base = [r[0] * thrust for r in m]
+        rp = [r[1] * mx + r[2] * my for r in m]
+        a = self._fit(base, rp, hi)
+        if a < 1.0:
+            sat = True
+            base = [b + a * v for b, v in zip(base, rp)]
+        else:  # b + 1.0 * v == b + v exactly
+            base = [b + v for b, v in zip(base, rp)]
+        yaw = [r[3] * mz for r in m]
+        a = self._fit(base, yaw, hi)
+        if a < 1.0:
+            sat = True
+            u = [b + a * v for b, v in zip(base, yaw)]
+        else:
+            u = [b + v for b, v in zip(base, yaw)]
+        return [0.0 if x < 0.0 else hi if x > hi else x for x in u], sat
+
+    def wrench(self, u: list[float]) -> tuple[float, float, float, float]:
+        """[T, Mx, My, Mz] produced by rotor ω² `u` (M_c @ u)."""
+        u0, u1, u2, u3 = u
+        (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3), (d0, d1, d2, d3) = self.mc
+        return (a0 * u0 + a1 * u1 + a2 * u2 + a3 * u3, b0 * u0 + b1 * u1 + b2 * u2 + b3 * u3,
+                c0 * u0 + c1 * u1 + c2 * u2 + c3 * u3, d0 * u0 + d1 * u1 + d2 * u2 + d3 * u3)

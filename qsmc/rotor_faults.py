@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .plant import Profile
+from .profiles import Profile
 
 SPEED_OFFSET, LOSS_OF_EFFECTIVENESS, STUCK, TOTAL_LOSS = "speed_offset", "loss_of_effectiveness", "stuck", "total_loss"
 KINDS = (SPEED_OFFSET, LOSS_OF_EFFECTIVENESS, STUCK, TOTAL_LOSS)
@@ -109,7 +109,7 @@ class FaultSet:
 
 def bounds(p: Profile) -> tuple[float, float]:
     """An interval that surely holds every value of profile `p` (for checking k ∈ [0, 1] at load time)."""
-    from .plant import Constant, Sine, Sum, Window
+    from .profiles import Constant, Sine, Sum, Window
 
     if isinstance(p, Constant):
         return p.value, p.value
@@ -126,3 +126,22 @@ def bounds(p: Profile) -> tuple[float, float]:
             lo, hi = lo + a, hi + b
         return lo, hi
     return -math.inf, math.inf
+
+
+@dataclass
+class RotorFaults:
+    """[Z25] Table 5: ω_actual = clip(ω_cmd + Δω_i(t), 0, ω_max) for t > onset. The controller never sees Δω."""
+
+    onset: float  # s; faults act for t > onset
+    delta: tuple[Profile, Profile, Profile, Profile]  # rad/s per rotor
+    omega_max: float  # rad/s
+
+    def apply(self, t: float, omega_cmd: list[float]) -> list[float]:
+        hi = self.omega_max
+        if t <= self.onset:
+            return [hi if w > hi else w for w in omega_cmd]
+        out = []
+        for w, d in zip(omega_cmd, self.delta):
+            w = w + d(t)
+            out.append(0.0 if w < 0.0 else hi if w > hi else w)
+        return out

@@ -732,7 +732,7 @@ def _check_bounds(a: dict, where: list[str | int], err) -> None:
 
 def _check_plant_effects(cfg: dict, err) -> None:
     """The fault library and the wind: what the schema alone cannot check."""
-    from .plant import profile_from_config
+    from .profiles import profile_from_config
     from .rotor_faults import LOSS_OF_EFFECTIVENESS, SPEED_OFFSET, bounds
 
     f = cfg["faults"]

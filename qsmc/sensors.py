@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 
+from .profiles import Profile
+
 GROUPS = ("position", "velocity", "attitude", "body_rates")  # 3 axes each, in the controller's order
 SEED_STREAM = 11
 
@@ -56,3 +58,29 @@ def any_on(cfg: dict) -> bool:
     """Does the ``sensors:`` block add anything (else the loop has no sensor model at all)?"""
     return bool(cfg["delay_steps"]) or any(
         cfg[g]["std"] or cfg[g]["random_walk"] or any(cfg[g]["bias"]) for g in GROUPS)
+
+
+class AttitudeNoise:
+    """[Z25] Case 3: noise added to the roll, pitch and yaw the controller measures (rad).
+
+    Each channel is Gaussian(mean, variance) from a seeded generator plus a deterministic profile,
+    active for t >= start. Samples are drawn up front, one per control step, so runs are reproducible.
+    """
+
+    __slots__ = ("samples", "profile", "start")
+
+    def __init__(self, mean: tuple[float, float, float], variance: tuple[float, float, float],
+                 profile: tuple[Profile, Profile, Profile], start: float, n_steps: int, seed: int) -> None:
+        rng = np.random.default_rng(seed)
+        std = np.sqrt(np.asarray(variance, dtype=float))
+        draws = rng.standard_normal((n_steps, 3)) * std + np.asarray(mean, dtype=float)
+        self.samples = draws.tolist()
+        self.profile = profile
+        self.start = float(start)
+
+    def __call__(self, k: int, t: float) -> tuple[float, float, float]:
+        if t < self.start:
+            return (0.0, 0.0, 0.0)
+        g = self.samples[k]
+        p = self.profile
+        return (g[0] + p[0](t), g[1] + p[1](t), g[2] + p[2](t))

@@ -16,11 +16,13 @@ import numpy as np
 
 from . import controllers, trajectories
 from .flightlog import BOOL_FIELDS, EXTRA_LAYOUT, EXTRA_WIDTH, ROW_LAYOUT, ROW_WIDTH, ExitStatus, FlightLog, NumericError
-from .model import BODY, ROTOR_SPIN, Allocator, VehicleParams, allocation_matrix, build_model, rotor_positions
+from .disturbance import Disturbance
 from .motor import MotorLag
-from .plant import AttitudeNoise, Constant, Disturbance, RotorFaults, profile_from_config
-from .rotor_faults import SPEED_OFFSET, FaultSet, RotorFault
-from .sensors import Sensors, any_on as sensors_on
+from .plant import BODY, ROTOR_SPIN, Allocator, VehicleParams, allocation_matrix, build_model, rotor_positions
+from .profiles import Constant, profile_from_config
+from .rotor_faults import SPEED_OFFSET, FaultSet, RotorFault, RotorFaults
+from .sensors import AttitudeNoise, Sensors
+from .sensors import any_on as sensors_on
 from .wind import INTENSITY_W20, Wind
 from .scenario import Scenario, ScenarioError
 

@@ -2,7 +2,7 @@
 
 The scenario schema (`vehicle:` keys), the MJCF overrides in `model` and the controllers all take
 their defaults from `VehicleParams`; models/quadrotor.xml carries the same values so that it flies
-on its own in MuJoCo's viewer, and tests/test_model.py checks the two agree.
+on its own in MuJoCo's viewer, and tests/test_plant.py checks the two agree.
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from qsmc import airframes, kernel, scenario, sim
-from qsmc.model import VehicleParams, allocation_matrix, build_model
+from qsmc.plant import VehicleParams, allocation_matrix, build_model
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -13,7 +13,8 @@ from qsmc.compare import flight_scenario
 from qsmc.controllers.cascade import Cascade
 from qsmc.controllers.proposed import Proposed
 from qsmc.flightlog import FlightLog
-from qsmc.plant import Disturbance, RotorFaults
+from qsmc.disturbance import Disturbance
+from qsmc.rotor_faults import RotorFaults
 
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -334,8 +335,9 @@ def test_tripwire_every_plant_class_field_is_one_the_kernel_encodes() -> None:
                 else:
                     known = kernel.ENCODED[cls]
                 assert kernel.fields_of(obj) == set(known), cls.__name__
-    from qsmc.model import Allocator, VehicleParams
-    from qsmc.plant import AttitudeNoise, Constant, Sine, Sum
+    from qsmc.plant import Allocator, VehicleParams
+    from qsmc.profiles import Constant, Sine, Sum
+    from qsmc.sensors import AttitudeNoise
 
     assert {RotorFaults, Disturbance, AttitudeNoise, Allocator, VehicleParams, Constant, Sine, Sum} <= seen
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from qsmc import scenario, sim
-from qsmc.model import INTEGRATORS, VehicleParams, build_model, build_spec
+from qsmc.plant import INTEGRATORS, VehicleParams, build_model, build_spec
 from qsmc.motor import MotorLag
 
 ROOT = Path(__file__).resolve().parent.parent

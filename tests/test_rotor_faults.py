@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from qsmc import scenario, sim
-from qsmc.plant import Constant, RotorFaults, Sine, Sum, Window
+from qsmc.profiles import Constant, Sine, Sum, Window
+from qsmc.rotor_faults import RotorFaults
 from qsmc.rotor_faults import FaultSet, RotorFault, bounds
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -12,7 +12,7 @@ Inputs, once per control step (every physics step unless `sim.control_rate_hz` i
     ref   tuple    (x, y, z [m], vx, vy, vz [m/s], ax, ay, az [m/s^2], yaw [rad]): the trajectory
     dt    s        the control period
 
-Output: (T [N], Mx, My, Mz [N m]), the body wrench you ask for. The allocator (eq. 56, `model.Allocator`)
+Output: (T [N], Mx, My, Mz [N m]), the body wrench you ask for. The allocator (eq. 56, `plant.Allocator`)
 turns it into rotor speeds within [0, omega_max], giving up yaw first, then roll/pitch; `applied` tells
 you what it could realise (use it for anti-windup). Faults are never shown to the controller.
 

@@ -5,7 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from qsmc.plant import AttitudeNoise, Constant, RotorFaults, Sine, profile_from_config
+from qsmc.profiles import Constant, Sine, profile_from_config
+from qsmc.rotor_faults import RotorFaults
+from qsmc.sensors import AttitudeNoise
 from qsmc.trajectories import Hexagon, Spiral, Waypoints, YawSteps
 
 HEX_VERTICES = [(0, 0.5, 0.5), (20, 1.5, 0.5), (30, 2.0, 1.0), (40, 1.5, 1.5), (60, 0.5, 1.5), (70, 0.0, 1.0), (80, 0.5, 0.5)]

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from qsmc.model import Allocator, VehicleParams, allocation_matrix, build_model, build_spec
+from qsmc.plant import Allocator, VehicleParams, allocation_matrix, build_model, build_spec
 
 P = VehicleParams()
 
