@@ -23,6 +23,12 @@ ROW_LAYOUT: tuple[tuple[str, int], ...] = (
     ("dist_force", 3), ("dist_torque", 3), ("drag_force", 3),
 )
 ROW_WIDTH = sum(w for _, w in ROW_LAYOUT)  # floats per logged step before the controller's telemetry
+# With an effect beyond the paper on (sim.Setup.effects), these columns follow the telemetry in both loops:
+EXTRA_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("wind", 3), ("rates", 3), ("pos_meas", 3), ("vel_meas", 3), ("rates_meas", 3), ("rotor_fault", 4),
+    ("rotor_effectiveness", 4),
+)
+EXTRA_WIDTH = sum(w for _, w in EXTRA_LAYOUT)
 BOOL_FIELDS = ("saturated",)  # logged as 0.0 / 1.0
 
 
@@ -154,6 +160,14 @@ class FlightLog:
     loop_note: str = ""  # why the Python loop flew it
     rows_flown: int = -1  # rows the flight logged (-1: n); more than n when the log was not kept (sim.simulate keep=)
     t_end: float = math.nan  # s, the time of the last row flown (also when the rows were not kept)
+    # Only when an effect beyond the paper is on (EXTRA_LAYOUT; None otherwise):
+    wind: np.ndarray | None = None  # (N,3) m/s, world frame, mean + turbulence
+    rates: np.ndarray | None = None  # (N,3) rad/s, true body rates
+    pos_meas: np.ndarray | None = None  # (N,3) m, what the controller measured (pos is the truth)
+    vel_meas: np.ndarray | None = None  # (N,3) m/s
+    rates_meas: np.ndarray | None = None  # (N,3) rad/s, body rates measured
+    rotor_fault: np.ndarray | None = None  # (N,4) bits of the active fault kinds (rotor_faults.BIT)
+    rotor_effectiveness: np.ndarray | None = None  # (N,4) thrust fraction (1 - k) per rotor
 
     @classmethod
     def allocate(cls, n_rows: int, telemetry_names: tuple[str, ...], **kw) -> "FlightLog":
@@ -169,6 +183,7 @@ class FlightLog:
     SERIES = ("t", "pos", "vel", "quat", "euler", "euler_meas", "pos_ref", "euler_ref", "omega_cmd",
               "omega_act", "wrench_cmd", "wrench_act", "saturated", "dist_force", "dist_torque", "drag_force",
               "telemetry")
+    OPTIONAL_SERIES = ("wind", "rates", "pos_meas", "vel_meas", "rates_meas", "rotor_fault", "rotor_effectiveness")
 
     def trimmed(self) -> "FlightLog":
         """A view with only the valid rows."""
@@ -181,8 +196,9 @@ class FlightLog:
         if n and idx[-1] != n - 1:
             idx = np.append(idx, n - 1)
         kw = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        for k in self.SERIES:
-            kw[k] = kw[k][:n][idx] if every > 1 else kw[k][:n]
+        for k in self.SERIES + self.OPTIONAL_SERIES:
+            if kw[k] is not None:
+                kw[k] = kw[k][:n][idx] if every > 1 else kw[k][:n]
         kw["n"] = len(idx)
         return FlightLog(**kw)
 
@@ -191,8 +207,9 @@ class FlightLog:
         stop = min(stop, self.n)
         start = min(start, stop)
         kw = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        for k in self.SERIES:
-            kw[k] = kw[k][start:stop]
+        for k in self.SERIES + self.OPTIONAL_SERIES:
+            if kw[k] is not None:
+                kw[k] = kw[k][start:stop]
         kw["n"] = stop - start
         return FlightLog(**kw)
 

@@ -224,8 +224,9 @@ _PLOT_POINTS = 4000  # _thin_curve's points
 def _take(log: FlightLog, idx: np.ndarray) -> FlightLog:
     """A copy of the rows idx of a chunk."""
     kw = {k: getattr(log, k) for k in log.__dataclass_fields__}
-    for k in log.SERIES:
-        kw[k] = np.asarray(getattr(log, k))[:log.n][idx]
+    for k in log.SERIES + log.OPTIONAL_SERIES:
+        if kw[k] is not None:
+            kw[k] = np.asarray(kw[k])[:log.n][idx]
     kw["n"] = len(idx)
     return FlightLog(**kw)
 
@@ -304,6 +305,9 @@ class _FlightStream:
         self.plot_every = max(1, rows // _PLOT_POINTS)  # the rows the blueprint's y ranges come from (_thin_curve)
         self.plot_rows: list[FlightLog] = []
         self.end = np.zeros(3)  # the last position
+        self.fault_bits: dict[int, int] = {}  # per rotor: the fault bits of the last row
+        self.fault_words: dict[int, set[str]] = {}  # per rotor: every fault state it was in
+        self.wind = False  # the flight logs the wind
         self.bucket, self.stride, path = decimate.plan(rows)  # stride: of the drone's pose, as _stride_indices
         self.path, self.path_ref = _Thinned(path), _Thinned(path)
         self.series: dict[str, _Series] = {}
@@ -346,8 +350,11 @@ class _FlightStream:
         the same rows as `_thin_curve` takes of the whole flight."""
         rows = self.plot_rows
         kw = {k: getattr(log, k) for k in log.__dataclass_fields__}
-        for k in log.SERIES:
-            kw[k] = np.concatenate([getattr(r, k) for r in rows]) if rows else np.asarray(getattr(log, k))[:0]
+        for k in log.SERIES + log.OPTIONAL_SERIES:
+            if rows and getattr(rows[0], k) is not None:
+                kw[k] = np.concatenate([getattr(r, k) for r in rows])
+            elif kw[k] is not None:
+                kw[k] = np.asarray(kw[k])[:0]
         kw["n"] = sum(r.n for r in rows)
         return FlightLog(**kw)
 
@@ -360,6 +367,7 @@ class _FlightStream:
             self._emit(s, path, s.push(np.zeros(0, np.int64), np.zeros(0), final=True))
         _log_drone_end(self, log)
         _log_status(self, log)
+        _log_plant_effects_end(self)
         if _onset_in_flight(log, self.t_first, self.t_last):
             _marker(rec, f"{name}/position_error/fault_onset", log.fault_onset, 0.0,
                     1.1 * self.err_max if math.isfinite(self.err_max) else 1.0, f"{name} fault onset")
@@ -434,6 +442,7 @@ def _log_flight(fs: _FlightStream, log: FlightLog) -> None:
              hue(k, len(log.telemetry_names)), 1.2)
 
     _log_saturation(fs, log, ns)
+    _log_plant_effects(fs, log, ns, send)
     finite = err_norm[np.isfinite(err_norm)]
     if finite.size:
         fs.err_max = max(fs.err_max, float(finite.max()))
@@ -576,6 +585,67 @@ def _log_status(fs: _FlightStream, log: FlightLog) -> None:
     rec.log(f"{name}/status/saturation", rr.StateConfiguration(
         values=["ok", "saturated"], labels=["", "saturated"],
         colors=[(90, 90, 90), (230, 120, 40)]), static=True)
+
+
+_FAULT_BITS = ((1, "speed offset"), (2, "loss of effectiveness"), (4, "stuck"), (8, "total loss"))  # rotor_faults.BIT
+WIND_ARROW_SCALE = 0.1  # m of arrow per m/s of wind
+
+
+def _log_plant_effects(fs: _FlightStream, log: FlightLog, ns: np.ndarray, send) -> None:
+    """The next rows of the effects beyond the paper (None when off): a fault lane per rotor, the wind (series and an
+    arrow at the drone in the 3-D view), the measurements beside the truth, the rotors' thrust fraction. What needs
+    the whole flight (the lanes' states, the arrow's style) goes out at close (`_log_plant_effects_end`)."""
+    rec, name = fs.rec, fs.name
+    if log.rotor_fault is not None:
+        bits = np.asarray(log.rotor_fault, dtype=np.int64)
+        for i in range(bits.shape[1]):
+            b = bits[:, i]
+            prev = fs.fault_bits.get(i)
+            change = np.flatnonzero(np.concatenate(([prev is None or b[0] != prev], b[1:] != b[:-1])))
+            fs.fault_bits[i] = int(b[-1])
+            words = {v: " + ".join(w for bit, w in _FAULT_BITS if v & bit) or "healthy" for v in np.unique(b)}
+            fs.fault_words.setdefault(i, set()).update(words.values())
+            if len(change):
+                rec.send_columns(f"{name}/status/rotor{i + 1}", indexes=[_duration_index(ns[change])],
+                                 columns=rr.StateChange.columns(state=[words[v] for v in b[change]]))
+        eff = _rows(log.rotor_effectiveness)
+        for i in range(eff.shape[0]):
+            send(f"{name}/plant/effectiveness/{i + 1}", eff[i], f"{name} rotor {i + 1} thrust fraction",
+                 _component_colour((200, 80, 60), i, eff.shape[0], 1), 1.2)
+    if log.wind is not None:
+        wind = _rows(log.wind)
+        for k, ax in enumerate(AXES):
+            send(f"{name}/plant/wind/{ax}", wind[k], f"{name} wind {ax} [m/s]", _component_colour((60, 140, 220), k, 3, 1),
+                 1.2)
+        idx = np.arange(-fs.n % fs.stride, len(ns), fs.stride)  # as the pose (the last row: not repeated at close)
+        if len(idx):
+            rec.send_columns(f"{name}/world/wind", indexes=[_duration_index(ns[idx])],
+                             columns=rr.Arrows3D.columns(origins=log.pos[idx].astype(np.float32),
+                                                         vectors=(WIND_ARROW_SCALE * log.wind[idx]).astype(np.float32)))
+        fs.wind = True
+    for series, truth, what, unit in (("pos_meas", log.pos, "position", "m"), ("vel_meas", log.vel, "velocity", "m/s"),
+                                      ("rates_meas", log.rates, "body_rates", "rad/s")):
+        meas = getattr(log, series)
+        if meas is None or truth is None:
+            continue
+        m, tr = _rows(meas), _rows(truth)
+        for k, ax in enumerate(AXES if series != "rates_meas" else ("p", "q", "r")):
+            send(f"{name}/plant/{what}_measured/{ax}", m[k], f"{name} {ax} meas [{unit}]", (120, 120, 120), 1.0)
+            if series != "pos_meas":  # the true position is logged already
+                send(f"{name}/plant/{what}/{ax}", tr[k], f"{name} {ax} [{unit}]", (40, 40, 40), 1.2)
+
+
+def _log_plant_effects_end(fs: _FlightStream) -> None:
+    """The rotor fault lanes' states and the wind arrow's style, once the whole flight is known."""
+    rec, name = fs.rec, fs.name
+    for i, words in fs.fault_words.items():
+        names = sorted(words, key=lambda w: (w != "healthy", w))
+        rec.log(f"{name}/status/rotor{i + 1}", rr.StateConfiguration(
+            values=names, labels=[f"rotor {i + 1}: {w}" if w != "healthy" else "" for w in names],
+            colors=[(70, 160, 90) if w == "healthy" else FAULT_COLOUR for w in names]), static=True)
+    if fs.wind:
+        rec.log(f"{name}/world/wind", rr.Arrows3D.from_fields(colors=(60, 140, 220), radii=0.008,
+                                                               labels="wind", show_labels=False), static=True)
 
 
 def _log_scenario(rec: rr.RecordingStream, scenario_text: str, params: dict) -> None:
@@ -887,7 +957,7 @@ def _blueprint(logs: dict[str, FlightLog], t_range: tuple[float, float], end: np
         rrb.TextLogView(name="events", origin="/", contents=[f"+ /{n}/events" for n in names]),
     )
     if len(names) == 1:
-        lanes = 2
+        lanes = 2 + (4 if logs[names[0]].rotor_fault is not None else 0)  # + a fault lane per rotor
         status = rrb.StateTimelineView(name="status", origin="/", contents=[f"+ /{names[0]}/status/**"],
                                        time_view=status_axis)
     else:  # one phase lane per flight; the saturation lanes in a tab of their own

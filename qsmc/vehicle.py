@@ -2,7 +2,7 @@
 
 The scenario schema (`vehicle:` keys), the MJCF overrides in `model` and the controllers all take
 their defaults from `VehicleParams`; models/quadrotor.xml carries the same values so that it flies
-on its own in MuJoCo's viewer, and tests/test_model.py checks the two agree.
+on its own in MuJoCo's viewer, and tests/test_plant.py checks the two agree.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ class VehicleParams:
     c_f: float = 5.6e-4  # N s/m, translational drag f = -c_f * v (eq. 7)
     omega_max: float = 1200.0  # rad/s ([S21])
     gravity: float = 9.78  # m/s^2
+    layout: str = "+"  # rotor layout, a key of airframes.LAYOUTS; M_c follows from the compiled model
 
     @property
     def hover_omega(self) -> float:

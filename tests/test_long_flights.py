@@ -21,6 +21,7 @@ from qsmc import logstore, metrics, scenario, sim  # noqa: E402
 from tests.test_rerun_log import _content  # noqa: E402
 
 FAULT = ROOT / "scenarios" / "hexagon_fault.yaml"
+WIND = ROOT / "scenarios" / "rotor_loss_lag_wind.yaml"  # motor lag, a rotor fault library entry, wind, sensors
 CRASH = "disturbance.torque.x={window: {start: 20.0, end: 20.3, value: 5.0}}"  # flips it: tilt crash at 20.03 s
 
 
@@ -82,9 +83,11 @@ def test_a_run_that_keeps_no_rows_gives_the_batch_metrics_and_a_valid_rrd(crash,
     assert verify.returncode == 0, verify.stdout + verify.stderr
 
 
-@pytest.mark.parametrize("log_rate", [1000.0, 250.0])
-def test_the_rrd_streamed_while_flying_is_the_one_written_after(log_rate, tmp_path):
-    sc = scenario.load(FAULT, ["duration=12", f"output.log_rate_hz={log_rate:g}"])  # 12 000 rows: decimated
+@pytest.mark.parametrize("path, log_rate", [(FAULT, 1000.0), (FAULT, 250.0), (WIND, 1000.0)])
+def test_the_rrd_streamed_while_flying_is_the_one_written_after(path, log_rate, tmp_path, monkeypatch):
+    monkeypatch.setitem(sim._RrdStream.TARGET_CHUNK, "memory", 1_000)
+    duration = 12 if path == FAULT else 3  # 12 000 rows: decimated; the effects fly in the Python loop
+    sc = scenario.load(path, [f"duration={duration}", f"output.log_rate_hz={log_rate:g}"])
     streamed = sim.run(sc, str(tmp_path / "streamed.rrd"))
     sim.write_rrd(streamed, str(tmp_path / "after.rrd"))
     a, b = _content(tmp_path / "streamed.rrd"), _content(tmp_path / "after.rrd")
