@@ -140,13 +140,14 @@ class RrdWriter:
         """Rows per min/max bucket of flight `name`: chunks of a multiple of it are sent without a copy."""
         return self._flights[name].bucket
 
-    def add(self, name: str, chunk: FlightLog) -> None:
-        """The next consecutive rows of flight `name` (a FlightLog of `chunk.n` valid rows)."""
+    def add(self, name: str, chunk: FlightLog, wait: bool = False) -> None:
+        """The next consecutive rows of flight `name` (a FlightLog of `chunk.n` valid rows). `wait`: until Rerun has
+        written them (back-pressure: Rerun queues what its file sink has not written yet without bound, so a long
+        flight waits here to keep its memory flat; the loop keeps flying meanwhile)."""
         with self._guard():
             _log_flight(self._flights[name], chunk.trimmed())
-            # back-pressure: Rerun queues what its file sink has not written yet, without bound; waiting here
-            # until it is written keeps a long flight's memory flat (the loop keeps flying meanwhile)
-            self.rec.flush()
+            if wait:
+                self.rec.flush()
 
     def close(self, flights: dict[str, FlightLog]) -> None:
         """Finish and publish the file. `flights` gives each flight's end (crash, fault onset, rotor geometry);

@@ -663,6 +663,7 @@ class _RrdStream:
         self.writer = None  # made by the first chunk, in the consumer thread (Rerun loads while the loop flies)
         unit = every * decimate.bucket(self.planned)  # chunks of whole buckets are sent without a copy
         self.chunk = unit * max(1, round(self.TARGET_CHUNK[keep] / unit))
+        self.wait = keep != "memory"  # back-pressure for a long flight; a log that fits makes a bounded .rrd anyway
         self.k = 0  # rows seen
         self.last: FlightLog | None = None  # the last row seen, if it was not sent
         self.error: BaseException | None = None
@@ -682,7 +683,7 @@ class _RrdStream:
         try:
             first = -self.k % self.every
             sel = c if self.every == 1 else _pick(c, np.arange(first, c.n, self.every))
-            self._writer().add(self.name, sel)
+            self._writer().add(self.name, sel, wait=self.wait)
             self.last = None if (self.k + c.n - 1) % self.every == 0 else _pick(c, np.array([c.n - 1]))  # a copy
             self.k += c.n
         except Exception as e:  # noqa: BLE001 (raised by close, after the flight)
