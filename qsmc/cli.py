@@ -60,7 +60,35 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--jobs", type=int, metavar="N", help="parallel processes (default: min(4, CPUs))")
     c.add_argument("--no-rrd", action="store_true", help="do not write compare.rrd")
     c.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
+
+    t = sub.add_parser("tune", help="tune one controller's gains with Optuna on a training file",
+                       description="Tune the gains a controller declares with a search range in the registry, by "
+                                   "seeded TPE, on the training flights of TRAIN.yaml (scenarios x seeds), "
+                                   "minimising the mean RMSE |e_p| after settling with a penalty for a crash or "
+                                   "lost control (docs/tuning.md). The study is stored in SQLite and resumes "
+                                   "when run again. Writes a gains file a scenario can name, and its summary.")
+    t.add_argument("train", help="training file, e.g. tuned/train.yaml")
+    t.add_argument("--controller", required=True, metavar="KIND", help=f"the controller to tune: {', '.join(kinds)}")
+    t.add_argument("--trials", type=int, metavar="N", help="the budget of finished trials (default: the file's)")
+    t.add_argument("--out", metavar="GAINS.yaml", help="gains file (default: runs/tune_<train>/<kind>.yaml)")
+    t.add_argument("--storage", metavar="DB", help="SQLite file of the study (default: the gains file with .db)")
+    t.add_argument("--study", metavar="NAME", help="study name in the storage (default: the controller)")
+    t.add_argument("--engine", default="local", choices=("local", "ray"), help="where the flights run")
+    t.add_argument("--jobs", type=int, metavar="N", help="local worker processes (default: min(4, CPUs))")
+    t.add_argument("--address", metavar="ADDR", help="Ray cluster address (--engine ray)")
+    t.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="override a value in every training scenario, e.g. --set duration=20 (repeatable)")
+    t.add_argument("-q", "--quiet", action="store_true", help="no line per trial")
     return p
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from . import tune
+
+    try:
+        return tune.main_tune(args)
+    except tune.TuneError as e:
+        raise BadInput(str(e)) from None
 
 
 def _wrap(text: str, width: int = 66, indent: int = 12) -> str:
@@ -273,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
                 from .scenario import ScenarioError, one_line
 
                 try:
-                    return {"run": cmd_run, "compare": cmd_compare}[args.command](args)
+                    return {"run": cmd_run, "compare": cmd_compare, "tune": cmd_tune}[args.command](args)
                 except (ScenarioError, BadInput) as e:
                     print(f"qsmc: {one_line(str(e))}", file=sys.stderr)
                     return EXIT_BAD_INPUT

@@ -58,6 +58,9 @@ def _gain_spec(g: Gain) -> Num:
 
 
 _GAINS_CACHE: dict[int, dict[str, dict[str, Spec]]] = {}
+GAINS_FILE_DOC = ("a gains file (qsmc tune's output) whose values replace these gains; relative to the scenario "
+                  "file (to the current directory when given by --set); --set on a gain overrides it")
+MAX_GAINS_FILE_BYTES = 100_000
 
 
 def controller_gains() -> dict[str, dict[str, Spec]]:
@@ -72,7 +75,8 @@ def controller_gains() -> dict[str, dict[str, Spec]]:
                 maps[id(gains)] = Map({k: _gain_spec(g) for k, g in gains.items()})
             return maps[id(gains)]
 
-        _GAINS_CACHE[version] = {name: {b: as_map(gains) for b, gains in e.gains.items()}
+        _GAINS_CACHE[version] = {name: {**{b: as_map(gains) for b, gains in e.gains.items()},
+                                        "gains_file": Str(None, nullable=True, doc=GAINS_FILE_DOC)}
                                  for name, e in registry.entries().items()}
     return _GAINS_CACHE[version]
 
@@ -465,8 +469,102 @@ def loads(text: str, file: str = "<scenario>", overrides: list[str] = (), path: 
     path = path or Path(file)
     name = cfg["name"] or path.stem
     cfg["name"] = name
+    _apply_gains_files(cfg, root, file, path)
     _check_semantics(cfg, root, file)
     return Scenario(path=path, name=name, text=text, cfg=cfg)
+
+
+def _exact_node(root: Node, parts: list[str]) -> Node | None:
+    node: Node | None = root
+    for p in parts:
+        if not isinstance(node, MappingNode):
+            return None
+        node = next((v for k, v in node.value if k.value == p), None)
+    return node
+
+
+def _apply_gains_files(cfg: dict, root: Node, file: str, path: Path) -> None:
+    """Fill each gain block that names a ``gains_file`` with the file's values (those a --set gave stay).
+
+    Precedence, lowest first: the registered defaults, the keys written in the scenario, the gains file,
+    --set. A gains file is YAML: ``kind`` (which controller), ``gains`` ({block: {gain: value}}, checked
+    against the registry as the scenario's own gains), and an optional free-text ``source``.
+    """
+    blocks = [(cfg["controller"]["kind"], cfg["controller"], ["controller"])]
+    blocks += [(k, g, ["compare", "gains", k]) for k, g in cfg["compare"]["gains"].items()]
+    for kind, gains, where in blocks:
+        ref = gains.get("gains_file")
+        if ref is None:
+            continue
+        node = _exact_node(root, where + ["gains_file"])
+        from_set = node is not None and node.start_mark.name.startswith("--set")
+        loc = _loc(node, file) if node is not None else Loc(file, 0, 0)
+        key = ".".join(where + ["gains_file"])
+        gpath = Path(ref) if from_set or Path(ref).is_absolute() else path.parent / ref
+        values = _read_gains_file(gpath, kind, f"{loc}: {key}")
+        for (b, k), v in values.items():
+            g = _exact_node(root, where + [b, k])
+            if g is None or not g.start_mark.name.startswith("--set"):
+                gains[b][k] = v
+        gains["gains_file"] = str(gpath)
+
+
+def _read_gains_file(gpath: Path, kind: str, who: str) -> dict[tuple[str, str], float]:
+    """The values of a gains file for controller `kind`; one-line ScenarioError naming the file and key."""
+    g = str(gpath)
+    try:
+        st = gpath.stat()
+        if not stat.S_ISREG(st.st_mode):
+            raise ScenarioError(f"{who}: {g} is not a regular file")
+        if st.st_size > MAX_GAINS_FILE_BYTES:
+            raise ScenarioError(f"{who}: {g} is larger than {MAX_GAINS_FILE_BYTES // 1000} kB; a gains file is small")
+        text = gpath.read_bytes().decode("utf-8")
+    except (FileNotFoundError, NotADirectoryError):
+        raise ScenarioError(f"{who}: {g}: no such file") from None
+    except PermissionError:
+        raise ScenarioError(f"{who}: {g}: cannot read: permission denied") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{g}: the file is not valid UTF-8 text") from None
+    except OSError as e:
+        raise ScenarioError(f"{who}: {g}: cannot read: {e.strerror or e}") from None
+    root = _compose(text, g)
+    ctx = _Ctx(g, root.start_mark.line + 1)
+    top = {k.value: (k, v) for k, v in root.value}
+    for k, _ in top.values():
+        if k.value not in ("kind", "gains", "source"):
+            raise _fail(_loc(k, g), k.value, "unknown key; allowed: kind, gains, source")
+    for need in ("kind", "gains"):
+        if need not in top:
+            raise ScenarioError(f"{g}: {need}: required key is missing")
+    have = Str().check(top["kind"][1], "kind", ctx)
+    if have != kind:
+        raise _fail(_loc(top["kind"][1], g), "kind", f"the file holds gains of {have!r}, but it is named for "
+                    f"controller {kind!r} ({who.rsplit(': ', 1)[-1]})")
+    if "source" in top:
+        Str().check(top["source"][1], "source", ctx)
+    spec = controller_gains()[kind]
+    gnode = top["gains"][1]
+    if not isinstance(gnode, MappingNode):
+        raise _fail(_loc(gnode, g), "gains", f"expected a mapping of gain blocks, got {_show(gnode)}")
+    out: dict[tuple[str, str], float] = {}
+    blocks = [b for b in spec if b != "gains_file"]
+    for bk, bv in gnode.value:
+        bpath = _join("gains", bk.value)
+        if bk.value not in blocks:
+            hint = difflib.get_close_matches(bk.value, blocks, 1)
+            raise _fail(_loc(bk, g), bpath, f"no gain block {bk.value!r} for {kind}"
+                        + (f"; did you mean {hint[0]!r}?" if hint else f"; allowed: {', '.join(blocks)}"))
+        if not isinstance(bv, MappingNode):
+            raise _fail(_loc(bv, g), bpath, f"expected a mapping of gains, got {_show(bv)}")
+        fields = spec[bk.value].fields
+        for gk, gv in bv.value:
+            kpath = _join(bpath, gk.value)
+            if gk.value not in fields:
+                hint = difflib.get_close_matches(gk.value, list(fields), 1)
+                raise _fail(_loc(gk, g), kpath, "unknown gain"
+                            + (f"; did you mean {hint[0]!r}?" if hint else f"; allowed: {', '.join(fields)}"))
+            out[(bk.value, gk.value)] = fields[gk.value].check(gv, kpath, ctx)
+    return out
 
 
 def _node_at(root: Node, parts: list[str | int]) -> Node:

@@ -1,0 +1,454 @@
+"""``qsmc tune``: tune one controller's gains with Optuna on a declared training set.
+
+    qsmc tune TRAIN.yaml --controller KIND [--trials N] [--seed S] [--out GAINS.yaml] [--storage DB]
+                         [--engine local|ray] [--jobs N] [--address ADDR] [--set PATH=VALUE ...]
+
+A training file (``tuned/train.yaml`` is the equal-budget protocol's) names the scenarios, the seeds, the
+values drawn from each seed, the trial budget, the sampler seed and the held-out scenarios::
+
+    scenarios: [../scenarios/train_disturbed_nofault.yaml]   # relative to this file
+    seeds: [1, 2, 3]                                         # every scenario flies once per seed
+    draws:                                                   # per seed, drawn reproducibly from it
+      - {key: disturbance.force.x.sine.phase, uniform: [0.0, 6.283185307179586]}
+    trials: 40                                               # the budget: finished trials in the study
+    sampler_seed: 0
+    batch: 4                                                 # trials asked at once, flown in parallel
+    held_out: [../scenarios/hexagon_fault.yaml]              # judged on later; never trained on
+
+**The objective** (minimised), the mean over the training flights (scenarios × seeds) of
+
+    c = RMSE ‖p − p_ref‖ over t ≥ compare.settle                  if the flight never fails,
+    c = b · (1 + (T − t_fail) / (T − compare.settle))             if it fails at t_fail,
+
+where a flight fails when it crashes or loses control (‖e_p‖ > b = compare.lost_band after settle,
+`compare.lost_time`), and T is the duration. A flight that flies in control has c ≤ b, so any failure
+costs more than any success, and a later failure less than an earlier one (b ≤ c ≤ 2b). A flight that
+raises costs 2b. The RMSE is the length-weighted combination of the rows' two windows (settle–onset and
+onset–end, `compare.table_row`), which is the RMSE over t ≥ settle.
+
+**The search** is Optuna's TPE (multivariate, constant liar for the parallel batch) over every gain
+that the controller registry gives a ``search`` range, on the log scale where it says ``log``: nothing
+outside the declared ranges is ever flown. The sampler is re-seeded from (sampler_seed, number of
+finished trials) before each batch, so a study gives the same trials whether it ran at once or was
+interrupted and resumed (a batch cut short is flown again with the parameters it had drawn).
+
+**The study** lives in Optuna's RDB storage in a SQLite file (default: the gains file with ``.db``),
+locked while a process tunes it; running the same command again resumes it until ``trials`` trials
+have finished. A study made with different settings (controller, search space, training flights,
+seed) is refused rather than mixed.
+
+**The output** is a gains file a scenario names with ``controller.gains_file`` or
+``compare.gains.<kind>.gains_file`` (docs/scenarios.md), and ``<gains>.summary.json``.
+
+The flights run through one function, `fly_rows`, on a local process pool (the sweep engines'
+interface: one row of `compare.table_row` numbers per flight).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import dataclasses
+import fcntl
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Iterator
+
+from . import scenario
+from .controllers import registry
+from .scenario import Scenario, ScenarioError
+from .spec import ListOf, Map, Num, Str, Vec, _Ctx
+
+OBJECTIVE_VERSION = 1  # part of a study's identity: change it when `flight_cost` changes meaning
+ENGINES = ("local", "ray")
+
+
+class TuneError(Exception):
+    """A problem with the tuning request; the message is one line."""
+
+
+# --------------------------------------------------------------------------- the training file
+TRAIN = Map({
+    "scenarios": ListOf(Str(), min_len=1, doc="training scenarios, relative to this file"),
+    "seeds": ListOf(Num(integer=True, ge=0), min_len=1, doc="each scenario flies once per seed"),
+    "draws": ListOf(Map({"key": Str(doc="a --set key path"),
+                         "uniform": Vec(2, elem=Num(), doc="[low, high]")}, default_ok=False), default=[],
+                    doc="values drawn per seed (uniform), applied as --set overrides"),
+    "trials": Num(40, integer=True, ge=1, doc="the budget: finished trials"),
+    "sampler_seed": Num(0, integer=True, ge=0),
+    "batch": Num(4, integer=True, ge=1, doc="trials asked at once and flown in parallel"),
+    "held_out": ListOf(Str(), default=[], doc="scenarios the tuned gains are judged on; never trained on"),
+})
+
+
+@dataclass
+class Training:
+    path: Path
+    cfg: dict
+    flights: list[Scenario]  # one per (scenario, seed), in that order; controller: the file's own
+    labels: list[str]  # "<scenario name> seed <s>"
+    held_out: list[Path]
+
+
+def load_training(path: str | Path, overrides: list[str] = ()) -> Training:
+    """Read a training file and build its flights; ScenarioError with a one-line message on bad input."""
+    import numpy as np
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"{path}: cannot read: {getattr(e, 'strerror', None) or e}") from None
+    root = scenario._compose(text, str(path))
+    cfg = TRAIN.check(root, "", _Ctx(str(path), root.start_mark.line + 1))
+    base = path.parent
+    flights, labels = [], []
+    for i, rel in enumerate(cfg["scenarios"]):
+        sp = base / rel
+        for s in cfg["seeds"]:
+            rng = np.random.default_rng(s)  # the seed draws every sampled value, in the order declared
+            sets = [f"seed={s}"] + [f"{d['key']}={float(rng.uniform(*d['uniform'])):.17g}" for d in cfg["draws"]]
+            sc = scenario.load(sp, sets + list(overrides))
+            flights.append(sc)
+            labels.append(f"{sc.name} seed {s}")
+    held = [base / h for h in cfg["held_out"]]
+    t = Training(path, cfg, flights, labels, held)
+    check_disjoint(t, [scenario.load(h) for h in held])
+    return t
+
+
+_NOT_FLOWN = ("name", "description", "output", "assertions", "controller", "compare")
+
+
+def flown_key(sc: Scenario) -> str:
+    """What a flight is, apart from the controller that flies it: everything that shapes the plant,
+    the reference and the disturbances (the gains and the reporting keys left out)."""
+    return json.dumps({k: v for k, v in sc.cfg.items() if k not in _NOT_FLOWN}, sort_keys=True, default=str)
+
+
+def check_disjoint(training: Training, held_out: Iterable[Scenario]) -> None:
+    """Training and held-out never overlap: no held-out scenario is a training file or flies a training flight."""
+    train_files = {(training.path.parent / p).resolve() for p in training.cfg["scenarios"]}
+    train_keys = {flown_key(sc): label for sc, label in zip(training.flights, training.labels)}
+    for sc in held_out:
+        if sc.path.resolve() in train_files:
+            raise ScenarioError(f"{training.path}: held_out: {sc.path} is also a training scenario")
+        if flown_key(sc) in train_keys:
+            raise ScenarioError(f"{training.path}: held_out: {sc.path} flies the same flight as the training "
+                                f"flight {train_keys[flown_key(sc)]}")
+
+
+# --------------------------------------------------------------------------- the objective
+def flight_cost(row: dict, cfg: dict) -> float:
+    """The cost of one training flight (see the module docstring): RMSE after settle, or a failure penalty."""
+    settle, onset, T = cfg["compare"]["settle"], cfg["faults"]["onset"], cfg["duration"]
+    band = cfg["compare"]["lost_band"]
+    if row.get("error"):
+        return 2.0 * band
+    lost = row["lost_time"]
+    if not math.isinf(lost) or row.get("crashed"):
+        t_fail = min(lost, row["crash_time"])
+        return band * (1.0 + max(0.0, T - t_fail) / (T - settle))
+    w_pre, w_post = max(0.0, min(onset, T) - settle), max(0.0, T - max(onset, settle))
+    num = den = 0.0
+    for w, r in ((w_pre, row["rmse_pre"]), (w_post, row["rmse_post"])):
+        if w > 0.0 and not math.isnan(r):
+            num += w * r * r
+            den += w
+    return math.sqrt(num / den) if den > 0.0 else 2.0 * band
+
+
+# --------------------------------------------------------------------------- flying
+_ROW_KEYS = ("rmse_pre", "max_pre", "rmse_post", "max_post", "rmse_att", "crash_time", "lost_time",
+             "chattering_index", "saturation_fraction")
+
+
+def _fly_one(sc: Scenario) -> dict:
+    """One flight of the scenario's own controller, reduced to its row (runs in a worker)."""
+    from . import compare
+
+    try:
+        f = compare.fly(sc, sc.cfg["controller"]["kind"], keep_every=10**9)
+    except Exception as e:  # noqa: BLE001 - a trial goes on; the row says what happened
+        return {"error": scenario.one_line(f"{type(e).__name__}: {e}")}
+    row = {k: float(f.row[k]) for k in _ROW_KEYS}
+    row.update(crashed=f.crashed, error=None)
+    return row
+
+
+class Runner:
+    """Where the flights run. `fly_rows` is the one entry point; a context manager keeps the workers."""
+
+    def __init__(self, engine: str = "local", jobs: int | None = None, address: str | None = None) -> None:
+        if engine not in ENGINES:
+            raise TuneError(f"--engine {engine}: expected one of {', '.join(ENGINES)}")
+        if engine == "ray":
+            raise TuneError("--engine ray needs the sweep engines (qsmc sweep, issue 10), not on this branch yet")
+        self.engine, self.jobs, self.address = engine, jobs, address
+        self._pool = None
+
+    def __enter__(self) -> "Runner":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+
+    def fly_rows(self, flights: list[Scenario]) -> list[dict]:
+        """Fly each scenario's own controller; one row per scenario, in the order given."""
+        from . import compare
+
+        jobs = compare.default_jobs() if self.jobs is None else self.jobs
+        if jobs <= 1 or len(flights) <= 1:
+            return [_fly_one(sc) for sc in flights]
+        if self._pool is None:
+            self._pool = compare._pool(jobs, compare._start_method())
+        return self._pool.map(_fly_one, flights, chunksize=1)
+
+
+# --------------------------------------------------------------------------- the search space
+def search_space(kind: str) -> dict[str, tuple[float, float, bool]]:
+    """{"block.gain": (low, high, log)} for every gain of `kind` the registry gives a search range."""
+    return {f"{b}.{k}": (g.search[0], g.search[1], g.log) for b, gains in registry.get(kind).gains.items()
+            for k, g in gains.items() if g.search is not None}
+
+
+def with_gains(sc: Scenario, kind: str, gains: dict[str, float]) -> Scenario:
+    """`sc` flown by `kind` with `gains` ({"block.gain": value}, inside the registry's valid ranges)."""
+    fsc = scenario.for_controller(sc, kind)
+    cfg = dict(fsc.cfg, controller=copy.deepcopy(fsc.cfg["controller"]))
+    for name, v in gains.items():
+        b, k = name.split(".")
+        g = registry.get(kind).gains[b][k]
+        if not g.valid(v):
+            raise ValueError(f"{kind}.{name} = {v!r} lies outside its valid range")
+        cfg["controller"][b][k] = float(v)
+    return dataclasses.replace(fsc, cfg=cfg)
+
+
+def nest(gains: dict[str, float]) -> dict[str, dict[str, float]]:
+    out: dict[str, dict[str, float]] = {}
+    for name, v in gains.items():
+        b, k = name.split(".")
+        out.setdefault(b, {})[k] = v
+    return out
+
+
+# --------------------------------------------------------------------------- the study
+@dataclass
+class Result:
+    kind: str
+    best_value: float
+    best_params: dict[str, float]
+    best_number: int
+    n_trials: int
+    costs: list[float]  # the best trial's per-flight costs
+    defaults_value: float | None = None
+    wall: float = 0.0
+    values: list[float] = field(default_factory=list)  # every trial's objective, by number
+
+
+def _optuna():
+    try:
+        import optuna
+    except ImportError:
+        raise TuneError("qsmc tune needs Optuna: pip install 'qsmc[tune]'") from None
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    return optuna
+
+
+@contextlib.contextmanager
+def _locked(db: Path) -> Iterator[None]:
+    """One process tunes a study at a time (a POSIX record lock on <db>.lock, released if it dies)."""
+    lock = db.with_name(db.name + ".lock")
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise TuneError(f"{db}: another qsmc tune is running this study") from None
+        yield
+    finally:
+        os.close(fd)
+
+
+def _identity(kind: str, training: Training) -> dict:
+    return {"kind": kind, "space": {k: list(v) for k, v in search_space(kind).items()},
+            "flights": [flown_key(sc) for sc in training.flights], "labels": training.labels,
+            "sampler_seed": training.cfg["sampler_seed"], "batch": training.cfg["batch"],
+            "objective": OBJECTIVE_VERSION}
+
+
+def sampler_for(optuna, seed: int, n_done: int):
+    import numpy as np
+
+    s = int(np.random.SeedSequence([seed, n_done]).generate_state(1)[0])
+    return optuna.samplers.TPESampler(seed=s, multivariate=True, constant_liar=True, n_startup_trials=10)
+
+
+def tune(kind: str, training: Training, storage: Path, runner: Runner, trials: int | None = None,
+         study_name: str | None = None, progress=None) -> Result:
+    """Run (or resume) the study of `kind` on `training` until `trials` trials have finished."""
+    optuna = _optuna()
+    registry.get(kind)
+    space = search_space(kind)
+    if not space:
+        raise TuneError(f"controller {kind!r} declares no gain with a search range in the registry")
+    trials = training.cfg["trials"] if trials is None else trials
+    seed, batch = training.cfg["sampler_seed"], training.cfg["batch"]
+    dists = {n: optuna.distributions.FloatDistribution(lo, hi, log=log) for n, (lo, hi, log) in space.items()}
+    storage.parent.mkdir(parents=True, exist_ok=True)
+    name = study_name or f"{kind}"
+    t0 = time.perf_counter()
+    with _locked(storage):
+        study = optuna.create_study(study_name=name, storage=f"sqlite:///{storage}", direction="minimize",
+                                    load_if_exists=True)
+        ident = _identity(kind, training)
+        have = study.user_attrs.get("identity")
+        if have is None and study.trials:
+            raise TuneError(f"{storage}: study {name!r} was not made by qsmc tune")
+        if have is not None and have != json.loads(json.dumps(ident)):
+            diff = [k for k in ident if json.loads(json.dumps(ident[k])) != have.get(k)]
+            raise TuneError(f"{storage}: study {name!r} was made with other settings ({', '.join(diff)}); "
+                            "give another --storage or --study")
+        if have is None:
+            study.set_user_attr("identity", ident)
+
+        def evaluate(batch_trials: list) -> None:
+            params = [{n: t.params[n] for n in space} for t in batch_trials]
+            flights = [with_gains(sc, kind, p) for p in params for sc in training.flights]
+            rows = runner.fly_rows(flights)
+            m = len(training.flights)
+            for j, t in enumerate(batch_trials):
+                costs = [flight_cost(r, sc.cfg) for r, sc in zip(rows[j * m:(j + 1) * m], training.flights)]
+                value = sum(costs) / m
+                number = t.number
+                study._storage.set_trial_user_attr(t._trial_id, "costs", costs)
+                errors = [r["error"] for r in rows[j * m:(j + 1) * m] if r.get("error")]
+                if errors:
+                    study._storage.set_trial_user_attr(t._trial_id, "errors", errors[:3])
+                study.tell(number, value)
+                if progress:
+                    progress(number, value, study.best_value)
+
+        states = optuna.trial.TrialState
+        stale = [t for t in study.get_trials(deepcopy=False) if t.state == states.RUNNING]
+        if stale:  # cut short by an interruption: fly them again with the parameters they had drawn
+            evaluate(stale)
+        while True:
+            done = len([t for t in study.get_trials(deepcopy=False) if t.state.is_finished()])
+            if done >= trials:
+                break
+            study.sampler = sampler_for(optuna, seed, done)
+            asked = [study.ask(dists) for _ in range(min(batch, trials - done))]
+            evaluate(asked)
+        done_trials = [t for t in study.get_trials(deepcopy=False) if t.state == states.COMPLETE]
+        best = study.best_trial
+        return Result(kind, best.value, {n: best.params[n] for n in space}, best.number, len(done_trials),
+                      list(best.user_attrs.get("costs", [])), wall=time.perf_counter() - t0,
+                      values=[t.value for t in sorted(done_trials, key=lambda t: t.number)])
+
+
+def defaults_value(kind: str, training: Training, runner: Runner) -> tuple[float, list[float]]:
+    """The objective of the gains `kind` flies today (the registered defaults; the scenario's own block
+    when it is the training scenario's controller) on the same training flights: a reference, not a trial."""
+    flights = [scenario.for_controller(sc, kind) for sc in training.flights]
+    costs = [flight_cost(r, sc.cfg) for r, sc in zip(runner.fly_rows(flights), training.flights)]
+    return sum(costs) / len(costs), costs
+
+
+# --------------------------------------------------------------------------- output
+def _atomic_write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def gains_yaml(kind: str, gains: dict[str, float], source: str) -> str:
+    lines = [f"# Gains of {kind} chosen by qsmc tune; name this file in a scenario as",
+             "#   controller: {kind: %s, gains_file: <this file>}   or   compare.gains.%s.gains_file" % (kind, kind),
+             "# (relative to the scenario file). --set on a gain overrides the value here.",
+             f"kind: {kind}", f"source: {json.dumps(source)}", "gains:"]
+    for b, blk in nest(gains).items():
+        lines.append(f"  {b}:")
+        for k, v in blk.items():
+            lines.append(f"    {k}: {v!r}")
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(res: Result, training: Training, out: Path, storage: Path) -> tuple[Path, Path]:
+    import optuna
+
+    src = (f"qsmc tune {_rel(training.path)} --controller {res.kind}: best of {res.n_trials} trials "
+           f"(trial {res.best_number}), objective {res.best_value:.6g} m")
+    _atomic_write(out, gains_yaml(res.kind, res.best_params, src))
+    summary = {
+        "controller": res.kind, "training_file": _rel(training.path), "training_flights": training.labels,
+        "held_out": [_rel(h) for h in training.held_out],
+        "objective": "mean over the training flights of RMSE |e_p| over t >= compare.settle [m]; a flight that "
+                     "crashes or loses control (|e_p| > compare.lost_band) at t_fail costs "
+                     "b * (1 + (T - t_fail) / (T - settle)) (qsmc/tune.py, flight_cost)",
+        "objective_version": OBJECTIVE_VERSION,
+        "sampler": "optuna TPESampler(multivariate=True, constant_liar=True, n_startup_trials=10), "
+                   "re-seeded from (sampler_seed, finished trials) before each batch",
+        "optuna": optuna.__version__, "sampler_seed": training.cfg["sampler_seed"], "batch": training.cfg["batch"],
+        "trials": res.n_trials, "best_trial": res.best_number, "best_value": res.best_value,
+        "best_costs": dict(zip(training.labels, res.costs)),
+        "defaults_value": res.defaults_value, "gains": nest(res.best_params),
+        "search_space": {k: {"low": lo, "high": hi, "log": log} for k, (lo, hi, log) in search_space(res.kind).items()},
+        "trial_values": res.values, "storage": _rel(storage), "wall_time_s": round(res.wall, 1),
+    }
+    sp = out.with_name(out.stem + ".summary.json")
+    _atomic_write(sp, json.dumps(summary, indent=1, allow_nan=True) + "\n")
+    return out, sp
+
+
+def _rel(p: Path) -> str:
+    try:
+        return os.path.relpath(p).replace(os.sep, "/")
+    except ValueError:
+        return str(p)
+
+
+def main_tune(args) -> int:
+    """`qsmc tune` (cli.py parses the arguments)."""
+    training = load_training(args.train, args.overrides)
+    kind = args.controller
+    try:
+        registry.get(kind)
+    except KeyError as e:
+        raise TuneError(f"--controller {kind}: {e.args[0]}") from None
+    if args.trials is not None and args.trials < 1:
+        raise TuneError(f"--trials {args.trials}: must be at least 1")
+    if args.jobs is not None and args.jobs < 1:
+        raise TuneError(f"--jobs {args.jobs}: must be at least 1")
+    out = Path(args.out) if args.out else Path("runs") / f"tune_{training.path.stem}" / f"{kind}.yaml"
+    storage = Path(args.storage) if args.storage else out.with_suffix(".db")
+    trials = args.trials or training.cfg["trials"]
+    print(f"qsmc tune: {kind} on {len(training.flights)} training flights, {trials} trials, "
+          f"study {storage}", file=sys.stderr)
+
+    def progress(n: int, v: float, best: float) -> None:
+        print(f"  trial {n:4d}  objective {v:.5g}  best {best:.5g}", file=sys.stderr, flush=True)
+
+    with Runner(args.engine, args.jobs, args.address) as runner:
+        res = tune(kind, training, storage, runner, trials, args.study, None if args.quiet else progress)
+        res.defaults_value, _ = defaults_value(kind, training, runner)
+    paths = write_outputs(res, training, out, storage)
+    print(f"best: trial {res.best_number}, objective {res.best_value:.6g} m (today's gains: "
+          f"{res.defaults_value:.6g} m)")
+    for b, blk in nest(res.best_params).items():
+        print(f"  {b}: " + ", ".join(f"{k}={v:.4g}" for k, v in blk.items()))
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
