@@ -82,6 +82,7 @@ TRAIN = Map({
     "trials": Num(40, integer=True, ge=1, doc="the budget: finished trials"),
     "sampler_seed": Num(0, integer=True, ge=0),
     "batch": Num(4, integer=True, ge=1, doc="trials asked at once and flown in parallel"),
+    "startup_trials": Num(10, integer=True, ge=1, doc="TPE's random trials before it models the objective"),
     "held_out": ListOf(Str(), default=[], doc="scenarios the tuned gains are judged on; never trained on"),
 })
 
@@ -285,14 +286,14 @@ def _identity(kind: str, training: Training) -> dict:
     return {"kind": kind, "space": {k: list(v) for k, v in search_space(kind).items()},
             "flights": [flown_key(sc) for sc in training.flights], "labels": training.labels,
             "sampler_seed": training.cfg["sampler_seed"], "batch": training.cfg["batch"],
-            "objective": OBJECTIVE_VERSION}
+            "startup_trials": training.cfg["startup_trials"], "objective": OBJECTIVE_VERSION}
 
 
-def sampler_for(optuna, seed: int, n_done: int):
+def sampler_for(optuna, seed: int, n_done: int, startup: int = 10):
     import numpy as np
 
     s = int(np.random.SeedSequence([seed, n_done]).generate_state(1)[0])
-    return optuna.samplers.TPESampler(seed=s, multivariate=True, constant_liar=True, n_startup_trials=10)
+    return optuna.samplers.TPESampler(seed=s, multivariate=True, constant_liar=True, n_startup_trials=startup)
 
 
 def tune(kind: str, training: Training, storage: Path, runner: Runner, trials: int | None = None,
@@ -314,6 +315,8 @@ def tune(kind: str, training: Training, storage: Path, runner: Runner, trials: i
                                     load_if_exists=True)
         ident = _identity(kind, training)
         have = study.user_attrs.get("identity")
+        if have is not None:
+            have.setdefault("startup_trials", 10)  # studies begun before the key existed
         if have is None and study.trials:
             raise TuneError(f"{storage}: study {name!r} was not made by qsmc tune")
         if have is not None and have != json.loads(json.dumps(ident)):
@@ -348,7 +351,7 @@ def tune(kind: str, training: Training, storage: Path, runner: Runner, trials: i
             done = len([t for t in study.get_trials(deepcopy=False) if t.state.is_finished()])
             if done >= trials:
                 break
-            study.sampler = sampler_for(optuna, seed, done)
+            study.sampler = sampler_for(optuna, seed, done, training.cfg["startup_trials"])
             asked = [study.ask(dists) for _ in range(min(batch, trials - done))]
             evaluate(asked)
         done_trials = [t for t in study.get_trials(deepcopy=False) if t.state == states.COMPLETE]
@@ -399,7 +402,8 @@ def write_outputs(res: Result, training: Training, out: Path, storage: Path) -> 
                      "crashes or loses control (|e_p| > compare.lost_band) at t_fail costs "
                      "b * (1 + (T - t_fail) / (T - settle)) (qsmc/tune.py, flight_cost)",
         "objective_version": OBJECTIVE_VERSION,
-        "sampler": "optuna TPESampler(multivariate=True, constant_liar=True, n_startup_trials=10), "
+        "sampler": f"optuna TPESampler(multivariate=True, constant_liar=True, "
+                   f"n_startup_trials={training.cfg['startup_trials']}), "
                    "re-seeded from (sampler_seed, finished trials) before each batch",
         "optuna": optuna.__version__, "sampler_seed": training.cfg["sampler_seed"], "batch": training.cfg["batch"],
         "trials": res.n_trials, "best_trial": res.best_number, "best_value": res.best_value,
