@@ -21,8 +21,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import compare, scenario
+from .controllers import registry
 
 ROOT = Path(__file__).resolve().parent.parent
+TUNED = ROOT / "tuned"  # the equal-budget protocol's gains (scripts/equal_budget.py, qsmc tune)
 TRACK_RMSE = 0.02  # m: "tracks" in a noise-free case means RMSE |e_p| after the take-off below 2 cm
 CHATTER_RATIO = 10.0  # "chatters" means a chattering index at least 10 times the smooth controllers'
 RIPPLE_RATIO = 3.0  # ... and visible in the angles: a ripple at least 3 times the proposed controller's
@@ -271,7 +273,58 @@ def _fly_variant(args: tuple[str, list[str], str]) -> compare.Flight:
     return compare.fly(scenario.load(path, sets), kind, keep_every=1000)  # only the metrics are needed
 
 
-def build(jobs: int, docs: Path, overrides: list[str] = ()) -> tuple[str, dict[int, compare.Comparison]]:
+@dataclass
+class Variant:
+    """One way of flying a case, beside the paper-gains comparison: its comparison and claims."""
+
+    label: str
+    comparison: compare.Comparison
+    claims: list[Claim]
+
+
+def tuned_sets(sc: scenario.Scenario, tuned: Path = TUNED) -> list[str]:
+    """--set overrides that fly every controller with a gains file under `tuned` on its equal-budget gains."""
+    own = sc.cfg["controller"]["kind"]
+    out = []
+    for kind in registry.builtin_names():
+        p = tuned / f"{kind}.yaml"
+        if p.is_file():
+            out.append(f"{'controller' if kind == own else f'compare.gains.{kind}'}.gains_file={p}")
+    return out
+
+
+def _scaled(profile, path: str, f: float) -> list[str]:
+    """--set overrides that multiply a time profile (spec.ProfileSpec) by `f`."""
+    if isinstance(profile, (int, float)):
+        return [f"{path}={profile * f!r}"] if profile else []
+    (kind, v), = profile.items()
+    if kind == "constant":
+        return [f"{path}.constant={v * f!r}"]
+    if kind == "sine":
+        return [f"{path}.sine.amplitude={v['amplitude'] * f!r}", f"{path}.sine.offset={v['offset'] * f!r}"]
+    if kind == "window":
+        return _scaled(v["value"], f"{path}.window.value", f)
+    return [x for i, p in enumerate(v) for x in _scaled(p, f"{path}.sum[{i}]", f)]
+
+
+def acceleration_sets(sc: scenario.Scenario) -> list[str]:
+    """Table 3 read as an acceleration in m/s² (eq. 34) instead of a force in N (eq. 1): the world-frame
+    force becomes the plant's mass (nominal + Table 4 error) times the printed value. [] if no force."""
+    mass = sc.cfg["vehicle"]["mass"] + sc.cfg["model_error"]["mass"]
+    return [x for ax, prof in sc.cfg["disturbance"]["force"].items()
+            for x in _scaled(prof, f"disturbance.force.{ax}", mass)]
+
+
+def _variant(case: Case, label: str, sets: list[str], jobs: int) -> Variant:
+    sc = scenario.load(ROOT / case.scenario, sets)
+    c = compare.run(sc, None, jobs)
+    c.close()
+    for f in c.flights.values():
+        f.log = f.log.decimated(100)
+    return Variant(label, c, VERDICTS[case.number](c))
+
+
+def build(jobs: int, docs: Path, overrides: list[str] = (), tuned: Path = TUNED) -> tuple[str, dict[int, compare.Comparison]]:
     figdir = docs / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
     results: dict[int, compare.Comparison] = {}
@@ -286,15 +339,25 @@ def build(jobs: int, docs: Path, overrides: list[str] = ()) -> tuple[str, dict[i
             f.log = f.log.decimated(100)
         claims = VERDICTS[case.number](c)
         v = verdict(claims)
-        summary.append((case, sc, v, claims))
-        sections.append(_section(case, sc, c, claims, v, figs, docs))
+        tsets = tuned_sets(sc, tuned)
+        variants: dict[str, Variant] = {"paper": Variant("paper gains", c, claims)}
+        if tsets:
+            variants["tuned"] = _variant(case, "equal tuning budget", list(overrides) + tsets, jobs)
+        accel = acceleration_sets(sc)
+        if accel:
+            variants["accel"] = _variant(case, "paper gains, Table 3 as m/s²", list(overrides) + accel, jobs)
+            if tsets:
+                variants["tuned_accel"] = _variant(case, "equal tuning budget, Table 3 as m/s²",
+                                                   list(overrides) + tsets + accel, jobs)
+        summary.append((case, sc, v, claims, variants))
+        sections.append(_section(case, sc, c, claims, v, figs, docs, variants.get("tuned")))
     sens = _sensitivity_parallel(jobs, list(overrides))
-    text = _document(summary, sections, sens, results)
+    text = _document(summary, sections, sens, results, tuned)
     return text, results
 
 
 def _section(case: Case, sc: scenario.Scenario, c: compare.Comparison, claims: list[Claim], v: str,
-             figs: list[Path], docs: Path) -> str:
+             figs: list[Path], docs: Path, tuned: Variant | None = None) -> str:
     desc = sc.cfg["description"] or sc.name
     lines = [f"## {desc if desc.startswith(f'Case {case.number}') else f'Case {case.number}: {desc}'}", ""]
     lines.append(f"The paper, Section {case.section} ({case.figures}):")
@@ -324,10 +387,27 @@ def _section(case: Case, sc: scenario.Scenario, c: compare.Comparison, claims: l
                   if k not in ("position_error", "attitude_error", "attitude")]
         if others:
             lines += ["More figures: " + ", ".join(others) + ".", ""]
-    lines += ["| claim | holds | measured |", "|---|---|---|"]
-    for cl in claims:
-        lines.append(f"| {cl.text} | {'yes' if cl.holds else '**no**'} | {cl.evidence.replace('|', '/')} |")
-    lines += ["", f"**Verdict: {v}.** {_why(case.number, claims, c)}", ""]
+    yes = lambda h: "yes" if h else "**no**"  # noqa: E731
+    if tuned is None:
+        lines += ["| claim | paper gains | measured |", "|---|---|---|"]
+        for cl in claims:
+            lines.append(f"| {cl.text} | {yes(cl.holds)} | {cl.evidence.replace('|', '/')} |")
+    else:
+        lines += ["With the equal-budget gains (`tuned/`, every controller tuned alike on the training set; "
+                  "see [Equal tuning budget](#equal-tuning-budget)):", "", compare.table_markdown(tuned.comparison), ""]
+        lines += ["| claim | paper gains | equal tuning budget | measured, paper gains | measured, equal tuning budget |",
+                  "|---|---|---|---|---|"]
+        for cl, ct in zip(claims, tuned.claims):
+            lines.append(f"| {cl.text} | {yes(cl.holds)} | {yes(ct.holds)} | {cl.evidence.replace('|', '/')} | "
+                         f"{ct.evidence.replace('|', '/')} |")
+    lines += ["", f"**Verdict, paper gains: {v}.** {_why(case.number, claims, c)}", ""]
+    if tuned is not None:
+        tv = verdict(tuned.claims)
+        moved = [(cl.text, cl.holds, ct.holds) for cl, ct in zip(claims, tuned.claims) if cl.holds != ct.holds]
+        text = "; ".join(f"{t} ({'now holds' if now else 'no longer holds'})" for t, _, now in moved)
+        lines += [f"**Verdict, equal tuning budget: {tv}** ({sum(x.holds for x in tuned.claims)} of {len(claims)} "
+                  f"claims hold). " + (f"Changed from the paper gains: {text}." if moved else
+                                       "No claim changes from the paper gains."), ""]
     return "\n".join(lines)
 
 
@@ -377,7 +457,7 @@ def _why(number: int, claims: list[Claim], c: compare.Comparison) -> str:
     return " ".join(parts)
 
 
-def _document(summary, sections, sens, results) -> str:
+def _document(summary, sections, sens, results, tuned: Path = TUNED) -> str:
     import mujoco
 
     head = [
@@ -399,7 +479,11 @@ def _document(summary, sections, sens, results) -> str:
         "the published structure of Jiao et al., Drones 2024, 8, 67 (its full text was not available); its "
         "results say how a controller of that structure behaves, not how Jiao et al.'s exact law does. The "
         "baselines' gains are not in the paper: qsmc chose them on Case 0 only (no fault), by a documented "
-        "grid search (`scripts/tune_baselines.py`), and did not retune them for Cases 1–3.",
+        "grid search (`scripts/tune_baselines.py`), and did not retune them for Cases 1–3. The proposed "
+        "controller flies [Z25] Table 2's gains plus qsmc's K1 = 20 s⁻¹ (the backstepping gain of eq. 45, which "
+        "Table 2 does not print); **K1 = 20 was chosen while looking at Case 1**, so the \"paper gains\" "
+        "verdicts of the proposed controller are not blind to the cases they judge. The tuning effort is thus "
+        "unequal; the [equal tuning budget](#equal-tuning-budget) verdicts beside every claim remove that.",
         "",
         "Columns: RMSE and max of ‖p − p_ref‖ before the fault (from 10 s, after the take-off from the origin) "
         "and after it; attitude RMSE (all three angles, from 10 s); crash (floor contact, tilt > 80° or "
@@ -409,12 +493,16 @@ def _document(summary, sections, sens, results) -> str:
         "",
         "## Summary",
         "",
-        "| case | scenario | verdict | claims that hold |",
+        "| case | scenario | paper gains | equal tuning budget |",
         "|---|---|---|---|",
     ]
-    for case, sc, v, claims in summary:
-        head.append(f"| {case.number} | `{case.scenario}` | **{v}** | {sum(c.holds for c in claims)} of {len(claims)} |")
-    head.append("")
+    for case, sc, v, claims, variants in summary:
+        t = variants.get("tuned")
+        tcell = f"**{verdict(t.claims)}** ({sum(c.holds for c in t.claims)} of {len(t.claims)})" if t else "– (no tuned/)"
+        head.append(f"| {case.number} | `{case.scenario}` | **{v}** ({sum(c.holds for c in claims)} of {len(claims)}) "
+                    f"| {tcell} |")
+    head += ["", "(n of m: the claims that hold.)", ""]
+    tail = _equal_budget_section(summary, tuned) + _acceleration_section(summary)
     sens_lines = [
         "## Sensitivity of the verdicts to the baselines' gains",
         "",
@@ -436,7 +524,91 @@ def _document(summary, sections, sens, results) -> str:
     sens_lines += ["", "Defaults (from the main Case 1 table): " + "; ".join(
         f"{k}: RMSE after fault {_f(f.row['rmse_post'])} m, {_when(f)}" for k, f in d.items()) + ".",
         "", "† over the part flown before the crash.", "", *_sens_summary(sens, d), ""]
-    return "\n".join(head + sections + sens_lines)
+    return "\n".join(head + sections + tail + sens_lines)
+
+
+def _equal_budget_section(summary, tuned: Path) -> list[str]:
+    import json
+
+    out = ["## Equal tuning budget", ""]
+    studies = {}
+    for kind in registry.builtin_names():
+        p = tuned / f"{kind}.summary.json"
+        if p.is_file():
+            studies[kind] = json.loads(p.read_text(encoding="utf-8"))
+    if not studies:
+        return out + ["No tuned gains under `tuned/`: run `PYTHONPATH=. python scripts/equal_budget.py`.", ""]
+    any_s = next(iter(studies.values()))
+    out += [
+        "Every controller is tuned by `qsmc tune` ([tuning.md](tuning.md)) with the same budget, "
+        f"{any_s['trials']} trials of seeded TPE (sampler seed {any_s['sampler_seed']}, batches of "
+        f"{any_s['batch']}), over the ranges its registry entry declares for its gains "
+        "([controllers.md](controllers.md)), on the same training set, `tuned/train.yaml`: "
+        f"{len(any_s['training_flights'])} flights of the hexagon with the Table 3 disturbance (its phase on x and "
+        "y drawn from each seed) and the Table 4 model error, **without any Table 5 fault and without noise**. "
+        "The objective is the mean over the training flights of the RMSE of ‖e_p‖ after 10 s, a crash or lost "
+        "control costing 1 m plus the share of the flight not flown in control. No study starts from a "
+        "controller's current gains. Cases 0–3 are held out: `qsmc tune` refuses a held-out scenario that is a "
+        "training file or flies a training flight. The gains and each study's summary are in `tuned/`.",
+        "",
+        "| controller | trials | best objective [m] | today's gains on the training set [m] | best trial | study wall time [s] |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for kind, st in studies.items():
+        d = st.get("defaults_value")
+        out.append(f"| {kind} | {st['trials']} | {st['best_value']:.5f} | {'–' if d is None else f'{d:.5f}'} | "
+                   f"{st['best_trial']} | {st.get('wall_time_s', float('nan')):.0f} |")
+    missing = [k for k in registry.builtin_names() if k not in studies]
+    if missing:
+        out += ["", f"**No tuned gains for {', '.join(missing)}**: they fly their paper gains in the \"equal tuning "
+                "budget\" columns, so those columns are not an equal-budget comparison."]
+    trials = {st["trials"] for st in studies.values()}
+    if len(trials) > 1:
+        out += ["", f"**The budgets differ ({', '.join(map(str, sorted(trials)))} trials): the comparison is not "
+                "equal-budget.**"]
+    worse = [k for k, st in studies.items() if st.get("defaults_value") is not None and st["best_value"] > st["defaults_value"]]
+    if worse:
+        out += ["", f"On the training set the budget found gains worse than today's for {', '.join(worse)}: "
+                "their hand-chosen (grid-searched) gains carry more tuning effort than the budget gives."]
+    out += ["", "Verdicts with these gains, beside the paper gains' (per claim in each case above):", "",
+            "| case | paper gains | equal tuning budget | claims that change |", "|---|---|---|---|"]
+    for case, sc, v, claims, variants in summary:
+        t = variants.get("tuned")
+        if t is None:
+            continue
+        moved = [f"{cl.text}: {'no → yes' if ct.holds else 'yes → no'}" for cl, ct in zip(claims, t.claims)
+                 if cl.holds != ct.holds]
+        out.append(f"| {case.number} | {v} | {verdict(t.claims)} | {'; '.join(moved) or 'none'} |")
+    out.append("")
+    return out
+
+
+def _acceleration_section(summary) -> list[str]:
+    out = ["## Table 3 as an acceleration (eq. 34) instead of a force (eq. 1)", "",
+           "[Z25] Table 3 prints the disturbance as 0.1 sin(2t) and 0.2 sin(2t) without a unit. Eq. 1 adds it to "
+           "the forces (N), eq. 34 to the accelerations (m/s²). qsmc reads it as a force; here every case with the "
+           "disturbance is flown again with the force set to the plant's mass (0.41 + 0.0265 kg) times the printed "
+           "value, i.e. the printed value as an acceleration (a disturbance 0.44 times as large).", "",
+           "| case | gains | verdict, force [N] | verdict, acceleration [m/s²] | proposed RMSE ‖e_p‖ before the fault, "
+           "force → acceleration [m] | claims that change |", "|---|---|---|---|---:|---|"]
+    changed = False
+    for case, sc, v, claims, variants in summary:
+        for base_key, acc_key, label in (("paper", "accel", "paper gains"), ("tuned", "tuned_accel", "equal tuning budget")):
+            acc = variants.get(acc_key)
+            if acc is None:
+                continue
+            bclaims = variants[base_key].claims
+            moved = [f"{a.text}: {'no → yes' if x.holds else 'yes → no'}" for a, x in zip(bclaims, acc.claims)
+                     if a.holds != x.holds]
+            changed |= bool(moved)
+            pre = acc.comparison.flights["proposed"].row["rmse_pre"]
+            before = variants[base_key].comparison.flights["proposed"].row["rmse_pre"]
+            out.append(f"| {case.number} | {label} | {verdict(bclaims)} | {verdict(acc.claims)} | "
+                       f"{_f(before)} → {_f(pre)} | {'; '.join(moved) or 'none'} |")
+    out += ["", ("**The reading changes verdicts** (rows above)." if changed else
+                 "**The reading changes no claim's verdict** in any case, with either set of gains.") +
+            " Case 0 has no disturbance and is not affected.", ""]
+    return out
 
 
 def _sens_summary(sens, defaults: dict[str, compare.Flight]) -> list[str]:
