@@ -75,10 +75,21 @@ def controller_gains() -> dict[str, dict[str, Spec]]:
                 maps[id(gains)] = Map({k: _gain_spec(g) for k, g in gains.items()})
             return maps[id(gains)]
 
-        _GAINS_CACHE[version] = {name: {**{b: as_map(gains) for b, gains in e.gains.items()},
-                                        "gains_file": Str(None, nullable=True, doc=GAINS_FILE_DOC)}
+        _GAINS_CACHE[version] = {name: {b: as_map(gains) for b, gains in e.gains.items()}
                                  for name, e in registry.entries().items()}
+        _KEYS_CACHE.clear()
+        _KEYS_CACHE[version] = {name: {**blocks, "gains_file": Str(None, nullable=True, doc=GAINS_FILE_DOC)}
+                                for name, blocks in _GAINS_CACHE[version].items()}  # one spec per kind
     return _GAINS_CACHE[version]
+
+
+_KEYS_CACHE: dict[int, dict[str, dict[str, Spec]]] = {}
+
+
+def controller_keys() -> dict[str, dict[str, Spec]]:
+    """{kind: keys of a gain block set}: the gain blocks of `controller_gains` plus ``gains_file``."""
+    controller_gains()
+    return _KEYS_CACHE[registry.version()]
 
 
 class _Kind(Str):
@@ -105,7 +116,7 @@ class _ControllerBlock(Tagged):
 
     @property
     def kinds(self) -> dict[str, dict[str, Spec]]:
-        return controller_gains()
+        return controller_keys()
 
     @kinds.setter
     def kinds(self, _value) -> None:
@@ -120,7 +131,7 @@ class _GainsByKind(Map):
 
     @property
     def fields(self) -> dict[str, Spec]:
-        return {k: Map(v) for k, v in controller_gains().items()}
+        return {k: Map(v) for k, v in controller_keys().items()}
 
     @fields.setter
     def fields(self, _value) -> None:
@@ -547,7 +558,7 @@ def _read_gains_file(gpath: Path, kind: str, who: str) -> dict[tuple[str, str], 
     if not isinstance(gnode, MappingNode):
         raise _fail(_loc(gnode, g), "gains", f"expected a mapping of gain blocks, got {_show(gnode)}")
     out: dict[tuple[str, str], float] = {}
-    blocks = [b for b in spec if b != "gains_file"]
+    blocks = list(spec)
     for bk, bv in gnode.value:
         bpath = _join("gains", bk.value)
         if bk.value not in blocks:
