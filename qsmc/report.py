@@ -20,7 +20,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import compare, scenario
+from . import compare, output, scenario
 from .controllers import registry
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -646,11 +646,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="override a value in every scenario (for tests), e.g. --set duration=45")
     args = ap.parse_args(argv)
     docs = args.docs or (ROOT / "docs")
-    text, _ = build(args.jobs, docs, args.overrides)
     out = docs / "reproduction.md"
-    tmp = out.with_name(out.name + ".partial")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, out)
+    try:
+        text, _ = build(args.jobs, docs, args.overrides)  # writes the figures
+        output.write_text(out, text)
+    except output.OutputError as e:  # nothing is left under the file's name
+        print(f"qsmc.report: {e}", file=sys.stderr)
+        return 3
     print(f"wrote {out}", file=sys.stderr)
     return 0
 

@@ -47,7 +47,6 @@ interface: one row of `compare.table_row` numbers per flight).
 from __future__ import annotations
 
 import contextlib
-import copy
 import dataclasses
 import fcntl
 import json
@@ -226,14 +225,14 @@ def search_space(kind: str) -> dict[str, tuple[float, float, bool]]:
 def with_gains(sc: Scenario, kind: str, gains: dict[str, float]) -> Scenario:
     """`sc` flown by `kind` with `gains` ({"block.gain": value}, inside the registry's valid ranges)."""
     fsc = scenario.for_controller(sc, kind)
-    cfg = dict(fsc.cfg, controller=copy.deepcopy(fsc.cfg["controller"]))
+    ctl = {k: dict(v) if isinstance(v, dict) else v for k, v in fsc.cfg["controller"].items()}
     for name, v in gains.items():
         b, k = name.split(".")
         g = registry.get(kind).gains[b][k]
         if not g.valid(v):
             raise ValueError(f"{kind}.{name} = {v!r} lies outside its valid range")
-        cfg["controller"][b][k] = float(v)
-    return dataclasses.replace(fsc, cfg=cfg)
+        ctl[b][k] = float(v)
+    return dataclasses.replace(fsc, cfg=fsc.cfg.replace(controller=ctl))
 
 
 def nest(gains: dict[str, float]) -> dict[str, dict[str, float]]:
@@ -371,10 +370,10 @@ def defaults_value(kind: str, training: Training, runner: Runner) -> tuple[float
 
 # --------------------------------------------------------------------------- output
 def _atomic_write(path: Path, text: str) -> None:
+    from . import output
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    output.write_text(path, text)  # atomic: a failed or interrupted write leaves nothing under the name
 
 
 def gains_yaml(kind: str, gains: dict[str, float], source: str) -> str:

@@ -46,7 +46,10 @@ ATTITUDE = btsm(20.0, 10.0, 2.0, 0.05, "rad")
 
 
 class BTSMCAxis:
-    __slots__ = ("a_over_b", "inv_beta", "K1", "k", "eta", "phi", "integral", "s")
+    LAW_ID = 3  # its number in qsmc/_kernel.c (the compiled loop)
+    PARAMS = ("a_over_b", "inv_beta", "K1", "k", "eta", "phi")  # gains, fixed in flight
+    STATE = ("integral", "s")  # what step() changes
+    __slots__ = PARAMS + STATE
 
     def __init__(self, A: int, B: int, beta: float, K1: float, k: float, eta: float, boundary: float) -> None:
         self.a_over_b = A / B
@@ -72,7 +75,8 @@ class BTSMC(Cascade):
     """Backstepping terminal sliding mode on x, y, z and on roll, pitch, yaw."""
 
     name = "btsmc"
-    telemetry_names = ("s_x", "s_y", "s_z", "s_roll", "s_pitch", "s_yaw")
+    LAWS = (BTSMCAxis,) * 6  # Cascade.AXES
+    TELEMETRY = {"s_x": "px.s", "s_y": "py.s", "s_z": "pz.s", "s_roll": "ax.s", "s_pitch": "ay.s", "s_yaw": "az.s"}
 
     def __init__(self, vehicle: VehicleParams, xy: dict, z: dict, attitude: dict, shaping: dict,
                  yaw0: float = 0.0) -> None:
@@ -86,11 +90,6 @@ class BTSMC(Cascade):
         return (self.jx * (self.ax.step(e_roll, de_roll, dd_roll, dt, hold) - f_roll),
                 self.jy * (self.ay.step(e_pitch, de_pitch, dd_pitch, dt, hold) - f_pitch),
                 self.jz * (self.az.step(e_yaw, de_yaw, dd_yaw, dt, hold) - f_yaw))
-
-    def record(self) -> None:
-        tl = self.telemetry
-        tl[0], tl[1], tl[2] = self.px.s, self.py.s, self.pz.s
-        tl[3], tl[4], tl[5] = self.ax.s, self.ay.s, self.az.s
 
 
 ENTRY = register(Entry(
