@@ -282,6 +282,16 @@ class Variant:
     claims: list[Claim]
 
 
+def training_files(tuned: Path = TUNED) -> set[Path]:
+    """The scenario files the equal-budget gains were trained on (tuned/train.yaml's `scenarios`)."""
+    p = tuned / "train.yaml"
+    if not p.is_file():
+        return set()
+    from . import tune
+
+    return tune.training_files(p)
+
+
 def tuned_sets(sc: scenario.Scenario, tuned: Path = TUNED) -> list[str]:
     """--set overrides that fly every controller with a gains file under `tuned` on its equal-budget gains."""
     own = sc.cfg["controller"]["kind"]
@@ -350,14 +360,15 @@ def build(jobs: int, docs: Path, overrides: list[str] = (), tuned: Path = TUNED)
                 variants["tuned_accel"] = _variant(case, "equal tuning budget, Table 3 as m/s²",
                                                    list(overrides) + tsets + accel, jobs)
         summary.append((case, sc, v, claims, variants))
-        sections.append(_section(case, sc, c, claims, v, figs, docs, variants.get("tuned")))
+        trained = (ROOT / case.scenario).resolve() in training_files(tuned)
+        sections.append(_section(case, sc, c, claims, v, figs, docs, variants.get("tuned"), trained))
     sens = _sensitivity_parallel(jobs, list(overrides))
     text = _document(summary, sections, sens, results, tuned)
     return text, results
 
 
 def _section(case: Case, sc: scenario.Scenario, c: compare.Comparison, claims: list[Claim], v: str,
-             figs: list[Path], docs: Path, tuned: Variant | None = None) -> str:
+             figs: list[Path], docs: Path, tuned: Variant | None = None, trained: bool = False) -> str:
     desc = sc.cfg["description"] or sc.name
     lines = [f"## {desc if desc.startswith(f'Case {case.number}') else f'Case {case.number}: {desc}'}", ""]
     lines.append(f"The paper, Section {case.section} ({case.figures}):")
@@ -407,7 +418,10 @@ def _section(case: Case, sc: scenario.Scenario, c: compare.Comparison, claims: l
         text = "; ".join(f"{t} ({'now holds' if now else 'no longer holds'})" for t, _, now in moved)
         lines += [f"**Verdict, equal tuning budget: {tv}** ({sum(x.holds for x in tuned.claims)} of {len(claims)} "
                   f"claims hold). " + (f"Changed from the paper gains: {text}." if moved else
-                                       "No claim changes from the paper gains."), ""]
+                                       "No claim changes from the paper gains.")
+                  + (f" Case {case.number} is in the training set (`tuned/train.yaml`), so this verdict is not on "
+                     "held-out data." if trained else " This case is held out: no training flight has its faults "
+                     "or noise."), ""]
     return "\n".join(lines)
 
 
@@ -499,6 +513,8 @@ def _document(summary, sections, sens, results, tuned: Path = TUNED) -> str:
     for case, sc, v, claims, variants in summary:
         t = variants.get("tuned")
         tcell = f"**{verdict(t.claims)}** ({sum(c.holds for c in t.claims)} of {len(t.claims)})" if t else "– (no tuned/)"
+        if t and (ROOT / case.scenario).resolve() in training_files(tuned):
+            tcell += ", trained on"
         head.append(f"| {case.number} | `{case.scenario}` | **{v}** ({sum(c.holds for c in claims)} of {len(claims)}) "
                     f"| {tcell} |")
     head += ["", "(n of m: the claims that hold.)", ""]
@@ -544,20 +560,21 @@ def _equal_budget_section(summary, tuned: Path) -> list[str]:
         f"{any_s['trials']} trials of seeded TPE (sampler seed {any_s['sampler_seed']}, batches of "
         f"{any_s['batch']}), over the ranges its registry entry declares for its gains "
         "([controllers.md](controllers.md)), on the same training set, `tuned/train.yaml`: "
-        f"{len(any_s['training_flights'])} flights of the hexagon with the Table 3 disturbance (its phase on x and "
-        "y drawn from each seed) and the Table 4 model error, **without any Table 5 fault and without noise**. "
-        "The objective is the mean over the training flights of the RMSE of ‖e_p‖ after 10 s, a crash or lost "
-        "control costing 1 m plus the share of the flight not flown in control. No study starts from a "
-        "controller's current gains. Cases 0–3 are held out: `qsmc tune` refuses a held-out scenario that is a "
-        "training file or flies a training flight. The gains and each study's summary are in `tuned/`.",
+        f"{'; '.join(any_s['training_flights'])} — Case 0 and the hexagon with the Table 3 disturbance (its "
+        "phase on x and y drawn from each seed) and the Table 4 model error, **without any Table 5 fault and "
+        "without noise**. The objective is the mean over the training flights of the RMSE of ‖e_p‖ after 10 s, a "
+        "crash or lost control costing 1 m plus the share of the flight not flown in control. No study starts "
+        "from a controller's current gains. Cases 1–3 are held out: `qsmc tune` refuses a held-out scenario "
+        "that is a training file or flies a training flight. The gains and each study's summary are in `tuned/`.",
         "",
-        "| controller | trials | best objective [m] | today's gains on the training set [m] | best trial | study wall time [s] |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| controller | trials | best objective [m] | today's gains on the training set [m] | best trial |",
+        "|---|---:|---:|---:|---:|",
     ]
     for kind, st in studies.items():
         d = st.get("defaults_value")
         out.append(f"| {kind} | {st['trials']} | {st['best_value']:.5f} | {'–' if d is None else f'{d:.5f}'} | "
-                   f"{st['best_trial']} | {st.get('wall_time_s', float('nan')):.0f} |")
+                   f"{st['best_trial']} |")
+    out += ["", "How long the protocol took, and each study's gains: [tuned/README.md](../tuned/README.md)."]
     missing = [k for k in registry.builtin_names() if k not in studies]
     if missing:
         out += ["", f"**No tuned gains for {', '.join(missing)}**: they fly their paper gains in the \"equal tuning "
@@ -591,7 +608,7 @@ def _acceleration_section(summary) -> list[str]:
            "value, i.e. the printed value as an acceleration (a disturbance 0.44 times as large).", "",
            "| case | gains | verdict, force [N] | verdict, acceleration [m/s²] | proposed RMSE ‖e_p‖ before the fault, "
            "force → acceleration [m] | claims that change |", "|---|---|---|---|---:|---|"]
-    changed = False
+    changed = verdicts = False
     for case, sc, v, claims, variants in summary:
         for base_key, acc_key, label in (("paper", "accel", "paper gains"), ("tuned", "tuned_accel", "equal tuning budget")):
             acc = variants.get(acc_key)
@@ -601,13 +618,19 @@ def _acceleration_section(summary) -> list[str]:
             moved = [f"{a.text}: {'no → yes' if x.holds else 'yes → no'}" for a, x in zip(bclaims, acc.claims)
                      if a.holds != x.holds]
             changed |= bool(moved)
+            verdicts |= verdict(bclaims) != verdict(acc.claims)
             pre = acc.comparison.flights["proposed"].row["rmse_pre"]
             before = variants[base_key].comparison.flights["proposed"].row["rmse_pre"]
             out.append(f"| {case.number} | {label} | {verdict(bclaims)} | {verdict(acc.claims)} | "
                        f"{_f(before)} → {_f(pre)} | {'; '.join(moved) or 'none'} |")
-    out += ["", ("**The reading changes verdicts** (rows above)." if changed else
-                 "**The reading changes no claim's verdict** in any case, with either set of gains.") +
-            " Case 0 has no disturbance and is not affected.", ""]
+    if verdicts:
+        word = "**The reading changes a case's verdict** (rows above)."
+    elif changed:
+        word = ("**The reading changes no case's verdict, but it changes single claims** (last column); the "
+                "proposed controller's pre-fault error shrinks with the disturbance, as the RMSE column shows.")
+    else:
+        word = "**The reading changes no claim and no verdict** in any case, with either set of gains."
+    out += ["", word + " Case 0 has no disturbance and is not affected.", ""]
     return out
 
 

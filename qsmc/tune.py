@@ -76,12 +76,16 @@ TRAIN = Map({
     "scenarios": ListOf(Str(), min_len=1, doc="training scenarios, relative to this file"),
     "seeds": ListOf(Num(integer=True, ge=0), min_len=1, doc="each scenario flies once per seed"),
     "draws": ListOf(Map({"key": Str(doc="a --set key path"),
-                         "uniform": Vec(2, elem=Num(), doc="[low, high]")}, default_ok=False), default=[],
+                         "uniform": Vec(2, elem=Num(), doc="[low, high]"),
+                         "only": ListOf(Str(), default=[], doc="the scenarios (as listed) it applies to; [] = all")},
+                        default_ok=False), default=[],
                     doc="values drawn per seed (uniform), applied as --set overrides"),
     "trials": Num(40, integer=True, ge=1, doc="the budget: finished trials"),
     "sampler_seed": Num(0, integer=True, ge=0),
     "batch": Num(4, integer=True, ge=1, doc="trials asked at once and flown in parallel"),
     "startup_trials": Num(10, integer=True, ge=1, doc="TPE's random trials before it models the objective"),
+    "unseeded": ListOf(Str(), default=[], doc="scenarios (as listed) in which a seed changes nothing (no noise, "
+                       "no draw): flown once per trial, at the first seed, and counted once per seed"),
     "held_out": ListOf(Str(), default=[], doc="scenarios the tuned gains are judged on; never trained on"),
 })
 
@@ -93,6 +97,7 @@ class Training:
     flights: list[Scenario]  # one per (scenario, seed), in that order; controller: the file's own
     labels: list[str]  # "<scenario name> seed <s>"
     held_out: list[Path]
+    same: list[int] = field(default_factory=list)  # index of the first identical flight (flown once per trial)
 
 
 def load_training(path: str | Path, overrides: list[str] = ()) -> Training:
@@ -110,18 +115,47 @@ def load_training(path: str | Path, overrides: list[str] = ()) -> Training:
     cfg = TRAIN.check(root, "", _Ctx(str(path), root.start_mark.line + 1))
     base = path.parent
     flights, labels = [], []
+    for i, d in enumerate(cfg["draws"]):
+        for o in d["only"]:
+            if o not in cfg["scenarios"]:
+                raise ScenarioError(f"{path}: draws[{i}].only: {o!r} is not one of the scenarios listed")
+    for i, u in enumerate(cfg["unseeded"]):
+        if u not in cfg["scenarios"]:
+            raise ScenarioError(f"{path}: unseeded[{i}]: {u!r} is not one of the scenarios listed")
+        if any(not d["only"] or u in d["only"] for d in cfg["draws"]):
+            raise ScenarioError(f"{path}: unseeded[{i}]: a draw applies to {u!r}, so its seeds differ")
+    same: list[int] = []
     for i, rel in enumerate(cfg["scenarios"]):
         sp = base / rel
-        for s in cfg["seeds"]:
+        for n, s in enumerate(cfg["seeds"]):
+            if rel in cfg["unseeded"] and n > 0:
+                same.append(same[-1])
+                flights.append(flights[-1])
+                labels.append(f"{flights[-1].name} seed {s} (= seed {cfg['seeds'][0]})")
+                continue
             rng = np.random.default_rng(s)  # the seed draws every sampled value, in the order declared
-            sets = [f"seed={s}"] + [f"{d['key']}={float(rng.uniform(*d['uniform'])):.17g}" for d in cfg["draws"]]
+            values = [float(rng.uniform(*d["uniform"])) for d in cfg["draws"]]  # the same for every scenario
+            sets = [f"seed={s}"] + [f"{d['key']}={v:.17g}" for d, v in zip(cfg["draws"], values)
+                                    if not d["only"] or rel in d["only"]]
             sc = scenario.load(sp, sets + list(overrides))
+            if rel in cfg["unseeded"] and any(sc.cfg["noise"][ax]["variance"] for ax in ("roll", "pitch", "yaw")):
+                raise ScenarioError(f"{path}: unseeded: {rel!r} has measurement noise, which its seed draws")
+            same.append(len(flights))
             flights.append(sc)
             labels.append(f"{sc.name} seed {s}")
     held = [base / h for h in cfg["held_out"]]
     t = Training(path, cfg, flights, labels, held)
+    t.same = same
     check_disjoint(t, [scenario.load(h) for h in held])
     return t
+
+
+def training_files(path: str | Path) -> set[Path]:
+    """The training scenario files a training file names (resolved), without building its flights."""
+    path = Path(path)
+    root = scenario._compose(path.read_text(encoding="utf-8"), str(path))
+    cfg = TRAIN.check(root, "", _Ctx(str(path), root.start_mark.line + 1))
+    return {(path.parent / p).resolve() for p in cfg["scenarios"]}
 
 
 _NOT_FLOWN = ("name", "description", "output", "assertions", "controller", "compare")
@@ -327,9 +361,14 @@ def tune(kind: str, training: Training, storage: Path, runner: Runner, trials: i
 
         def evaluate(batch_trials: list) -> None:
             params = [{n: t.params[n] for n in space} for t in batch_trials]
-            flights = [with_gains(sc, kind, p) for p in params for sc in training.flights]
-            rows = runner.fly_rows(flights)
             m = len(training.flights)
+            same = training.same or list(range(m))
+            own = [i for i in range(m) if same[i] == i]  # a flight that repeats another (e.g. a seed that
+            flown = runner.fly_rows([with_gains(training.flights[i], kind, p) for p in params for i in own])
+            rows = []  # changes nothing in it) is flown once and counted each time it is listed
+            for j in range(len(params)):
+                got = dict(zip(own, flown[j * len(own):(j + 1) * len(own)]))
+                rows += [got[same[i]] for i in range(m)]
             for j, t in enumerate(batch_trials):
                 costs = [flight_cost(r, sc.cfg) for r, sc in zip(rows[j * m:(j + 1) * m], training.flights)]
                 value = sum(costs) / m
@@ -363,8 +402,10 @@ def tune(kind: str, training: Training, storage: Path, runner: Runner, trials: i
 def defaults_value(kind: str, training: Training, runner: Runner) -> tuple[float, list[float]]:
     """The objective of the gains `kind` flies today (the registered defaults; the scenario's own block
     when it is the training scenario's controller) on the same training flights: a reference, not a trial."""
-    flights = [scenario.for_controller(sc, kind) for sc in training.flights]
-    costs = [flight_cost(r, sc.cfg) for r, sc in zip(runner.fly_rows(flights), training.flights)]
+    same = training.same or list(range(len(training.flights)))
+    own = [i for i in range(len(same)) if same[i] == i]
+    got = dict(zip(own, runner.fly_rows([scenario.for_controller(training.flights[i], kind) for i in own])))
+    costs = [flight_cost(got[same[i]], sc.cfg) for i, sc in enumerate(training.flights)]
     return sum(costs) / len(costs), costs
 
 

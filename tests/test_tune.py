@@ -150,8 +150,26 @@ def test_held_out_never_overlaps_training(tmp_path):
     p.write_text(f"scenarios: [{TRAIN_SC}]\nseeds: [1]\nheld_out: [{twin}]\n")
     with pytest.raises(ScenarioError, match="same flight as the training flight"):
         tune.load_training(p)
-    shipped = tune.load_training(ROOT / "tuned" / "train.yaml")  # the protocol's: Cases 0-3 held out
-    assert len(shipped.held_out) == 4 and len(shipped.flights) == 3
+    shipped = tune.load_training(ROOT / "tuned" / "train.yaml")  # the protocol's: Cases 1-3 held out
+    assert [h.name for h in shipped.held_out] == ["hexagon_fault.yaml", "spiral_fault.yaml", "hexagon_noise.yaml"]
+    # Case 0 (nothing a seed changes) flies once per trial and counts once per seed; the disturbed hexagon's
+    # seeds draw its phases (only there)
+    assert shipped.same == [0, 0, 0, 3, 4, 5]
+    phases = {sc.cfg.disturbance.force.x.sine.phase for sc in shipped.flights[3:]}
+    assert len(phases) == 3 and all(0.0 <= p < 6.3 for p in phases)
+    assert all(sc.cfg.disturbance.force.x == 0.0 for sc in shipped.flights[:3])
+
+
+def test_unseeded_must_be_unseeded(tmp_path):
+    p = tmp_path / "t.yaml"
+    p.write_text(f"scenarios: [{TRAIN_SC}]\nseeds: [1, 2]\nunseeded: [{TRAIN_SC}]\n"
+                 "draws:\n  - {key: disturbance.force.x.sine.phase, uniform: [0.0, 1.0]}\n")
+    with pytest.raises(ScenarioError, match="a draw applies to"):
+        tune.load_training(p)
+    noisy = ROOT / "scenarios" / "hexagon_noise.yaml"
+    p.write_text(f"scenarios: [{noisy}]\nseeds: [1, 2]\nunseeded: [{noisy}]\n")
+    with pytest.raises(ScenarioError, match="has measurement noise"):
+        tune.load_training(p)
 
 
 def test_bad_training_file_is_one_line_exit_2(tmp_path):
