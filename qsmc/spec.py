@@ -282,9 +282,11 @@ class ListOf(Spec):
 class Map(Spec):
     what = "a mapping"
 
-    def __init__(self, fields: dict[str, Spec], doc: str = "", default_ok: bool = True, label: str = "") -> None:
+    def __init__(self, fields: dict[str, Spec], doc: str = "", default_ok: bool = True, label: str = "",
+                 refused: dict[str, str] | None = None) -> None:
         self.fields, self.doc, self.default_ok = fields, doc, default_ok
         self.label = label  # e.g. "trajectory kind 'hexagon'", named in unknown-key messages
+        self.refused = refused or {}  # keys that are not allowed here, with why (e.g. where they moved)
 
     def child(self, key):
         return self.fields.get(key) if isinstance(key, str) else None
@@ -305,6 +307,8 @@ class Map(Spec):
                 raise _fail(_loc(knode, ctx.file), path, "keys must be plain strings")
             key = knode.value
             kpath = _join(path, key)
+            if key in self.refused:
+                raise _fail(_loc(knode, ctx.file), kpath, self.refused[key])
             if key not in self.fields:
                 hint = difflib.get_close_matches(key, list(self.fields), 1)
                 extra = f"; did you mean {hint[0]!r}?" if hint else f"; allowed: {', '.join(self.fields)}"
@@ -322,8 +326,10 @@ class Tagged(Spec):
 
     what = "a mapping"
 
-    def __init__(self, kinds: dict[str, dict[str, Spec]], default_kind: str | None, doc: str = "") -> None:
+    def __init__(self, kinds: dict[str, dict[str, Spec]], default_kind: str | None, doc: str = "",
+                 refused: dict[str, dict[str, str]] | None = None) -> None:
         self.kinds, self.default_kind, self.doc = kinds, default_kind, doc
+        self.refused = refused or {}  # per kind: keys other kinds have that this one refuses, with why
 
     def make_default(self, path, ctx, loc=None):
         if self.default_kind is None:
@@ -349,7 +355,8 @@ class Tagged(Spec):
             kind = Str(choices=tuple(self.kinds)).check(kind_node, _join(path, "kind"), ctx)
         rest = MappingNode(node.tag, [(k, v) for k, v in node.value if not (isinstance(k, ScalarNode) and k.value == "kind")],
                            node.start_mark, node.end_mark)
-        return {"kind": kind, **Map(self.kinds[kind], label=f"{path or 'the'} kind {kind!r}").check(rest, path, ctx)}
+        return {"kind": kind, **Map(self.kinds[kind], label=f"{path or 'the'} kind {kind!r}",
+                                    refused=self.refused.get(kind)).check(rest, path, ctx)}
 
 
 class ProfileSpec(Spec):

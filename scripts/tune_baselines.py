@@ -19,7 +19,7 @@ Case 0 has no fault and no disturbance, so nothing here looks at Cases 1-3. Run:
   PYTHONPATH=. python scripts/tune_baselines.py [--jobs N] [--kinds tsmc,btsmc,aibs]
 
 It prints every grid point and the chosen values; the registered defaults (POSITION_XY, POSITION_Z, ATTITUDE
-in qsmc/controllers/tsmc_baseline.py, btsmc.py, aibs.py) hold the result.
+in qsmc/controllers/tsmc.py, btsmc.py, aibs.py) hold the result.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ TIED = {("aibs", "position_xy"): ("lam", lambda g: g["c1"] ** 2 / 4.0),  # integ
 
 def cost(f: compare.Flight, cfg: dict) -> tuple[float, bool]:
     r = f.row
-    settle, onset, end = cfg["compare"]["settle"], cfg["faults"]["onset"], cfg["duration"]
+    settle, onset, end = cfg["metrics"]["settle"], cfg["faults"]["onset"], cfg["duration"]
     pre, post = onset - settle, end - onset
     rmse = math.sqrt((pre * r["rmse_pre"] ** 2 + post * r["rmse_post"] ** 2) / (pre + post))
     ok = not f.crashed and r["saturation_fraction"] <= MAX_SATURATION
