@@ -1,11 +1,11 @@
-"""Command line: ``qsmc run SCENARIO``. Exit status 0 = assertions hold, 1 = one failed, 2 = bad input,
-3 = an output file could not be written, 130 = interrupted."""
+"""Command line: ``qsmc run SCENARIO``, ``qsmc compare SCENARIO``, ``qsmc export SOURCE``, ``qsmc sweep SWEEP``.
+Exit status 0 = assertions hold, 1 = one failed, 2 = bad input, 3 = an output file could not be written, 5 = flown
+but no assertion applied (nothing was checked; as pytest's 5 for "no tests collected"), 130 = interrupted."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import signal
 import sys
 import threading
@@ -13,26 +13,29 @@ from pathlib import Path
 
 from . import output
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+from .exitcodes import BadInput, Exit, output_dir
 
-
-class BadInput(Exception):
-    """A problem with what the user gave us; the message is one line."""
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = (Exit.OK, Exit.FAILED, Exit.BAD_INPUT, Exit.OUTPUT,
+                                                                       Exit.INTERRUPTED)
+EXIT_NO_ASSERTIONS = Exit.NO_ASSERTIONS  # flown, but no assertion applied: CI must not go green on zero checks
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .export import version
+
     from .controllers import registry
 
     entries = registry.entries()
     kinds = list(entries)
     epilog = "controllers:\n" + "".join(f"  {n:<9} {_wrap(e.doc or e.title)}\n" for n, e in entries.items())
     p = argparse.ArgumentParser(prog="qsmc", description="Fault-tolerant quadrotor control test bench on MuJoCo.")
+    p.add_argument("--version", action="version", version=f"qsmc {version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     r = sub.add_parser("run", help="fly one scenario and check its assertions",
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=epilog,
                        description="Fly one scenario headless, print metrics, check its assertions and write "
                                    "a Rerun .rrd. Exit 0 if every assertion holds, 1 if one fails, 2 on bad input, "
-                                   "3 if the .rrd cannot be written.")
+                                   "3 if the .rrd cannot be written, 5 if no assertion applied to the flight.")
     r.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override a scenario value, e.g. --set controller.attitude.K=6 (repeatable)")
@@ -51,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
                     "under its own entity path, and PNG figures (with matplotlib, the 'plots' extra). Exit 0 if "
                     "every assertion holds (the per-flight assertions of each flown controller and the "
                     "scenario's compare.assertions), 1 if one fails, 2 on bad input, 3 if an output file "
-                    "cannot be written.",
+                    "cannot be written, 5 if none applied.",
         epilog=epilog + "Gains of the other kinds: compare.gains.<kind> in the scenario, else the registered defaults.")
     c.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml")
     c.add_argument("--controllers", metavar="LIST",
@@ -64,6 +67,41 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--no-rrd", action="store_true", help="do not write compare.rrd")
     c.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
 
+    e = sub.add_parser(
+        "export", help="write a flight's time series as Parquet or CSV",
+        description="Write one flight's time series as a table, Parquet or CSV, with unit-suffixed column names. "
+                    "From a scenario (.yaml): fly it and write every logged step at full rate (time, states, "
+                    "references, errors, commanded and actual rotor speeds, wrenches, controller internals). From "
+                    "an .rrd: read back the plotted series of one flight; above 10000 samples a series is stored "
+                    "as its min/max envelope, so rows are not evenly spaced and NaN marks a series without a "
+                    "sample at that time (docs/api.md). Exit 0, or 2 on bad input.")
+    e.add_argument("source", help="scenario YAML file (fly it) or qsmc .rrd file (read it back)")
+    e.add_argument("--out", help="output file, .parquet or .csv (default: runs/<scenario>.parquet, or the "
+                                 ".rrd's name with .parquet)")
+    e.add_argument("--format", choices=("parquet", "csv"), help="output format (default: from the --out suffix)")
+    e.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="scenario only: override a scenario value (repeatable)")
+    e.add_argument("--controller", metavar="KIND", help="scenario only: fly this controller instead")
+    e.add_argument("--flight", metavar="NAME", help=".rrd only: which flight of a compare.rrd (e.g. tsmc)")
+
+    w = sub.add_parser("sweep", help="fly a campaign: grids and random draws over any scenario key",
+                       description="Fly every flight of a sweep file (docs/sweeps.md) without .rrd files, resuming "
+                                   "from the output directory's journal; write the rows (Parquet, CSV), a summary, "
+                                   "envelope figures and an .rrd of the worst flights. Exit 0 if every assertion "
+                                   "holds, 1 if one fails or a flight raised, 2 on bad input (nothing flown), 3 if an "
+                                   "output file cannot be written.")
+    w.add_argument("sweep", help="sweep YAML file, e.g. sweeps/fault_envelope.yaml")
+    w.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="override a value of the base scenario for every flight, e.g. --set duration=5 (repeatable)")
+    w.add_argument("--out", metavar="DIR", help="output directory (default: runs/<sweep name>/)")
+    w.add_argument("--jobs", type=int, metavar="N", help="worker processes (local) or CPUs of a new Ray instance "
+                                                         "(default: the CPU count)")
+    w.add_argument("--engine", choices=("local", "ray"), default="local", help="local process pool (default) or Ray")
+    w.add_argument("--address", help="Ray cluster address (e.g. auto, 10.0.0.1:6379); default: start Ray here")
+    w.add_argument("--dry-run", action="store_true", help="check the file, print the flight count and a time estimate")
+    w.add_argument("--retry-errors", action="store_true", help="fly again the flights whose rows are errors")
+    w.add_argument("--no-rrd", action="store_true", help="do not fly the worst flights again into .rrd files")
+    w.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
     t = sub.add_parser("tune", help="tune one controller's gains with Optuna on a training file",
                        description="Tune the gains a controller declares with a search range in the registry, by "
                                    "seeded TPE, on the training flights of TRAIN.yaml (scenarios x seeds), "
@@ -77,12 +115,74 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--storage", metavar="DB", help="SQLite file of the study (default: the gains file with .db)")
     t.add_argument("--study", metavar="NAME", help="study name in the storage (default: the controller)")
     t.add_argument("--engine", default="local", choices=("local", "ray"), help="where the flights run")
-    t.add_argument("--jobs", type=int, metavar="N", help="local worker processes (default: min(4, CPUs))")
+    t.add_argument("--jobs", type=int, metavar="N", help="worker processes (local) or CPUs of a new Ray instance "
+                                                         "(default: the CPU count)")
     t.add_argument("--address", metavar="ADDR", help="Ray cluster address (--engine ray)")
     t.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override a value in every training scenario, e.g. --set duration=20 (repeatable)")
     t.add_argument("-q", "--quiet", action="store_true", help="no line per trial")
     return p
+
+
+def _export_path(arg: str | None, default: Path, fmt: str | None) -> tuple[Path, str]:
+    """Resolve and check the output of qsmc export before any simulation work: (path, format)."""
+    from .export import format_of
+
+    path = Path(arg) if arg is not None else default.with_suffix(f".{fmt or 'parquet'}")
+    where = f"--out {arg}" if arg is not None else str(path)
+    try:
+        fmt = format_of(path, fmt)
+    except ValueError as e:
+        raise BadInput(f"{where}: {str(e).split(': ', 1)[1]}") from None
+    if arg is None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise BadInput(f"{where}: cannot create the output directory {path.parent}: {e.strerror}") from None
+    try:
+        output.check_target(path, where, example=str(path / f"flight.{fmt}"))
+    except output.OutputError as e:
+        raise BadInput(str(e)) from None
+    return path, fmt
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from . import export
+
+    src = Path(args.source)
+    if src.suffix.lower() == ".rrd":
+        for flag, given in (("--set", args.overrides), ("--controller", args.controller)):
+            if given:
+                raise BadInput(f"{flag}: only for a scenario; {src} is an .rrd")
+        out, fmt = _export_path(args.out, src, args.format)
+        try:
+            table = export.rrd_table(src, args.flight)
+        except (OSError, ValueError) as e:
+            raise BadInput(str(e)) from None
+        what = f"{table.schema.metadata[b'qsmc.flight'].decode()} from {src} (plotted series, see --help)"
+    else:
+        if args.flight is not None:
+            raise BadInput(f"--flight: only for an .rrd; {src} is a scenario")
+        from . import scenario as scn
+
+        sc = scn.load(args.source, args.overrides)
+        if args.controller is not None:
+            try:
+                sc = scn.for_controller(sc, args.controller)
+            except KeyError as e:
+                raise BadInput(f"--controller {args.controller}: {e.args[0]}") from None
+        out, fmt = _export_path(args.out, Path("runs") / sc.name, args.format)
+        from . import sim
+
+        result = sim.run(sc, None)
+        table = export.log_table(result.log, sc.name)
+        crash = f", crashed at t = {result.log.crash_time:.3f} s" if result.log.crash_time is not None else ""
+        what = f"{result.log.controller} on {sc.name}, full rate{crash}"
+    sys.stdout.flush()
+    export.write_table(table, out, fmt)  # an OutputError (exit 3) leaves nothing under the name
+    args.written = out
+    print(f"wrote {out}: {table.num_rows} rows x {table.num_columns} columns, {what}")
+    return EXIT_OK
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
@@ -101,18 +201,8 @@ def _wrap(text: str, width: int = 66, indent: int = 12) -> str:
 
 
 def _compare_dir(arg: str | None, name: str) -> Path:
-    """Resolve, create and check the output directory of qsmc compare before any simulation work."""
-    path = Path(arg) if arg is not None else Path("runs") / f"{name}_compare"
-    if path.exists() and not path.is_dir():
-        raise BadInput(f"--out {path}: exists and is not a directory")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise BadInput(f"{path}: cannot create the output directory: {e.strerror}") from None
-    why = output.cannot_create_in(path)
-    if why:
-        raise BadInput(f"{path}: cannot write in the output directory: {why}")
-    return path
+    """The output directory of qsmc compare, resolved, created and checked before any simulation work."""
+    return output_dir(arg, Path("runs") / f"{name}_compare")
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -147,10 +237,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if result.results or result.skipped:
         print("assertions:")
         for who, a in result.results:
-            val = "" if who == "compare" or a.text.startswith("crashed") else f"  (measured {a.value:.4g})"
+            val = "" if who == "compare" or a.text.startswith("crashed") else f"  (measured {a.measured})"
             print(f"  {'PASS' if a.passed else 'FAIL'}  {who + ': ' if who != 'compare' else ''}{a.text}{val}")
         for s in result.skipped:
             print(f"  SKIP  {s}")
+    if not result.results:
+        print("no assertion applied: nothing was checked")
     failed = [(w, a) for w, a in result.results if not a.passed]
     for who, a in failed:
         print(f"assertion failed: {who + ': ' if who != 'compare' else ''}{a.text}", file=sys.stderr)
@@ -162,6 +254,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
         written.extend(compare.write_figures(result, out))
     for p in written:
         print(f"wrote {p}")
+    if not result.results:
+        print(f"qsmc: no assertion applied to the flights: nothing was checked (exit {EXIT_NO_ASSERTIONS})",
+              file=sys.stderr)
+        return EXIT_NO_ASSERTIONS
     return EXIT_FAILED if failed else EXIT_OK
 
 
@@ -191,25 +287,31 @@ def _print_summary(result, out=None) -> None:
     out = out or sys.stdout
 
     log = result.log
-    s = metrics.summarize(log)
-    onset = log.fault_onset
+    s = metrics.summarize(log, metrics.Settings.of(result.scenario.cfg))
     w = max(len(r[0]) for r in s.rows)
-    pre = f"t < {onset:g} s" if onset is not None else "before fault"
-    post = f"t >= {onset:g} s" if onset is not None else "after fault"
     print(f"\n{result.scenario.name}: {log.controller}, {log.t[log.n - 1] if log.n else 0.0:.2f} s flown "
           f"in {result.wall_time:.2f} s wall, "
           f"{'compiled loop' if log.loop == 'compiled' else f'Python loop ({log.loop_note})'}", file=out)
-    print(f"  {'':<{w}}  {'whole flight':>12}  {pre:>12}  {post:>12}", file=out)
-    for label, a, b, c in s.rows:
-        print(f"  {label:<{w}}  {a:>12}  {b:>12}  {c:>12}", file=out)
+    print(f"  {'':<{w}}" + "".join(f"  {c.name:>12}" for c in s.windows), file=out)
+    print(f"  {'':<{w}}" + "".join(f"  {c.range:>12}" for c in s.windows), file=out)
+    for label, *cells in s.rows:
+        print(f"  {label:<{w}}" + "".join(f"  {c:>12}" for c in cells), file=out)
+    if s.incomplete:
+        print(f"  † {metrics.crash_note(log)}: over the part flown", file=out)
     crash = f"yes, at t = {s.crash_time:.3f} s ({s.crash_reason})" if s.crashed else "no"
     print(f"  {'crashed':<{w}}  {crash}", file=out)
     print(f"  {'peak rotor cmd [rad/s]':<{w}}  {s.peak_omega_cmd:12.1f}", file=out)
+    if s.recovery.status != "no fault":
+        print(f"  {'recovery':<{w}}  {s.recovery}", file=out)
     if result.assertions:
         print("assertions:", file=out)
         for a in result.assertions:
-            val = "" if a.text.startswith("crashed") else f"  (measured {a.value:.4g})"
+            val = "" if a.text.startswith("crashed") else f"  (measured {a.measured})"
             print(f"  {'PASS' if a.passed else 'FAIL'}  {a.text}{val}", file=out)
+    else:
+        others = sorted({a["controller"] for a in result.skipped})
+        why = f" (the scenario's {len(result.skipped)} are for {', '.join(others)})" if others else ""
+        print(f"no assertion applied to this flight of {log.controller}{why}: nothing was checked", file=out)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -237,13 +339,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"crashed at t = {result.log.crash_time:.3f} s: {result.log.crash_reason}")
     failed = [a for a in result.assertions if not a.passed]
     for a in failed:
-        v = "" if a.text.startswith("crashed") or math.isnan(a.value) else f": measured {a.value:.4g}"
+        v = "" if a.text.startswith("crashed") else f": measured {a.measured}"
         print(f"assertion failed: {a.text}{v}", file=sys.stderr)
     if out is not None:
         sys.stdout.flush()  # the metrics are out before the .rrd is written (an OutputError ends the run)
         sim.write_rrd(result, str(out))
         args.written = out  # for the message if Ctrl-C comes now: the .rrd is complete
         print(f"wrote {out}")
+    if result.status == "unchecked":
+        print(f"qsmc: no assertion applied: nothing was checked (exit {EXIT_NO_ASSERTIONS})", file=sys.stderr)
+        return EXIT_NO_ASSERTIONS
     return EXIT_FAILED if failed else EXIT_OK
 
 
@@ -282,7 +387,11 @@ def main(argv: list[str] | None = None) -> int:
                 from .scenario import ScenarioError, one_line
 
                 try:
-                    return {"run": cmd_run, "compare": cmd_compare, "tune": cmd_tune}[args.command](args)
+                    if args.command == "sweep":
+                        from .campaign import cmd_sweep
+
+                        return cmd_sweep(args)
+                    return {"run": cmd_run, "compare": cmd_compare, "export": cmd_export, "tune": cmd_tune}[args.command](args)
                 except (ScenarioError, BadInput) as e:
                     print(f"qsmc: {one_line(str(e))}", file=sys.stderr)
                     return EXIT_BAD_INPUT

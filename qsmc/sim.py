@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 from array import array
 import sys
@@ -204,6 +205,7 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
             print(f"qsmc: MuJoCo warning: {msg}", file=sys.stderr)
     log = _to_log(rows, s.controller, s, crash_time, crash_reason, model)
     log.loop, log.loop_note = ("compiled", "") if why is None else ("python", why)
+    log.crash_kind = None if crash is None else crash[1].name.lower()  # ExitStatus as a word: tilt, floor, ...
     return log
 
 
@@ -336,9 +338,24 @@ class RunResult:
     wall_time: float  # s, simulation only
     plant: VehicleParams
 
+    skipped: list = dataclasses.field(default_factory=list)  # the scenario's assertions for other controllers
+
+    @property
+    def applied(self) -> int:
+        """How many of the scenario's assertions applied to this flight (were checked)."""
+        return len(self.assertions)
+
+    @property
+    def status(self) -> str:
+        """"passed", "failed", or "unchecked" when no assertion applied (nothing was checked)."""
+        if not self.assertions:
+            return "unchecked"
+        return "passed" if all(a.passed for a in self.assertions) else "failed"
+
     @property
     def passed(self) -> bool:
-        return all(a.passed for a in self.assertions)
+        """True only if at least one assertion applied and every one held: zero checks is not a pass."""
+        return self.status == "passed"
 
 
 def flat_params(cfg: dict, prefix: str = "") -> dict[str, object]:
@@ -369,9 +386,11 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
     t0 = time.perf_counter()
     log = simulate(s, progress, loop)
     wall = time.perf_counter() - t0
-    results = metrics.check_assertions(log, [a for a in scenario.cfg["assertions"]
-                                             if a["controller"] in (log.controller, "any")])
-    result = RunResult(scenario, log, results, None, wall, s.plant)
+    cfg = scenario.cfg
+    mine = [a for a in cfg["assertions"] if metrics.applies(a, log.controller)]  # the rest: other kinds'
+    results = metrics.check_assertions(log, mine, metrics.Settings.of(cfg))
+    result = RunResult(scenario, log, results, None, wall, s.plant,
+                       [a for a in cfg["assertions"] if not metrics.applies(a, log.controller)])
     if rrd_path is not None:
         write_rrd(result, rrd_path)
     return result
@@ -387,6 +406,7 @@ def write_rrd(result: RunResult, rrd_path: str) -> None:
     params.update({"plant.mass": result.plant.mass, "plant.inertia": result.plant.inertia,
                    "plant.hover_omega": round(result.plant.hover_omega, 2), "controller.name": log.controller})
     every = max(1, round(1.0 / (sc.cfg["output"]["log_rate_hz"] * sc.cfg["sim"]["timestep"])))
-    rerun_log.write_rrd(rrd_path, {log.controller: log.decimated(every)}, scenario_name=sc.name,
-                        scenario_text=sc.text, params=params)
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's huge values go in as ±inf (float32)
+        rerun_log.write_rrd(rrd_path, {log.controller: log.decimated(every)}, scenario_name=sc.name,
+                            scenario_text=sc.text, params=params)
     result.rrd_path = rrd_path

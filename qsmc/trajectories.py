@@ -204,6 +204,6 @@ register(Kind("spiral", {"radius": Num(0.5, gt=0.0, unit="m"), "omega": Num(0.5,
                          "climb_rate": Num(0.025, unit="m/s"), "yaw_steps": YAW_STEPS},
               lambda c: Spiral(radius=c["radius"], omega=c["omega"], climb_rate=c["climb_rate"], yaw=_yaw(c)),
               "[Z25] eqs. 62-65"))
-register(Kind("waypoints", {"waypoints": ListOf(WAYPOINT, min_len=1), "yaw_steps": YAW_STEPS},
+register(Kind("waypoints", {"waypoints": ListOf(WAYPOINT, min_len=1)},  # each waypoint has its own yaw
               lambda c: Waypoints([(w["t"], *w["pos"], w["yaw"]) for w in c["waypoints"]]),
               "timed waypoints, piecewise linear"))

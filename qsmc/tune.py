@@ -17,11 +17,11 @@ values drawn from each seed, the trial budget, the sampler seed and the held-out
 
 **The objective** (minimised), the mean over the training flights (scenarios × seeds) of
 
-    c = RMSE ‖p − p_ref‖ over t ≥ compare.settle                  if the flight never fails,
-    c = b · (1 + (T − t_fail) / (T − compare.settle))             if it fails at t_fail,
+    c = RMSE ‖p − p_ref‖ over t ≥ metrics.settle                  if the flight never fails,
+    c = b · (1 + (T − t_fail) / (T − metrics.settle))             if it fails at t_fail,
 
-where a flight fails when it crashes or loses control (‖e_p‖ > b = compare.lost_band after settle,
-`compare.lost_time`), and T is the duration. A flight that flies in control has c ≤ b, so any failure
+where a flight fails when it crashes or loses control (‖e_p‖ > b = metrics.lost_band after settle,
+`metrics.lost_time`), and T is the duration. A flight that flies in control has c ≤ b, so any failure
 costs more than any success, and a later failure less than an earlier one (b ≤ c ≤ 2b). A flight that
 raises costs 2b. The RMSE is the length-weighted combination of the rows' two windows (settle–onset and
 onset–end, `compare.table_row`), which is the RMSE over t ≥ settle.
@@ -40,8 +40,8 @@ seed) is refused rather than mixed.
 **The output** is a gains file a scenario names with ``controller.gains_file`` or
 ``compare.gains.<kind>.gains_file`` (docs/scenarios.md), and ``<gains>.summary.json``.
 
-The flights run through one function, `fly_rows`, on a local process pool (the sweep engines'
-interface: one row of `compare.table_row` numbers per flight).
+The flights run through one function, `Runner.fly_rows`, on the sweep engines (`qsmc.engines`: the
+local process pool, or Ray with ``--engine ray``), one row of `compare.table_row` numbers per flight.
 """
 
 from __future__ import annotations
@@ -158,7 +158,7 @@ def training_files(path: str | Path) -> set[Path]:
     return {(path.parent / p).resolve() for p in cfg["scenarios"]}
 
 
-_NOT_FLOWN = ("name", "description", "output", "assertions", "controller", "compare")
+_NOT_FLOWN = ("name", "description", "output", "assertions", "controller", "compare", "metrics")
 
 
 def flown_key(sc: Scenario) -> str:
@@ -182,8 +182,8 @@ def check_disjoint(training: Training, held_out: Iterable[Scenario]) -> None:
 # --------------------------------------------------------------------------- the objective
 def flight_cost(row: dict, cfg: dict) -> float:
     """The cost of one training flight (see the module docstring): RMSE after settle, or a failure penalty."""
-    settle, onset, T = cfg["compare"]["settle"], cfg["faults"]["onset"], cfg["duration"]
-    band = cfg["compare"]["lost_band"]
+    settle, onset, T = cfg["metrics"]["settle"], cfg["faults"]["onset"], cfg["duration"]
+    band = cfg["metrics"]["lost_band"]
     if row.get("error"):
         return 2.0 * band
     lost = row["lost_time"]
@@ -200,53 +200,41 @@ def flight_cost(row: dict, cfg: dict) -> float:
 
 
 # --------------------------------------------------------------------------- flying
-_ROW_KEYS = ("rmse_pre", "max_pre", "rmse_post", "max_post", "rmse_att", "crash_time", "lost_time",
-             "chattering_index", "saturation_fraction")
-
-
-def _fly_one(sc: Scenario) -> dict:
-    """One flight of the scenario's own controller, reduced to its row (runs in a worker)."""
-    from . import compare
-
-    try:
-        f = compare.fly(sc, sc.cfg["controller"]["kind"], keep_every=10**9)
-    except Exception as e:  # noqa: BLE001 - a trial goes on; the row says what happened
-        return {"error": scenario.one_line(f"{type(e).__name__}: {e}")}
-    row = {k: float(f.row[k]) for k in _ROW_KEYS}
-    row.update(crashed=f.crashed, error=None)
-    return row
-
-
 class Runner:
-    """Where the flights run. `fly_rows` is the one entry point; a context manager keeps the workers."""
+    """Where the flights run: the sweep engines (`qsmc.engines`: a local process pool, or Ray).
+    `fly_rows` is the one entry point; as a context manager it keeps the engine's workers for the study."""
 
     def __init__(self, engine: str = "local", jobs: int | None = None, address: str | None = None) -> None:
         if engine not in ENGINES:
             raise TuneError(f"--engine {engine}: expected one of {', '.join(ENGINES)}")
-        if engine == "ray":
-            raise TuneError("--engine ray needs the sweep engines (qsmc sweep, issue 10), not on this branch yet")
         self.engine, self.jobs, self.address = engine, jobs, address
-        self._pool = None
+        self._engine = None
 
     def __enter__(self) -> "Runner":
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._pool is not None:
-            self._pool.terminate()
-            self._pool.join()
-            self._pool = None
+        if self._engine is not None:
+            self._engine.close()
+            self._engine = None
 
     def fly_rows(self, flights: list[Scenario]) -> list[dict]:
-        """Fly each scenario's own controller; one row per scenario, in the order given."""
-        from . import compare
+        """Fly each scenario's own controller; one row (`engines.measure`'s) per scenario, in the order given."""
+        from . import engines
 
-        jobs = compare.default_jobs() if self.jobs is None else self.jobs
-        if jobs <= 1 or len(flights) <= 1:
-            return [_fly_one(sc) for sc in flights]
-        if self._pool is None:
-            self._pool = compare._pool(jobs, compare._start_method())
-        return self._pool.map(_fly_one, flights, chunksize=1)
+        if self._engine is None:
+            try:
+                self._engine = engines.make(self.engine, jobs=self.jobs, address=self.address)
+            except ImportError as e:
+                raise TuneError(f"--engine {self.engine}: {e}; pip install 'qsmc[cluster]'") from None
+        specs = [engines.FlightSpec.of(sc) for sc in flights]
+        where: dict[str, list[int]] = {}
+        for i, spec in enumerate(specs):
+            where.setdefault(spec.key, []).append(i)
+        rows: list[dict | None] = [None] * len(specs)
+        for spec, row in self._engine.run(specs):  # in the order they finish; equal keys fly alike
+            rows[where[spec.key].pop(0)] = row
+        return rows  # type: ignore[return-value]
 
 
 # --------------------------------------------------------------------------- the search space
@@ -318,6 +306,7 @@ def _locked(db: Path) -> Iterator[None]:
 def _identity(kind: str, training: Training) -> dict:
     return {"kind": kind, "space": {k: list(v) for k, v in search_space(kind).items()},
             "flights": [flown_key(sc) for sc in training.flights], "labels": training.labels,
+            "measured": [[sc.cfg["metrics"]["settle"], sc.cfg["metrics"]["lost_band"]] for sc in training.flights],
             "sampler_seed": training.cfg["sampler_seed"], "batch": training.cfg["batch"],
             "startup_trials": training.cfg["startup_trials"], "objective": OBJECTIVE_VERSION}
 
@@ -438,8 +427,8 @@ def write_outputs(res: Result, training: Training, out: Path, storage: Path) -> 
     summary = {
         "controller": res.kind, "training_file": _rel(training.path), "training_flights": training.labels,
         "held_out": [_rel(h) for h in training.held_out],
-        "objective": "mean over the training flights of RMSE |e_p| over t >= compare.settle [m]; a flight that "
-                     "crashes or loses control (|e_p| > compare.lost_band) at t_fail costs "
+        "objective": "mean over the training flights of RMSE |e_p| over t >= metrics.settle [m]; a flight that "
+                     "crashes or loses control (|e_p| > metrics.lost_band) at t_fail costs "
                      "b * (1 + (T - t_fail) / (T - settle)) (qsmc/tune.py, flight_cost)",
         "objective_version": OBJECTIVE_VERSION,
         "sampler": f"optuna TPESampler(multivariate=True, constant_liar=True, "

@@ -52,7 +52,7 @@ controller:
 
 assertions: []            # a training scenario states no claim
 
-compare:                  # the objective's settle time and lost-control band (qsmc/tune.py)
+metrics:                  # the objective's settle time and lost-control band (qsmc/tune.py)
   settle: 10.0            # s
   lost_band: 1.0          # m
 
