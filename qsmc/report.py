@@ -582,6 +582,9 @@ def _equal_budget_section(summary, tuned: Path) -> list[str]:
         out.append(f"| {kind} | {st['trials']} | {st['best_value']:.5f} | {'–' if d is None else f'{d:.5f}'} | "
                    f"{st['best_trial']} |")
     out += ["", "How long the protocol took, and each study's gains: [tuned/README.md](../tuned/README.md)."]
+    if (ROOT / "docs" / "fault_envelope_tuned.md").is_file():
+        out += ["", "The fault envelope (a constant drop on rotor 1 from 0 to −700 rad/s × onset × seed, all held "
+                "out) flown with both gain sets: [fault_envelope_tuned.md](fault_envelope_tuned.md)."]
     missing = [k for k in registry.builtin_names() if k not in studies]
     if missing:
         out += ["", f"**No tuned gains for {', '.join(missing)}**: they fly their paper gains in the \"equal tuning "

@@ -56,12 +56,76 @@ def write_readme(times: dict[str, float] | None = None) -> Path:
     return out
 
 
+def envelope_doc(paper: Path, tuned: Path, seconds: dict[str, float]) -> Path:
+    """docs/fault_envelope_tuned.md: the fault envelope (sweeps/fault_envelope.yaml) flown with the paper's
+    gains and with the equal-budget gains, from the two sweeps' rows.csv."""
+    import csv
+    import statistics
+
+    def load(d: Path):
+        out: dict = {}
+        for r in csv.DictReader(open(d / "rows.csv", encoding="utf-8")):
+            out.setdefault((r["controller"], float(r["faults.rotor_speed[0].delta"])), []).append(r)
+        return out
+
+    a, b = load(paper), load(tuned)
+    kinds = list(registry.builtin_names())
+    deltas = sorted({d for _, d in a}, reverse=True)
+
+    def cell(rows) -> str:
+        ok = sum(r["success"] == "True" for r in rows)
+        crashed = sum(r["crashed"] == "True" for r in rows)
+        med = statistics.median(float(r["max_post"]) for r in rows)
+        return f"{ok}/{len(rows)}{f' ({crashed} crashed)' if crashed else ''}, {med:.3g} m"
+
+    lines = ["# The fault envelope with an equal tuning budget", "",
+             "<!-- Written by `PYTHONPATH=. python scripts/equal_budget.py --envelope PAPER_DIR TUNED_DIR`. -->", "",
+             "`sweeps/fault_envelope.yaml` ([fault_envelope.md](fault_envelope.md)) flown twice: with the gains "
+             "`qsmc compare` gives each controller (the paper's Table 2 for the proposed controller, the Case 0 grid "
+             "search for the baselines) and with the equal-budget gains of `tuned/` ([tuning.md](tuning.md); "
+             "trained without any fault, so every flight here is held out):", "", "```bash",
+             "qsmc sweep sweeps/fault_envelope.yaml --no-rrd --out runs/fault_envelope_paper",
+             "qsmc sweep sweeps/fault_envelope.yaml --no-rrd --out runs/fault_envelope_tuned \\",
+             *[f"    --set {'controller' if k == 'proposed' else f'compare.gains.{k}'}.gains_file=tuned/{k}.yaml"
+               + (" \\" if i < len(kinds) - 1 else "") for i, k in enumerate(kinds)], "```", "",
+             "Cells: successes / flights (3 onsets × 3 seeds; success = no crash and ‖e_p‖ ≤ 1 m after 10 s), "
+             "crashes, and the median of the largest position error after the onset. "
+             + (f"Each sweep took {seconds['paper']:.0f} s and {seconds['tuned']:.0f} s on 2 local processes of the "
+                "shared machine." if seconds else ""), "",
+             "| Δω [rad/s] | " + " | ".join(f"{k}: paper gains | {k}: equal budget" for k in kinds) + " |",
+             "|---:|" + "---|---|" * len(kinds)]
+    for d in deltas:
+        lines.append(f"| {d:g} | " + " | ".join(f"{cell(a[(k, d)])} | {cell(b[(k, d)])}" for k in kinds) + " |")
+    tot = []
+    for k in kinds:
+        for name, src in (("paper gains", a), ("equal budget", b)):
+            rows = [r for (kk, _), rs in src.items() if kk == k for r in rs]
+            last = None
+            for d in deltas:  # from 0 down: the last drop at which every flight succeeds, and all before it
+                if not all(r["success"] == "True" for r in src[(k, d)]):
+                    break
+                last = d
+            tot.append(f"{k} ({name}): {sum(r['success'] == 'True' for r in rows)}/{len(rows)} succeed"
+                       + (f", every flight down to Δω = {last:g} rad/s" if last is not None else ""))
+    lines += ["", "Totals: " + "; ".join(tot) + ".", ""]
+    out = ROOT / "docs" / "fault_envelope_tuned.md"
+    out.write_text("\n".join(lines), encoding="utf-8")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=None)
     ap.add_argument("--kinds", default=",".join(registry.builtin_names()))
     ap.add_argument("--readme-only", action="store_true", help="only rewrite tuned/README.md from the summaries")
+    ap.add_argument("--envelope", nargs=2, type=Path, metavar=("PAPER_DIR", "TUNED_DIR"),
+                    help="only write docs/fault_envelope_tuned.md from two fault-envelope sweeps' rows.csv")
+    ap.add_argument("--seconds", nargs=2, type=float, metavar=("PAPER", "TUNED"), help="their wall times")
     args = ap.parse_args(argv)
+    if args.envelope:
+        sec = dict(zip(("paper", "tuned"), args.seconds)) if args.seconds else {}
+        print(f"wrote {envelope_doc(*args.envelope, sec)}")
+        return 0
     if args.readme_only:
         print(f"wrote {write_readme()}")
         return 0
