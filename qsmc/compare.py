@@ -100,7 +100,7 @@ class Comparison:
 
     @property
     def has_fault(self) -> bool:
-        return bool(self.cfg["faults"]["rotor_speed"])
+        return bool(self.cfg["faults"]["rotor_speed"] or self.cfg["faults"]["rotors"])
 
     @property
     def passed(self) -> bool:

@@ -34,7 +34,7 @@ class Settings:
         """The settings of a validated scenario's cfg."""
         m, f = cfg["metrics"], cfg["faults"]
         return cls(m["settle"], m["recovery"]["band"], m["recovery"]["hold"], m["lost_band"], f["onset"],
-                   bool(f["rotor_speed"]), cfg["duration"])
+                   bool(f["rotor_speed"] or f["rotors"]), cfg["duration"])
 
 
 @cache

@@ -20,8 +20,10 @@ import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from . import trajectories
+from .airframes import LAYOUTS, PRESET_NAMES, PRESETS
 from .controllers import registry
 from .controllers.registry import Gain
+from .rotor_faults import KINDS as ROTOR_FAULT_KINDS
 from .spec import (  # noqa: F401  (re-exported: scenario.ScenarioError, scenario.Num, ... as before)
     _NULL_TAG, _STD_TAGS, MAX_DEPTH, MISSING, Bool, ListOf, Loc, Map, Num, ProfileSpec, ScenarioError, Spec, Str,
     Record, Tagged, Vec, _Ctx, freeze, _fail, _is_null, _join, _Loader, _loc, _Refused, _show, one_line,
@@ -172,6 +174,15 @@ COMPARE = Map({  # qsmc compare (docs/baselines.md)
 }, refused={"settle": _MOVED.format("settle"), "recovery_band": _MOVED.format("recovery.band"),
             "lost_band": _MOVED.format("lost_band")})
 
+ROTOR_FAULT = Map({  # faults.rotors[]: qsmc/rotor_faults.py
+    "rotor": Num(integer=True, ge=1, le=4),
+    "kind": Str(choices=ROTOR_FAULT_KINDS),
+    "start": Num(None, nullable=True, ge=0.0, unit="s", doc="acts for start < t < end; default faults.onset"),
+    "end": Num(math.inf, unit="s"),
+    "delta": ProfileSpec(None, doc="speed_offset: rad/s added to the rotor speed"),
+    "k": ProfileSpec(None, doc="loss_of_effectiveness: thrust and drag torque x (1 - k), k in [0, 1]"),
+}, default_ok=False)
+
 class _TrajectoryBlock(Tagged):
     """`trajectory:`: `kind` selects a registered trajectory kind, whose keys are the other keys."""
 
@@ -201,6 +212,7 @@ SCHEMA = Map({
         "control_rate_hz": Num(None, nullable=True, gt=0.0, unit="Hz", doc="default: every physics step"),
     }),
     "vehicle": Map({  # nominal values, what the controller is told ([Z25] Table 1)
+        "preset": Str("paper", choices=PRESET_NAMES, doc="fills every vehicle key not given here (qsmc/airframes.py)"),
         "mass": Num(_V.mass, gt=0.0, unit="kg"),
         "inertia": Vec(3, _V.inertia, Num(gt=0.0, unit="kg m^2")),
         "arm_length": Num(_V.arm_length, gt=0.0, ge=1e-3, unit="m"),  # MuJoCo refuses arm geoms shorter than ~1e-15 m
@@ -209,6 +221,9 @@ SCHEMA = Map({
         "c_f": Num(_V.c_f, ge=0.0, unit="N s/m"),
         "omega_max": Num(_V.omega_max, gt=0.0, le=1e5, unit="rad/s"),  # omega_max**2 must stay far from overflow
         "gravity": Num(_V.gravity, gt=0.0, unit="m/s^2"),
+        "layout": Str(_V.layout, choices=tuple(LAYOUTS), doc="rotor layout: + (the paper's) or x; M_c follows"),
+        "motor_tau": Num(0.0, ge=0.0, le=10.0, unit="s", doc="rotor-speed lag dw/dt = (w_cmd - w)/tau; 0 = ideal"),
+        "motor_rate_max": Num(None, nullable=True, gt=0.0, unit="rad/s^2", doc="limit on the rate of change of w (needs motor_tau > 0)"),
     }),
     "initial": Map({  # the state at t = 0; the default is [Z25] Section 4's: at rest on the floor at the origin
         "position": Vec(3, (0.0, 0.0, 0.0), Num(unit="m"), doc="world frame; z = 0 rests on the floor"),
@@ -229,6 +244,24 @@ SCHEMA = Map({
         "onset": Num(40.0, ge=0.0, unit="s", doc="faults act for t > onset"),
         "rotor_speed": ListOf(Map({"rotor": Num(integer=True, ge=1, le=4), "delta": ProfileSpec(MISSING)},
                                   default_ok=False), default=[]),
+        "rotors": ListOf(ROTOR_FAULT, default=[], doc="the fault library (docs/model.md): per rotor, own window"),
+    }),
+    "wind": Map({  # mean wind + Dryden turbulence, through the drag on the air-relative velocity (qsmc/wind.py)
+        "mean": Vec(3, (0.0, 0.0, 0.0), Num(unit="m/s"), doc="world frame, m/s"),
+        "turbulence": Map({
+            "intensity": Str("none", choices=("none", "light", "moderate", "severe"),
+                             doc="MIL-F-8785C W20 = 15, 30, 45 knots"),
+            "w20": Num(None, nullable=True, gt=0.0, unit="m/s", doc="wind speed at 20 ft; overrides intensity"),
+            "altitude": Num(3.048, ge=3.048, le=304.8, unit="m", doc="Dryden low-altitude form: 10-1000 ft"),
+            "airspeed": Num(None, nullable=True, gt=0.0, unit="m/s", doc="V of the Dryden spectra; default |mean|"),
+        }),
+    }),
+    "sensors": Map({  # what the controller measures (qsmc/sensors.py); the paper's attitude noise is `noise`
+        "delay_steps": Num(0, integer=True, ge=0, le=1000, doc="measurement delay, control steps"),
+        **{group: Map({"std": Num(0.0, ge=0.0, unit=unit, doc="white Gaussian, per control step"),
+                       "bias": Vec(3, (0.0, 0.0, 0.0), Num(unit=unit)),
+                       "random_walk": Num(0.0, ge=0.0, unit=f"{unit}/sqrt(s)", doc="random-walk bias")})
+           for group, unit in (("position", "m"), ("velocity", "m/s"), ("attitude", "rad"), ("body_rates", "rad/s"))},
     }),
     "noise": Map({  # [Z25] Case 3, on the attitude the controller measures
         "start": Num(0.0, ge=0.0, unit="s"),
@@ -532,6 +565,7 @@ def resolve(root: MappingNode, text: str, file: str = "<scenario>", overrides: l
     root = apply_overrides(root, overrides)
     overrides = (*applied, *overrides)
     ctx = _Ctx(file, root.start_mark.line + 1)
+    _apply_preset(root, ctx)
     cfg = SCHEMA.check(root, "", ctx)
     path = path or Path(file)
     name = cfg["name"] or path.stem
@@ -639,6 +673,33 @@ def _read_gains_file(gpath: Path, kind: str, who: str) -> dict[tuple[str, str], 
     return out
 
 
+def _apply_preset(root: MappingNode, ctx: _Ctx) -> None:
+    """``vehicle.preset: name`` fills in every vehicle key the file (or --set) does not give, from airframes.PRESETS.
+
+    Done on the composed file before the schema check, so a preset value is checked like a written one
+    and every message still names a line (the preset's)."""
+    vehicle = _get_child(root, "vehicle")
+    if not isinstance(vehicle, MappingNode):
+        return
+    pnode = _get_child(vehicle, "preset")
+    if pnode is None:
+        return
+    name = SCHEMA.fields["vehicle"].fields["preset"].check(pnode, "vehicle.preset", ctx)
+    mark = pnode.start_mark
+    given = {k.value for k, _ in vehicle.value}
+
+    def node(v: object) -> Node:
+        if isinstance(v, tuple):
+            return SequenceNode("tag:yaml.org,2002:seq", [node(x) for x in v], mark, mark)
+        if isinstance(v, str):
+            return ScalarNode("tag:yaml.org,2002:str", v, mark, mark)
+        return ScalarNode("tag:yaml.org,2002:float", repr(float(v)), mark, mark)
+
+    for key, value in PRESETS[name].items():
+        if key not in given:
+            vehicle.value.append((ScalarNode("tag:yaml.org,2002:str", key, mark, mark), node(value)))
+
+
 def _node_at(root: Node, parts: list[str | int]) -> Node:
     node = root
     for p in parts:
@@ -682,6 +743,9 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
             shown = f"{hover:.0f}" if hover < 1e9 else f"{hover:.3g}"
             raise err(["vehicle", "omega_max"], f"omega_max = {v['omega_max']:g} rad/s is below the {label} "
                       f"hover speed {shown} rad/s: the drone cannot lift itself")
+    if v["motor_rate_max"] is not None and v["motor_tau"] == 0.0:
+        raise err(["vehicle", "motor_rate_max"], "a rate limit needs motor dynamics: set vehicle.motor_tau > 0")
+    _check_plant_effects(cfg, err)
     sim = cfg["sim"]
     if sim["control_rate_hz"] is not None:
         ratio = 1.0 / (sim["control_rate_hz"] * sim["timestep"])
@@ -773,6 +837,38 @@ def _check_bounds(a: dict, where: list[str | int], err) -> None:
     if a["after"] is not None and a["before"] is not None and a["before"] <= a["after"]:
         raise err(where + ["before"], f"the window is empty: before = {a['before']:g} s is not after "
                   f"after = {a['after']:g} s")
+
+
+def _check_plant_effects(cfg: dict, err) -> None:
+    """The fault library and the wind: what the schema alone cannot check."""
+    from .profiles import profile_from_config
+    from .rotor_faults import LOSS_OF_EFFECTIVENESS, SPEED_OFFSET, bounds
+
+    f = cfg["faults"]
+    for i, r in enumerate(f["rotors"]):
+        where = ["faults", "rotors", i]
+        start = f["onset"] if r["start"] is None else r["start"]
+        if r["end"] <= start:
+            raise err(where + ["end"], f"the fault window is empty: end = {r['end']:g} s is not after "
+                      f"start = {start:g} s{' (faults.onset)' if r['start'] is None else ''}")
+        wants = {SPEED_OFFSET: "delta", LOSS_OF_EFFECTIVENESS: "k"}.get(r["kind"])
+        for key in ("delta", "k"):
+            if key != wants and r[key] is not None:
+                raise err(where + [key], f"a {r['kind']} fault takes no {key}"
+                          + (f" (only {wants})" if wants else ""))
+        if wants and r[wants] is None:
+            raise err(where, f"a {r['kind']} fault needs {wants}")
+        if r["kind"] == LOSS_OF_EFFECTIVENESS:
+            lo, hi = bounds(profile_from_config(r["k"]))
+            if lo < 0.0 or hi > 1.0:
+                raise err(where + ["k"], f"k must stay in [0, 1] (0 = healthy, 1 = no thrust); this profile "
+                          f"can reach [{lo:g}, {hi:g}]")
+    w = cfg["wind"]
+    tb = w["turbulence"]
+    if (tb["intensity"] != "none" or tb["w20"] is not None) and tb["airspeed"] is None \
+            and math.hypot(*w["mean"]) == 0.0:
+        raise err(["wind", "turbulence"], "turbulence needs an airspeed for its spectra: give wind.mean or "
+                  "wind.turbulence.airspeed")
 
 
 def reference_table() -> str:

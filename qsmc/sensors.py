@@ -1,0 +1,86 @@
+"""Sensors: what the controller measures, as opposed to the true state.
+
+The controller's measurement is the state vector (x, y, z, vx, vy, vz, roll, pitch, yaw, p, q, r):
+position and velocity in the world frame, ZYX Euler angles, body rates in the body frame (MuJoCo's
+free-joint angular velocity). Each of the four groups has, per axis,
+
+    measured = true + bias + b_rw(t) + σ n(t)
+
+with n white Gaussian (one draw per control step), and b_rw an optional random-walk bias
+(b_rw(t_{j+1}) = b_rw(t_j) + σ_rw sqrt(dt_ctrl) n'_j, from 0; σ_rw in units per sqrt(s)). All draws are
+made up front from seeded generators (streams of their own, apart from the paper's attitude noise
+and the wind) and summed into one (n_control_steps, 12) table, so both loops only add a row.
+An optional delay of d control steps hands the controller the measurement taken d steps earlier
+(the first measurement until then). The log holds both the measurements and the truth.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .profiles import Profile
+
+GROUPS = ("position", "velocity", "attitude", "body_rates")  # 3 axes each, in the controller's order
+SEED_STREAM = 11
+
+
+class Sensors:
+    """The noise table of every control step and the delay (see the module docstring)."""
+
+    __slots__ = ("table", "delay")
+
+    def __init__(self, cfg: dict, n_control: int, dt_ctrl: float, seed: int) -> None:
+        table = np.zeros((n_control, 12))
+        for g, name in enumerate(GROUPS):
+            c = cfg[name]
+            cols = slice(3 * g, 3 * g + 3)
+            table[:, cols] += np.asarray(c["bias"], dtype=float)
+            # a generator per group and kind, drawn in time order: a shorter flight sees a prefix of the same noise
+            if c["std"]:
+                rng = np.random.default_rng((seed, SEED_STREAM, g, 0))
+                table[:, cols] += c["std"] * rng.standard_normal((n_control, 3))
+            if c["random_walk"]:
+                rng = np.random.default_rng((seed, SEED_STREAM, g, 1))
+                steps = c["random_walk"] * math.sqrt(dt_ctrl) * rng.standard_normal((n_control, 3))
+                steps[0] = 0.0
+                table[:, cols] += np.cumsum(steps, axis=0)
+        self.table = np.ascontiguousarray(table)  # the Python loop reads it as lists (table.tolist()), the C as is
+        self.delay = int(cfg["delay_steps"])
+
+    def __call__(self, j: int) -> list[float]:
+        """The noise of control step j (12 values)."""
+        return self.table[j].tolist()
+
+
+def any_on(cfg: dict) -> bool:
+    """Does the ``sensors:`` block add anything (else the loop has no sensor model at all)?"""
+    return bool(cfg["delay_steps"]) or any(
+        cfg[g]["std"] or cfg[g]["random_walk"] or any(cfg[g]["bias"]) for g in GROUPS)
+
+
+class AttitudeNoise:
+    """[Z25] Case 3: noise added to the roll, pitch and yaw the controller measures (rad).
+
+    Each channel is Gaussian(mean, variance) from a seeded generator plus a deterministic profile,
+    active for t >= start. Samples are drawn up front, one per control step, so runs are reproducible.
+    """
+
+    __slots__ = ("samples", "profile", "start")
+
+    def __init__(self, mean: tuple[float, float, float], variance: tuple[float, float, float],
+                 profile: tuple[Profile, Profile, Profile], start: float, n_steps: int, seed: int) -> None:
+        rng = np.random.default_rng(seed)
+        std = np.sqrt(np.asarray(variance, dtype=float))
+        draws = rng.standard_normal((n_steps, 3)) * std + np.asarray(mean, dtype=float)
+        self.samples = draws.tolist()
+        self.profile = profile
+        self.start = float(start)
+
+    def __call__(self, k: int, t: float) -> tuple[float, float, float]:
+        if t < self.start:
+            return (0.0, 0.0, 0.0)
+        g = self.samples[k]
+        p = self.profile
+        return (g[0] + p[0](t), g[1] + p[1](t), g[2] + p[2](t))
