@@ -581,7 +581,8 @@ def _equal_budget_section(summary, tuned: Path) -> list[str]:
         d = st.get("defaults_value")
         out.append(f"| {kind} | {st['trials']} | {st['best_value']:.5f} | {'–' if d is None else f'{d:.5f}'} | "
                    f"{st['best_trial']} |")
-    out += ["", "How long the protocol took, and each study's gains: [tuned/README.md](../tuned/README.md)."]
+    out += ["", "Each study's gains: [tuned/README.md](../tuned/README.md); how long the protocol took: "
+            "[tuning.md](tuning.md#how-long-it-takes)."]
     if (ROOT / "docs" / "fault_envelope_tuned.md").is_file():
         out += ["", "The fault envelope (a constant drop on rotor 1 from 0 to −700 rad/s × onset × seed, all held "
                 "out) flown with both gain sets: [fault_envelope_tuned.md](fault_envelope_tuned.md)."]
