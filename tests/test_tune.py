@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -187,7 +186,7 @@ def _gains(tmp: Path, text: str, name: str = "g.yaml") -> Path:
     return p
 
 
-def test_gains_file_precedence_and_relative_path(tmp_path):
+def test_gains_file_precedence_and_relative_path(tmp_path, monkeypatch):
     (tmp_path / "tuned").mkdir()
     _gains(tmp_path / "tuned", "kind: proposed\ngains:\n  position_xy: {K: 3.0, eta: 2.5}\n  attitude: {K1: 30.0}\n")
     sc_text = (ROOT / "scenarios" / "hexagon_fault.yaml").read_text()
@@ -199,7 +198,7 @@ def test_gains_file_precedence_and_relative_path(tmp_path):
     assert cfg["controller"]["position_xy"]["beta"] == 0.5  # not in the gains file: the scenario's
     cfg = scenario.load(sp, ["controller.attitude.K1=25"]).cfg  # --set beats the file
     assert cfg["controller"]["attitude"]["K1"] == 25.0 and cfg["controller"]["position_xy"]["K"] == 3.0
-    os.chdir(tmp_path)  # from --set, the path is relative to the current directory
+    monkeypatch.chdir(tmp_path)  # from --set, the path is relative to the current directory
     cfg = scenario.load(ROOT / "scenarios" / "hexagon_fault.yaml", ["controller.gains_file=tuned/g.yaml"]).cfg
     assert cfg["controller"]["position_xy"]["eta"] == 2.5
 
