@@ -102,6 +102,25 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--retry-errors", action="store_true", help="fly again the flights whose rows are errors")
     w.add_argument("--no-rrd", action="store_true", help="do not fly the worst flights again into .rrd files")
     w.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
+    t = sub.add_parser("tune", help="tune one controller's gains with Optuna on a training file",
+                       description="Tune the gains a controller declares with a search range in the registry, by "
+                                   "seeded TPE, on the training flights of TRAIN.yaml (scenarios x seeds), "
+                                   "minimising the mean RMSE |e_p| after settling with a penalty for a crash or "
+                                   "lost control (docs/tuning.md). The study is stored in SQLite and resumes "
+                                   "when run again. Writes a gains file a scenario can name, and its summary.")
+    t.add_argument("train", help="training file, e.g. tuned/train.yaml")
+    t.add_argument("--controller", required=True, metavar="KIND", help=f"the controller to tune: {', '.join(kinds)}")
+    t.add_argument("--trials", type=int, metavar="N", help="the budget of finished trials (default: the file's)")
+    t.add_argument("--out", metavar="GAINS.yaml", help="gains file (default: runs/tune_<train>/<kind>.yaml)")
+    t.add_argument("--storage", metavar="DB", help="SQLite file of the study (default: the gains file with .db)")
+    t.add_argument("--study", metavar="NAME", help="study name in the storage (default: the controller)")
+    t.add_argument("--engine", default="local", choices=("local", "ray"), help="where the flights run")
+    t.add_argument("--jobs", type=int, metavar="N", help="worker processes (local) or CPUs of a new Ray instance "
+                                                         "(default: the CPU count)")
+    t.add_argument("--address", metavar="ADDR", help="Ray cluster address (--engine ray)")
+    t.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="override a value in every training scenario, e.g. --set duration=20 (repeatable)")
+    t.add_argument("-q", "--quiet", action="store_true", help="no line per trial")
     return p
 
 
@@ -164,6 +183,15 @@ def cmd_export(args: argparse.Namespace) -> int:
     args.written = out
     print(f"wrote {out}: {table.num_rows} rows x {table.num_columns} columns, {what}")
     return EXIT_OK
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from . import tune
+
+    try:
+        return tune.main_tune(args)
+    except tune.TuneError as e:
+        raise BadInput(str(e)) from None
 
 
 def _wrap(text: str, width: int = 66, indent: int = 12) -> str:
@@ -364,7 +392,7 @@ def main(argv: list[str] | None = None) -> int:
                         from .campaign import cmd_sweep
 
                         return cmd_sweep(args)
-                    return {"run": cmd_run, "compare": cmd_compare, "export": cmd_export}[args.command](args)
+                    return {"run": cmd_run, "compare": cmd_compare, "export": cmd_export, "tune": cmd_tune}[args.command](args)
                 except (ScenarioError, BadInput) as e:
                     print(f"qsmc: {one_line(str(e))}", file=sys.stderr)
                     return EXIT_BAD_INPUT
