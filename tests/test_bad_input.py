@@ -200,12 +200,13 @@ def test_permission_denied_file(out: Path, tmp_path: Path) -> None:
 
 def test_permission_denied_in_process(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture, out: Path) -> None:
     """The same path for root, who can read anything: the loader's open() fails as for any other user."""
-    from qsmc import cli, scenario
+    from qsmc import cli
+    from qsmc.scenario import loading
 
     def denied(*args: object, **kwargs: object) -> None:
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(scenario, "open", denied, raising=False)
+    monkeypatch.setattr(loading, "open", denied, raising=False)
     code = cli.main(["run", str(BASE), "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2 and err == f"qsmc: {BASE}: cannot read: permission denied\n"
