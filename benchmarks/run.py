@@ -39,6 +39,7 @@ import os
 import re
 import resource
 import statistics
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -249,7 +250,8 @@ def long_flight(args) -> int:
     a2 = timed(floor)
     rss = [int(line.split()[1]) / 1024.0 for line in proc.stderr.splitlines() if line.startswith("MAXRSS_KB")]
     loop = "compiled" if "compiled loop" in proc.stdout else "Python"
-    verify = subprocess.run(["rerun", "rrd", "verify", str(rrd)], capture_output=True, text=True) \
+    rerun = shutil.which("rerun", path=str(Path(sys.executable).parent)) or "rerun"  # the venv's, activated or not
+    verify = subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True, text=True) \
         if rrd.exists() else None
     floor_mean = (a1 + a2) / 2.0
     print(f"(f) long flight: {Path(args.scenario).name} for {args.long_duration:g} s ({n_steps} steps), one `qsmc run` "

@@ -21,7 +21,7 @@ EXIT_NO_ASSERTIONS = Exit.NO_ASSERTIONS  # flown, but no assertion applied: CI m
 
 
 def _parser() -> argparse.ArgumentParser:
-    from .export import version
+    from . import version
 
     from .controllers import registry
 

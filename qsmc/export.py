@@ -21,21 +21,12 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from . import version
 from .flightlog import FlightLog
 
 FORMATS = ("parquet", "csv")
 _UNIT = re.compile(r"\s*\[([^\]]+)\]\s*$")
 _SKIP_SERIES = ("fault_onset",)  # vertical markers of the plots, not time series
-
-
-def version() -> str:
-    """The installed qsmc version (package metadata)."""
-    from importlib.metadata import PackageNotFoundError, version as _version
-
-    try:
-        return _version("qsmc")
-    except PackageNotFoundError:
-        return "unknown (not installed)"
 
 
 def log_table(log: FlightLog, scenario: str | None = None) -> pa.Table:
