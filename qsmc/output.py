@@ -215,3 +215,15 @@ def write_bytes(path: str | os.PathLike, data: bytes, verify: Callable[[str], No
 def write_text(path: str | os.PathLike, text: str) -> None:
     """Write `text` (UTF-8) to `path` atomically (see `atomic`)."""
     write_bytes(path, text.encode("utf-8"))
+
+
+def update_between(path: str | os.PathLike, begin: str, end: str, body: str) -> bool:
+    """Replace what stands between the markers `begin` and `end` of a generated doc with `body`, atomically;
+    True if the file changed (the generated tables of docs/scenarios.md and docs/controllers.md)."""
+    text = Path(path).read_text(encoding="utf-8")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    new = f"{head}{begin}\n{body}{end}{tail}"
+    if new != text:
+        write_text(path, new)
+    return new != text

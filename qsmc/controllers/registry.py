@@ -208,16 +208,10 @@ def markdown_table() -> str:
 
 
 def update_doc(path) -> bool:
-    from pathlib import Path
+    """Rewrite the controller table between the markers of docs/controllers.md; True if it changed."""
+    from ..output import update_between
 
-    path = Path(path)
-    text = path.read_text(encoding="utf-8")
-    head, rest = text.split(DOC_BEGIN, 1)
-    _, tail = rest.split(DOC_END, 1)
-    new = f"{head}{DOC_BEGIN}\n{markdown_table()}{DOC_END}{tail}"
-    if new != text:
-        path.write_text(new, encoding="utf-8")
-    return new != text
+    return update_between(path, DOC_BEGIN, DOC_END, markdown_table())
 
 
 if __name__ == "__main__":  # the registry proper is the imported module, not this __main__ copy

@@ -3,6 +3,7 @@
 import sys
 from pathlib import Path
 
+from ..output import write_text
 from .docs import json_schema_text, reference_table, update_doc
 
 docs = Path(__file__).resolve().parent.parent.parent / "docs"
@@ -12,7 +13,7 @@ if sys.argv[1:] == ["--update-docs"]:
     js = docs / "scenario.schema.json"
     new = json_schema_text()
     if not js.exists() or js.read_text(encoding="utf-8") != new:
-        js.write_text(new, encoding="utf-8")
+        write_text(js, new)
         print(f"{js}: updated")
 elif sys.argv[1:] == ["--json-schema"]:
     print(json_schema_text(), end="")

@@ -56,13 +56,9 @@ DOC_BEGIN, DOC_END = "<!-- BEGIN KEYS (python -m qsmc.scenario --update-docs) --
 
 def update_doc(path: Path) -> bool:
     """Rewrite the key table between the markers of docs/scenarios.md; True if it changed."""
-    text = path.read_text(encoding="utf-8")
-    head, rest = text.split(DOC_BEGIN, 1)
-    _, tail = rest.split(DOC_END, 1)
-    new = f"{head}{DOC_BEGIN}\n{reference_table()}{DOC_END}{tail}"
-    if new != text:
-        path.write_text(new, encoding="utf-8")
-    return new != text
+    from ..output import update_between
+
+    return update_between(path, DOC_BEGIN, DOC_END, reference_table())
 
 
 def json_schema_text() -> str:
