@@ -30,3 +30,29 @@ def double_integrator(step, e0=0.5, de0=0.0, T=15.0, dt=1e-3, dist=lambda t: 0.3
         e += de * dt
         t += dt
     return e, de
+
+
+@pytest.fixture(name="synthetic_log")
+def synthetic_log_fixture():
+    """`synthetic_log(n, extra, seed)`: a random FlightLog laid out like a flown one."""
+    return synthetic_log
+
+
+def synthetic_log(n: int, extra: int = 500, seed: int = 0) :
+    """A random flight of n valid rows, `extra` junk rows after them, laid out like sim._to_log's (Fortran)."""
+    import numpy as np
+
+    from qsmc.flightlog import FlightLog
+
+    rng = np.random.default_rng(seed)
+    log = FlightLog.allocate(n + extra, ("s",), n=n, fault_onset=0.4 * n * 1e-3)
+    for name in log.SERIES:
+        a = getattr(log, name)
+        if name == "saturated":
+            a[:] = rng.random(a.shape) < 0.2
+        elif name != "t":
+            setattr(log, name, np.asfortranarray(rng.standard_normal(a.shape) * 2.0))
+    log.t[:] = np.arange(n + extra) * 1e-3
+    log.t[n:] = rng.random(extra) * n * 1e-3  # junk rows inside every window: they must be ignored
+    log.euler_ref[:n] += 3.0  # so that the wrap to [-pi, pi) matters
+    return log

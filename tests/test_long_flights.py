@@ -14,11 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from qsmc import logstore, metrics, scenario, sim
+from tests.test_rerun_log import _content
 
-from qsmc import logstore, metrics, scenario, sim  # noqa: E402
-from tests.test_rerun_log import _content  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 FAULT = ROOT / "scenarios" / "hexagon_fault.yaml"
 WIND = ROOT / "scenarios" / "rotor_loss_lag_wind.yaml"  # motor lag, a rotor fault library entry, wind, sensors
@@ -79,7 +78,9 @@ def test_a_run_that_keeps_no_rows_gives_the_batch_metrics_and_a_valid_rrd(crash,
     size = (tmp_path / "long.rrd").stat().st_size
     assert size < 1.5 * (tmp_path / "batch.rrd").stat().st_size
     assert sorted(p.name for p in tmp_path.iterdir()) == ["batch.rrd", "long.rrd"]
-    verify = subprocess.run(["rerun", "rrd", "verify", str(tmp_path / "long.rrd")], capture_output=True, text=True)
+    from tests.test_output import rerun_exe
+
+    verify = subprocess.run([rerun_exe(), "rrd", "verify", str(tmp_path / "long.rrd")], capture_output=True, text=True)
     assert verify.returncode == 0, verify.stdout + verify.stderr
 
 

@@ -127,7 +127,7 @@ def test_bad_fault_values_are_one_line_errors(sets: list[str], message: str) -> 
 
 def test_the_rrd_has_a_fault_lane_per_rotor_and_the_wind(tmp_path, capsys) -> None:
     from qsmc import cli
-    from test_rerun_log import read_back
+    from tests.test_rerun_log import read_back
 
     out = tmp_path / "f.rrd"
     code = cli.main(["run", str(FAULT), "--quiet", "--out", str(out), "--set", "duration=2", "--set", "faults.onset=1",

@@ -4,16 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from qsmc import metrics, running, scenario, sim
 
-from qsmc import metrics, running, scenario, sim  # noqa: E402
-from tests.test_metrics_shared import synthetic_log  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 WINDOWS = [(None, None), (None, 40.0), (40.0, None), (45.0, None), (10.0, 40.0), (10.0, None), (1e6, None)]
 
@@ -57,7 +54,7 @@ def test_running_metrics_agree_with_the_batch_ones(flights, kind, chunk):
     assert not bad
 
 
-def test_recovery_when_the_error_leaves_the_band_at_a_chunk_edge():
+def test_recovery_when_the_error_leaves_the_band_at_a_chunk_edge(synthetic_log):
     log = synthetic_log(20_000, extra=0)
     for band in (0.5, 3.0, 5.0, 100.0):
         for hold in (0.0, 1.0, 100.0):

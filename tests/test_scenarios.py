@@ -1,9 +1,13 @@
 """Integration: every shipped scenario flies headless and its assertions hold."""
 
+from pathlib import Path
+
 import pytest
 
-from conftest import SCENARIOS
 from qsmc import cli, scenario, sim
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
@@ -25,7 +29,7 @@ def test_shipped_scenarios_gate_on_crash_and_tracking(path):
 
 
 def test_failed_assertion_exits_1_and_names_value_and_bound(capsys):
-    code = cli.main(["run", "scenarios/case0_hexagon_nofault.yaml", "--no-rrd", "--quiet", "--set", "duration=12",
+    code = cli.main(["run", str(ROOT / "scenarios/case0_hexagon_nofault.yaml"), "--no-rrd", "--quiet", "--set", "duration=12",
                      "--set", "assertions[1].below=1e-6"])
     out, err = capsys.readouterr()
     assert code == 1
@@ -37,7 +41,7 @@ def test_table5_faults_reach_the_rotors_and_the_controller_compensates():
 
     import numpy as np
 
-    sc = scenario.load("scenarios/hexagon_fault.yaml", ["duration=44"])
+    sc = scenario.load(ROOT / "scenarios/hexagon_fault.yaml", ["duration=44"])
     log = sim.simulate(sim.setup(sc))
     t = log.t
     post = t > 40.0
@@ -54,10 +58,10 @@ def test_table5_faults_reach_the_rotors_and_the_controller_compensates():
 
 
 def test_run_writes_an_rrd_that_rerun_reads_back(tmp_path, capsys):
-    from test_rerun_log import read_back
+    from tests.test_rerun_log import read_back
 
     out = tmp_path / "flight.rrd"
-    code = cli.main(["run", "scenarios/hexagon_fault.yaml", "--quiet", "--out", str(out), "--set", "duration=46"])
+    code = cli.main(["run", str(ROOT / "scenarios/hexagon_fault.yaml"), "--quiet", "--out", str(out), "--set", "duration=46"])
     assert code == 0, capsys.readouterr()
     assert out.exists() and not [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
     assert f"wrote {out}" in capsys.readouterr().out
