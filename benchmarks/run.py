@@ -60,6 +60,25 @@ EFFECTS = ["vehicle.motor_tau=0.0333333333333333", "wind.mean=[3, 0, 0]", "wind.
            "sensors.body_rates.std=0.005", "sensors.body_rates.random_walk=1e-4"]
 
 
+def raw_floor(sc):
+    """(a): raw mj_step of the scenario's plant at hover for its duration; returns (floor, model, plant, hover, n)."""
+    cfg = sc.cfg
+    _, plant = sim.vehicle_params(cfg)
+    model = build_model(plant, cfg["sim"]["timestep"], cfg["sim"]["integrator"])
+    n_steps = int(round(cfg["duration"] / model.opt.timestep))
+    hover = plant.mass * plant.gravity / (4.0 * plant.c_t)
+
+    def floor() -> None:
+        data = mujoco.MjData(model)
+        data.qpos[2] = 0.5
+        data.ctrl[:] = hover
+        step = mujoco.mj_step
+        for _ in range(n_steps):
+            step(model, data)
+
+    return floor, model, plant, hover, n_steps
+
+
 def timed(fn) -> float:
     t0 = time.perf_counter()
     fn()
@@ -107,18 +126,7 @@ def main() -> int:
     sc = scenario.load(args.scenario)
     cfg = sc.cfg
     duration = cfg["duration"]
-    _, plant = sim.vehicle_params(cfg)
-    model = build_model(plant, cfg["sim"]["timestep"], cfg["sim"]["integrator"])
-    n_steps = int(round(duration / model.opt.timestep))
-    hover = plant.mass * plant.gravity / (4.0 * plant.c_t)
-
-    def floor() -> None:
-        data = mujoco.MjData(model)
-        data.qpos[2] = 0.5
-        data.ctrl[:] = hover
-        step = mujoco.mj_step
-        for _ in range(n_steps):
-            step(model, data)
+    floor, model, plant, hover, n_steps = raw_floor(sc)
 
     def python_floor() -> None:
         """What any per-step Python loop pays: read the state, write ctrl and xfrc_applied, mj_step."""
@@ -224,19 +232,7 @@ _RUN_AND_REPORT_RSS = ("import resource, sys\nfrom qsmc import cli\ncode = cli.m
 def long_flight(args) -> int:
     """(f): a long flight in one `qsmc run` with the .rrd, against raw mj_step of the same steps."""
     sc = scenario.load(args.scenario, [f"duration={args.long_duration:g}"])
-    cfg = sc.cfg
-    _, plant = sim.vehicle_params(cfg)
-    model = build_model(plant, cfg["sim"]["timestep"], cfg["sim"]["integrator"])
-    n_steps = int(round(cfg["duration"] / model.opt.timestep))
-    hover = plant.mass * plant.gravity / (4.0 * plant.c_t)
-
-    def floor() -> None:
-        data = mujoco.MjData(model)
-        data.qpos[2] = 0.5
-        data.ctrl[:] = hover
-        step = mujoco.mj_step
-        for _ in range(n_steps):
-            step(model, data)
+    floor, model, plant, hover, n_steps = raw_floor(sc)
 
     tmp = Path(tempfile.mkdtemp(prefix="qsmc-bench-long-"))
     rrd = tmp / "long.rrd"
