@@ -113,9 +113,6 @@ class Comparison:
 
 
 # --------------------------------------------------------------------------- flying
-flight_scenario = scenario.for_controller  # the name compare and the tests have used
-
-
 def _windowed(log: FlightLog, name: str, after: float | None, before: float | None,
               settings: metrics.Settings | None = None, windows: metrics.Windows | None = None) -> float:
     """A metric for comparisons: +inf if the flight crashed before the end of the window."""
@@ -194,7 +191,7 @@ def fly(sc: Scenario, kind: str, keep_every: int | None = None) -> Flight:
     """
     from . import sim
 
-    fsc = flight_scenario(sc, kind)
+    fsc = scenario.for_controller(sc, kind)
     cfg = fsc.cfg
     flown = sim.run(fsc, None)  # the one way to fly: the flight and its own assertions, as `qsmc run` does
     log, wall, own = flown.log, flown.wall_time, flown.assertions

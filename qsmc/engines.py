@@ -40,7 +40,7 @@ from .scenario import Scenario
 ROW_VERSION = 1  # part of every flight key: change it when the numbers in a row change meaning
 # keys of the resolved scenario that do not change a flight or its row (left out of the flight key)
 _NOT_FLOWN = ("name", "description", "output", "assertions")
-_NOT_FLOWN_COMPARE = ("controllers", "assertions", "gains")  # gains: flight_scenario moved them to `controller`
+_NOT_FLOWN_COMPARE = ("controllers", "assertions", "gains")  # gains: scenario.for_controller moved them to `controller`
 
 
 def metric_names() -> tuple[str, ...]:

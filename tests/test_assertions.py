@@ -108,7 +108,7 @@ def test_recovery_needs_the_hold_before_the_end():
 
 def test_summary_assertions_and_compare_share_one_recovery_band():
     """The fault scenarios set metrics.recovery.band = 0.2 m: the summary, an assertion and compare use it."""
-    sc = compare.flight_scenario(scenario.load(FAULT, ["duration=50", "assertions=[{metric: recovery_time, "
+    sc = scenario.for_controller(scenario.load(FAULT, ["duration=50", "assertions=[{metric: recovery_time, "
                                                        "below: 10.0}]"]), "tsmc")
     st = metrics.Settings.of(sc.cfg)
     assert (st.recovery_band, st.recovery_hold) == (0.2, 5.0)

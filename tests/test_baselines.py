@@ -95,9 +95,8 @@ def test_each_controller_holds_hover(kind):
 @pytest.mark.parametrize("kind", ALL)
 def test_each_controller_tracks_case0(kind, root):
     sc = scenario.load(root / "scenarios" / "case0_hexagon_nofault.yaml", ["duration=25"])
-    from qsmc import compare
 
-    log = sim.simulate(sim.setup(compare.flight_scenario(sc, kind)))
+    log = sim.simulate(sim.setup(scenario.for_controller(sc, kind)))
     assert log.controller == kind and log.crash_time is None
     assert metrics.metric(log, "rmse_pos", after=10.0) < 0.01  # the hexagon, incl. the corner at t = 20 s
     assert metrics.metric(log, "max_pos_error", after=10.0) < 0.05

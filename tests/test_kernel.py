@@ -9,7 +9,6 @@ import pytest
 from pathlib import Path
 
 from qsmc import kernel, scenario, sim, trajectories
-from qsmc.compare import flight_scenario
 from qsmc.controllers.cascade import Cascade
 from qsmc.controllers.proposed import Proposed
 from qsmc.flightlog import FlightLog
@@ -29,7 +28,7 @@ def test_the_compiled_loop_is_built() -> None:
 
 
 def flights(path, overrides: list[str], kind: str = "proposed") -> tuple[FlightLog, FlightLog]:
-    sc = flight_scenario(scenario.load(path, overrides), kind)
+    sc = scenario.for_controller(scenario.load(path, overrides), kind)
     return sim.simulate(sim.setup(sc), loop="compiled"), sim.simulate(sim.setup(sc), loop="python")
 
 
@@ -324,7 +323,7 @@ def test_tripwire_every_plant_class_field_is_one_the_kernel_encodes() -> None:
     seen = set()
     for path in SCEN.values():
         for kind in ("proposed", "tsmc", "btsmc", "aibs"):
-            s = sim.setup(flight_scenario(scenario.load(path), kind))
+            s = sim.setup(scenario.for_controller(scenario.load(path), kind))
             for obj in _instances(s):
                 cls = type(obj)
                 seen.add(cls)
@@ -352,7 +351,7 @@ def test_tripwire_every_axis_law_and_controller_declares_its_layout() -> None:
     ctrls = kernel.compiled_controllers()
     assert {c.name for c in ctrls} == {"proposed", "tsmc", "btsmc", "aibs"}
     for c in ctrls:
-        s = sim.setup(flight_scenario(scenario.load(FAULT), c.name))
+        s = sim.setup(scenario.for_controller(scenario.load(FAULT), c.name))
         assert type(s.controller) is c
         assert tuple(type(getattr(s.controller, a)) for a in Cascade.AXES) == c.LAWS
         assert kernel.fields_of(s.controller) == set(kernel.CASCADE_FIELDS + Cascade.AXES)
@@ -419,7 +418,7 @@ def test_the_applied_disturbance_and_drag_are_logged(loop) -> None:
 def test_telemetry_is_declared_once_and_record_logs_it() -> None:
     """TELEMETRY gives the names, the values record() writes (Python loop) and the compiled loop's picks."""
     for c in kernel.compiled_controllers():
-        ctrl = sim.setup(flight_scenario(scenario.load(FAULT), c.name)).controller
+        ctrl = sim.setup(scenario.for_controller(scenario.load(FAULT), c.name)).controller
         assert ctrl.telemetry_names == tuple(c.TELEMETRY) and len(ctrl.telemetry) == len(c.TELEMETRY)
         for k, slot in enumerate(Cascade.AXES):
             axis = getattr(ctrl, slot)

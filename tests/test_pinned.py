@@ -14,7 +14,6 @@ from pathlib import Path
 import pytest
 
 from qsmc import kernel, metrics, scenario, sim
-from qsmc.compare import flight_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -59,7 +58,7 @@ def flown(case: str, loop: str) -> dict:
 
 
 def fingerprint(path: str, overrides: list[str], kind: str, loop: str = "python") -> dict:
-    log = sim.simulate(sim.setup(flight_scenario(scenario.load(ROOT / path, overrides), kind)), loop=loop)
+    log = sim.simulate(sim.setup(scenario.for_controller(scenario.load(ROOT / path, overrides), kind)), loop=loop)
     values = {name: metrics.metric(log, name).hex() for name in scenario.METRICS}
     values.update({f"{name}@40": metrics.metric(log, name, after=40.0).hex()
                    for name in ("rmse_pos", "max_pos_error", "rmse_att", "chattering_index")})
