@@ -242,6 +242,7 @@ typedef struct {
   void (*mj_step)(const mjModel *, mjData *);
   void (**mju_user_error)(const char *); /* MuJoCo's error hook, set while advance() runs */
   void (**mju_user_warning)(const char *); /* MuJoCo's warning hook: buffered while the GIL is released */
+  mjtNum (**mjcb_time)(void); /* MuJoCo's timer hook (the bindings set one): off while the GIL is released */
   Axis axis[6]; /* px py pz ax ay az */
   Filter filt[3]; /* roll pitch yaw */
   int hold_pos, hold_att, airborne, sat;
@@ -695,11 +696,16 @@ static PyObject *py_set_out(PyObject *self, PyObject *args) {
   Py_RETURN_NONE;
 }
 
-/* The address of mju_user_warning: advance() then runs with the GIL released (set_warning_hook(flight, addr)). */
-static PyObject *py_set_warning_hook(PyObject *self, PyObject *args) {
-  unsigned long long flight, hook;
-  if (!PyArg_ParseTuple(args, "KK", &flight, &hook)) return NULL;
-  ((Flight *)(uintptr_t)flight)->mju_user_warning = (void (**)(const char *))(uintptr_t)hook;
+/* The addresses of mju_user_warning and mjcb_time: advance() then runs with the GIL released, MuJoCo's warnings
+   buffered and its timer hook off (set_hooks(flight, &mju_user_warning, &mjcb_time)). The timer hook only feeds
+   mjData.timer (a profiler's numbers: no physics reads it); the Python bindings install one that reads the clock
+   about 16 times per mj_step, a tenth of this loop's time. */
+static PyObject *py_set_hooks(PyObject *self, PyObject *args) {
+  unsigned long long flight, warning, timer;
+  if (!PyArg_ParseTuple(args, "KKK", &flight, &warning, &timer)) return NULL;
+  Flight *F = (Flight *)(uintptr_t)flight;
+  F->mju_user_warning = (void (**)(const char *))(uintptr_t)warning;
+  F->mjcb_time = (mjtNum(**)(void))(uintptr_t)timer;
   Py_RETURN_NONE;
 }
 
@@ -714,6 +720,7 @@ static PyObject *py_advance(PyObject *self, PyObject *args) {
   volatile double t = 0.0;
   void (*previous)(const char *) = *F->mju_user_error;
   void (*previous_warning)(const char *) = NULL;
+  mjtNum (*previous_timer)(void) = NULL;
   int release = F->mju_user_warning != NULL && !gil_released;
   PyThreadState *state = NULL;
   if (release) {
@@ -721,6 +728,10 @@ static PyObject *py_advance(PyObject *self, PyObject *args) {
     n_warnings = 0;
     previous_warning = *F->mju_user_warning;
     *F->mju_user_warning = on_warning;
+    if (F->mjcb_time != NULL) {
+      previous_timer = *F->mjcb_time;
+      *F->mjcb_time = NULL;
+    }
     state = PyEval_SaveThread();
   }
   jmp_buf jump;
@@ -742,6 +753,7 @@ static PyObject *py_advance(PyObject *self, PyObject *args) {
   if (release) {
     PyEval_RestoreThread(state);
     *F->mju_user_warning = previous_warning;
+    if (F->mjcb_time != NULL) *F->mjcb_time = previous_timer;
     gil_released = 0;
     for (int i = 0; i < n_warnings && previous_warning != NULL; i++) previous_warning(warnings[i]);
   }
@@ -753,8 +765,9 @@ static PyMethodDef methods[] = {
      "init(flight, params, n_params, tab, noise, out, width, model, data, mj_step, &mju_user_error)"},
     {"advance", py_advance, METH_VARARGS, "advance(flight, k_end) -> (k, crash, error, t, fatal message)"},
     {"set_out", py_set_out, METH_VARARGS, "set_out(flight, out, k0): rows from step k0 on go to out"},
-    {"set_warning_hook", py_set_warning_hook, METH_VARARGS,
-     "set_warning_hook(flight, &mju_user_warning): advance() releases the GIL, buffering MuJoCo's warnings"},
+    {"set_hooks", py_set_hooks, METH_VARARGS,
+     "set_hooks(flight, &mju_user_warning, &mjcb_time): advance() releases the GIL, buffering MuJoCo's warnings, "
+     "its timer hook off"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernel",

@@ -184,9 +184,10 @@ def layout_digest() -> str:
     return layout_header().rsplit('QSMC_LAYOUT "', 1)[1].split('"', 1)[0]
 
 
-def _mujoco_addresses() -> tuple[int, int, int]:
-    """mj_step and the mju_user_error and mju_user_warning hooks of the MuJoCo library the bindings loaded (dlopen:
-    same handle)."""
+@functools.lru_cache(maxsize=1)
+def _mujoco_addresses() -> tuple[int, int, int, int]:
+    """mj_step and the mju_user_error, mju_user_warning and mjcb_time hooks of the MuJoCo library the bindings
+    loaded (dlopen: same handle)."""
     pkg = Path(mujoco.__file__).parent
     libs = sorted(pkg.glob("libmujoco.so*")) + sorted(pkg.glob("libmujoco*.dylib")) + sorted(pkg.glob("mujoco.dll"))
     if not libs:
@@ -194,7 +195,8 @@ def _mujoco_addresses() -> tuple[int, int, int]:
     lib = ctypes.CDLL(str(libs[0]))
     return (ctypes.cast(lib["mj_step"], ctypes.c_void_p).value,
             ctypes.addressof(ctypes.c_void_p.in_dll(lib, "mju_user_error")),
-            ctypes.addressof(ctypes.c_void_p.in_dll(lib, "mju_user_warning")))
+            ctypes.addressof(ctypes.c_void_p.in_dll(lib, "mju_user_warning")),
+            ctypes.addressof(ctypes.c_void_p.in_dll(lib, "mjcb_time")))
 
 
 def fields_of(obj: object) -> set[str]:
@@ -437,6 +439,9 @@ def _encode_effects(s, p: dict[str, float], tab: "_Table", n_steps: int, n_sampl
         tab.arrays.append(("sens_off", sensors.table))
 
 
+STRIDE = 65_536  # steps per advance() without a progress line: Ctrl-C is seen within about 0.3 s
+
+
 def simulate(s, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_crash: float,
              progress: Callable[[float], None] | None,
              out: logstore.Rows | None = None) -> tuple[np.ndarray | None, tuple[float, str, str] | None]:
@@ -461,13 +466,15 @@ def simulate(s, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_
     out = out if out is not None else logstore.Rows(n_steps, width)
     flight = np.zeros(_kernel.FLIGHT_SIZE, dtype=np.uint8)
     noise_addr = samples.ctypes.data if samples is not None else 0
-    step, on_error, on_warning = _mujoco_addresses()
+    step, on_error, on_warning, timer = _mujoco_addresses()
     buf, k0, k_stop = out.start()
     _kernel.init(flight.ctypes.data, block.ctypes.data, len(block), table.ctypes.data, noise_addr, buf.ctypes.data,
                  width, model._address, data._address, step, on_error)
     _kernel.set_out(flight.ctypes.data, buf.ctypes.data, k0)
-    _kernel.set_warning_hook(flight.ctypes.data, on_warning)
-    every = max(1, n_steps // 200)  # progress shows and Ctrl-C is seen between these
+    _kernel.set_hooks(flight.ctypes.data, on_warning, timer)
+    # advance() returns to Python, which needs the GIL back from the consumer thread, at each chunk's end, and
+    # between them every 1/200 of the flight for the progress line, or every STRIDE steps to see Ctrl-C
+    every = max(1, n_steps // 200) if progress is not None else STRIDE
     k, code, err, t, fatal = 0, 0, 0, 0.0, ""
     try:
         while k < n_steps:

@@ -471,3 +471,27 @@ def test_every_setup_field_is_known_to_the_compiled_loop() -> None:
     fields = {f.name for f in dataclasses.fields(sim.Setup)}
     assert fields == encoded | set(sim.EFFECTS)
     assert set(kernel._EFFECT_NAMES) == set(sim.EFFECTS)
+
+
+def test_the_timer_hook_is_off_while_flying_and_restored_after(monkeypatch) -> None:
+    """The bindings' mjcb_time reads the clock about 16 times per mj_step and only feeds mjData.timer: the compiled
+    loop turns it off while it flies (a tenth of its time) and puts back whatever was set."""
+    import ctypes
+
+    import mujoco
+
+    hook = ctypes.c_void_p.from_address(kernel._mujoco_addresses()[3])
+    before = hook.value
+    assert before, "the Python bindings no longer set mjcb_time: the loop has nothing to turn off"
+    made = []
+    real = mujoco.MjData
+    monkeypatch.setattr(mujoco, "MjData", lambda m: made.append(real(m)) or made[-1])
+    log = sim.simulate(sim.setup(scenario.load(FAULT, ["duration=0.5"])))
+    monkeypatch.undo()
+    step = made[0].timer[mujoco.mjtTimer.mjTIMER_STEP]
+    assert log.loop == "compiled" and step.number == 500 and step.duration == 0.0  # counted, never timed
+    assert hook.value == before  # and the bindings' own stepping is timed again:
+    s = sim.setup(scenario.load(FAULT))
+    data = mujoco.MjData(s.model)
+    mujoco.mj_step(s.model, data)
+    assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration > 0.0
