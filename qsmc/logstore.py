@@ -34,10 +34,14 @@ class Rows:
 
     def __init__(self, n_steps: int, width: int, *, keep: str = "memory", chunk: int = CHUNK_ROWS,
                  consume: Callable[[np.ndarray, int], None] | None = None, threaded: bool = False,
-                 spill_dir: str | None = None) -> None:
+                 spill_dir: str | None = None, taper: int | None = None) -> None:
         if keep not in KEEPS:
             raise ValueError(f"keep must be one of {KEEPS}, not {keep!r}")
         self.n_steps, self.width, self.keep, self.chunk = n_steps, width, keep, max(1, chunk)
+        # the compiled loop's blocks shrink towards the flight's end, by halves down to `taper` rows (a multiple of
+        # it each): a consumer pays a fixed cost per block, so big blocks are cheapest, but whatever the last block
+        # holds is consumed after the loop has ended
+        self.taper = None if taper is None else max(1, min(taper, self.chunk))
         self._consume = consume
         self._emitted = 0  # rows handed to `consume` so far
         self.t_end = 0.0  # t (column 0) of the last row handed over
@@ -65,16 +69,23 @@ class Rows:
         self._emit(k)
         return self._next(k)
 
+    def _stop(self, k: int) -> int:
+        """Where the block from row k ends: `chunk` rows on, or near the end (`taper`) half of what is left."""
+        size, left = self.chunk, self.n_steps - k
+        if self.taper is not None and left < 2 * size:
+            size = max(self.taper, left // 2 // self.taper * self.taper)
+        return min(self.n_steps, k + size)
+
     def _next(self, k: int) -> tuple[np.ndarray, int, int]:
         if self._all is not None:
-            return self._all, 0, min(self.n_steps, k + self.chunk)
+            return self._all, 0, self._stop(k)
         if self._buf is not None and k < self._k0 + len(self._buf):
-            return self._buf, self._k0, min(self.n_steps, self._k0 + len(self._buf))
+            return self._buf, self._k0, min(self._k0 + len(self._buf), self._stop(k))
         if self._free.empty() and self._buffers < (2 if self._worker is not None else 1):
             self._buffers += 1
             self._free.put(np.empty((min(self.chunk, max(self.n_steps, 1)), self.width)))
         self._buf, self._k0 = self._free.get(), k  # waits until the consumer gave one back
-        return self._buf, k, min(self.n_steps, k + len(self._buf))
+        return self._buf, k, min(k + len(self._buf), self._stop(k))
 
     def _emit(self, k: int) -> None:
         """Hand rows [emitted, k) over."""

@@ -241,7 +241,7 @@ def log_fits_in_memory(n_steps: int, telemetry: int) -> bool:
 
 def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: str = "auto", *, keep: str = "auto",
              on_chunk: Callable[[FlightLog], None] | None = None, chunk: int | None = None,
-             spill_dir: str | None = None, chunk_views: bool = False) -> FlightLog:
+             spill_dir: str | None = None, chunk_views: bool = False, taper: int | None = None) -> FlightLog:
     """Fly the scenario; stops early at a crash (floor hit after take-off, tilt > 80°, divergence).
 
     ``loop``: "auto" flies the compiled loop (`kernel`) when it can and the Python loop otherwise;
@@ -255,7 +255,8 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     (`log_fits_in_memory`), else file.
     ``on_chunk(log)``: each block of `chunk` consecutive rows as they are flown, as a FlightLog of its own
     rows (its arrays are its own, or with `chunk_views` views of the loop's buffer valid only during the call;
-    crash_time is not known yet). While the compiled loop flies it is called from a worker thread (the loop runs
+    crash_time is not known yet); with `taper`, the compiled loop's last blocks shrink by halves down to `taper`
+    rows (`logstore.Rows`), so that little is left to consume when the loop ends. While the compiled loop flies it is called from a worker thread (the loop runs
     without the GIL meanwhile); an exception in it ends the flight.
     """
     from . import kernel, logstore
@@ -276,13 +277,20 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
         if why is not None:
             raise ScenarioError(f"duration: {why}")
     consume = None
-    if on_chunk is not None:
+    columns = _Columns(n_steps, width, s.controller, s, model) if keep == "memory" else None
+    if columns is not None:  # the log's fields are filled while flying; a chunk is their rows
+        def consume(rows: np.ndarray, k0: int) -> None:
+            with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's values are ±inf, as in the batch
+                part = columns.fill(rows, k0)
+                if on_chunk is not None:
+                    on_chunk(part if chunk_views else _pick(part, np.arange(part.n)))
+    elif on_chunk is not None:
         decode = _decoder(s, model, copy=not chunk_views)
         def consume(rows: np.ndarray, k0: int) -> None:
             with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's values are ±inf, as in the batch
                 on_chunk(decode(rows))
     out = logstore.Rows(n_steps, width, keep=keep, chunk=chunk or logstore.CHUNK_ROWS, consume=consume,
-                        threaded=True, spill_dir=spill_dir)
+                        threaded=True, spill_dir=spill_dir, taper=taper)
     with _mujoco_warnings() as mj_messages:
         why = "loop=python" if loop == "python" else kernel.unavailable()
         flown = None
@@ -308,7 +316,10 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
             print(f"qsmc: MuJoCo warning: {msg}", file=sys.stderr)
     if rows is None:  # keep="none"
         rows = np.zeros((0, width))
-    log = _to_log(rows, s.controller, s, crash_time, crash_reason, model, copy=keep == "memory")
+    if columns is not None:
+        log = columns.log(len(rows), crash_time, crash_reason)
+    else:
+        log = _to_log(rows, s.controller, s, crash_time, crash_reason, model, copy=False)
     log.loop, log.loop_note = ("compiled", "") if why is None else ("python", why)
     log.rows_flown, log.t_end = out.emitted, out.t_end
     log.crash_kind = None if crash is None else crash[1].name.lower()  # ExitStatus as a word: tilt, floor, ...
@@ -475,33 +486,81 @@ def _rotate(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: fl
     return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz, vz + w * tz + x * ty - y * tx)
 
 
+def _times_allocation(u: np.ndarray, mc: np.ndarray) -> np.ndarray:
+    """u @ M_c.T, one rotor after the other in elementwise numpy: no BLAS call, whose threads would spin on the
+    cores the loop and the .rrd writer use, and whose sums differ with the number of rows (a chunk's rows would
+    not equal the same rows of the whole flight)."""
+    w = np.multiply.outer(u[:, 0], mc[:, 0])
+    for j in range(1, mc.shape[1]):
+        w += np.multiply.outer(u[:, j], mc[:, j])
+    return w
+
+
+def _fields(a: np.ndarray, ctrl: controllers.Controller, s: Setup) -> dict[str, np.ndarray]:
+    """Views of the rows `a` by FlightLog field: flightlog.ROW_LAYOUT, the telemetry, then flightlog.EXTRA_LAYOUT
+    when the flight has plant effects."""
+    fields, col = {}, 0
+    for name, width in ROW_LAYOUT:
+        fields[name] = a[:, col] if width == 1 else a[:, col:col + width]
+        col += width
+    fields["telemetry"] = a[:, col:col + len(ctrl.telemetry_names)]
+    col += len(ctrl.telemetry_names)
+    if s.effects:
+        for name, width in EXTRA_LAYOUT:
+            fields[name] = a[:, col:col + width]
+            col += width
+    return fields
+
+
+def _wrench_act(fields: dict[str, np.ndarray], mc: np.ndarray) -> np.ndarray:
+    """What the rotors produce: M_c @ (effectiveness * omega_act^2), row by row."""
+    eff = fields["rotor_effectiveness"] if "rotor_effectiveness" in fields else 1.0
+    return _times_allocation(eff * fields["omega_act"] ** 2, mc)
+
+
+def _log_of(fields: dict[str, np.ndarray], n: int, ctrl: controllers.Controller, s: Setup, crash_time: float | None,
+            crash_reason: str | None, model: mujoco.MjModel, rotors: np.ndarray | None = None) -> FlightLog:
+    return FlightLog(**fields, telemetry_names=tuple(ctrl.telemetry_names), n=n, fault_onset=s.fault_onset,
+                     crash_time=crash_time, crash_reason=crash_reason, controller=ctrl.name,
+                     rotor_positions=rotor_positions(model) if rotors is None else rotors, rotor_spin=ROTOR_SPIN)
+
+
 def _to_log(a: np.ndarray, ctrl: controllers.Controller, s: Setup, crash_time: float | None,
             crash_reason: str | None, model: mujoco.MjModel, copy: bool = True) -> FlightLog:
     """The FlightLog of rows `a`: each field a copy (metrics are faster on them), or with copy=False (a log spilled
     to a file) a view of its columns."""
-    fields, col = {}, 0
-    for name, width in ROW_LAYOUT:
-        v = a[:, col] if width == 1 else a[:, col:col + width]
-        v = v.copy() if copy else v
-        fields[name] = v.astype(bool) if name in BOOL_FIELDS else v
-        col += width
-    telemetry = a[:, col:col + len(ctrl.telemetry_names)]
-    telemetry = telemetry.copy() if copy else telemetry
-    col += len(ctrl.telemetry_names)
-    extra = {}
-    if s.effects:  # the columns of flightlog.EXTRA_LAYOUT follow the telemetry
-        for name, width in EXTRA_LAYOUT:
-            extra[name] = a[:, col:col + width].copy() if copy else a[:, col:col + width]
-            col += width
-    eff = extra["rotor_effectiveness"] if extra else 1.0
-    wrench_act = (eff * fields["omega_act"] ** 2) @ allocation_matrix(model).T  # what the rotors produce
-    return FlightLog(
-        **fields, **extra, wrench_act=wrench_act, telemetry=telemetry,
-        telemetry_names=tuple(ctrl.telemetry_names), n=len(a),
-        fault_onset=s.fault_onset,
-        crash_time=crash_time, crash_reason=crash_reason, controller=ctrl.name,
-        rotor_positions=rotor_positions(model), rotor_spin=ROTOR_SPIN,
-    )
+    fields = {name: (v.astype(bool) if name in BOOL_FIELDS else v.copy() if copy else v)
+              for name, v in _fields(a, ctrl, s).items()}
+    fields["wrench_act"] = _wrench_act(fields, allocation_matrix(model))
+    return _log_of(fields, len(a), ctrl, s, crash_time, crash_reason, model)
+
+
+class _Columns:
+    """A flight's FlightLog fields as their own arrays, filled block by block as the loop hands its rows over: in
+    the consumer thread, while the compiled loop flies, so that no copy of the whole log is left for after the
+    flight. Each field and value is what `_to_log` gives of the same rows."""
+
+    def __init__(self, n_steps: int, width: int, ctrl: controllers.Controller, s: Setup,
+                 model: mujoco.MjModel) -> None:
+        self.ctrl, self.s, self.model = ctrl, s, model
+        self.mc, self.rotors = allocation_matrix(model), rotor_positions(model)
+        self.arrays = {name: np.empty((n_steps,) + v.shape[1:], dtype=bool if name in BOOL_FIELDS else float)
+                       for name, v in _fields(np.empty((0, width)), ctrl, s).items()}
+        self.arrays["wrench_act"] = np.empty((n_steps, self.mc.shape[0]))
+
+    def fill(self, rows: np.ndarray, k0: int) -> FlightLog:
+        """Rows k0 <= k < k0 + len(rows); returns them as a FlightLog (of views of the fields' arrays)."""
+        k = k0 + len(rows)
+        for name, v in _fields(rows, self.ctrl, self.s).items():
+            self.arrays[name][k0:k] = v
+        part = {name: a[k0:k] for name, a in self.arrays.items()}
+        part["wrench_act"][...] = _wrench_act(part, self.mc)
+        return _log_of(part, len(rows), self.ctrl, self.s, None, None, self.model, self.rotors)
+
+    def log(self, n: int, crash_time: float | None, crash_reason: str | None) -> FlightLog:
+        """The first n rows (all that were filled)."""
+        return _log_of({name: a[:n] for name, a in self.arrays.items()}, n, self.ctrl, self.s, crash_time,
+                       crash_reason, self.model, self.rotors)
 
 
 def progress_printer(duration: float, stream=sys.stderr) -> Callable[[float], None]:
@@ -521,7 +580,9 @@ class RunResult:
     plant: VehicleParams
 
     skipped: list = dataclasses.field(default_factory=list)  # the scenario's assertions for other controllers
-    metrics: object = None  # where the metrics come from: running.RunningMetrics for a log not kept, else None
+    # where the metrics come from (`metrics.summarize(log, settings, result.metrics)`): running.RunningMetrics for a
+    # log not kept, else metrics.Windows over the log (its error arrays computed once for the assertions and table)
+    metrics: object = None
     rrd_error: BaseException | None = None  # why the .rrd could not be written (run(defer_rrd_error=True))
 
     @property
@@ -564,8 +625,9 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
     flying if no file can be created at `rrd_path` (e.g. its directory does not exist), and after the flight if
     the .rrd cannot be written, or with `defer_rrd_error` keeps it in `result.rrd_error` (the metrics are still
     good). ``keep``: "auto" keeps the log in memory when it fits (`log_fits_in_memory`; the metrics are the
-    batch ones, bit for bit), else "none": no rows are kept, the metrics are accumulated while flying
-    (`running.RunningMetrics`, in `result.metrics`) and `result.log` holds the flight's end but no rows.
+    batch ones, bit for bit, from `metrics.Windows` in `result.metrics`), else "none": no rows are kept, the metrics
+    are accumulated while flying (`running.RunningMetrics`, in `result.metrics`) and `result.log` holds the flight's
+    end but no rows.
     """
     import time
 
@@ -596,7 +658,8 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
     t0 = time.perf_counter()
     try:
         log = simulate(s, progress, loop, keep=keep, on_chunk=on_chunk if sinks else None,
-                       chunk=stream.chunk if stream else None, chunk_views=True)
+                       chunk=stream.chunk if stream else None, chunk_views=True,
+                       taper=stream.taper if stream else None)
     except BaseException:
         if stream is not None:
             stream.abort()
@@ -604,9 +667,10 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
     wall = time.perf_counter() - t0
     if acc is not None:
         acc.finish(log.crash_time)
-    results = metrics.check_assertions(log, asserted, settings, acc)
+    windows = acc if acc is not None else metrics.Windows(log, settings)  # the assertions and the summary share it
+    results = metrics.check_assertions(log, asserted, settings, windows)
     result = RunResult(scenario, log, results, None, wall, s.plant,
-                       [a for a in cfg["assertions"] if not metrics.applies(a, log.controller)], acc)
+                       [a for a in cfg["assertions"] if not metrics.applies(a, log.controller)], windows)
     if stream is not None:
         try:
             if keep == "memory" and log.n < n_steps:  # ended early: decimate by the rows it has, not the planned
@@ -650,8 +714,10 @@ class _RrdStream:
     last, as `write_rrd` sends `log.decimated(every)`. A failure stops the stream (its temporary file removed) and
     is raised by `close`; the flight goes on."""
 
-    # steps per chunk: in memory, small ones, so that little is left to write after the flight ends
-    TARGET_CHUNK = {"memory": 4096, "file": 32_768, "none": 32_768}
+    # steps per chunk: big ones (each costs about 10 ms of Rerun calls whatever its size), shrinking by halves
+    # towards the flight's end down to TAPER steps, so that little is left to write after the flight ends
+    TARGET_CHUNK = {"memory": 16_384, "file": 32_768, "none": 32_768}
+    TAPER = 2048
 
     def __init__(self, sc: Scenario, s: Setup, path: str, n_steps: int, keep: str) -> None:
         from . import decimate
@@ -663,6 +729,7 @@ class _RrdStream:
         self.writer = None  # made by the first chunk, in the consumer thread (Rerun loads while the loop flies)
         unit = every * decimate.bucket(self.planned)  # chunks of whole buckets are sent without a copy
         self.chunk = unit * max(1, round(self.TARGET_CHUNK[keep] / unit))
+        self.taper = unit * max(1, round(self.TAPER / unit))
         self.wait = keep != "memory"  # back-pressure for a long flight; a log that fits makes a bounded .rrd anyway
         self.k = 0  # rows seen
         self.last: FlightLog | None = None  # the last row seen, if it was not sent

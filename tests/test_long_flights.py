@@ -28,6 +28,19 @@ def series(log) -> dict[str, bytes]:
     return {k: np.ascontiguousarray(getattr(log, k)[: log.n]).tobytes() for k in log.SERIES}
 
 
+def test_tapered_blocks_shrink_by_halves_towards_the_end_and_hold_the_same_rows():
+    """The .rrd stream's blocks: big ones, then halves of what is left down to `taper`, so that little is left to
+    write when the loop ends; the chunks and the log are the rows of an untapered flight, bit for bit."""
+    sc = scenario.load(FAULT, ["duration=41"])
+    whole = sim.simulate(sim.setup(sc), keep="memory")
+    chunks = []
+    log = sim.simulate(sim.setup(sc), keep="memory", chunk=8192, taper=1024, on_chunk=chunks.append)
+    assert log.loop == "compiled"
+    assert [c.n for c in chunks] == [8192] * 4 + [4096, 2048, 1024, 1024, 40]  # 41,000 rows
+    joined = {k: b"".join(np.ascontiguousarray(getattr(c, k)[: c.n]).tobytes() for c in chunks) for k in whole.SERIES}
+    assert joined == series(whole) == series(log)
+
+
 @pytest.mark.parametrize("loop", ["compiled", "python"])
 def test_the_rows_are_the_same_kept_in_memory_in_a_file_or_in_chunks(loop, tmp_path):
     sc = scenario.load(FAULT, ["duration=41" if loop == "compiled" else "duration=1.5"])
@@ -40,10 +53,9 @@ def test_the_rows_are_the_same_kept_in_memory_in_a_file_or_in_chunks(loop, tmp_p
     none = sim.simulate(sim.setup(sc), loop=loop, keep="none", chunk=chunk, on_chunk=chunks.append)
     assert none.n == 0 and none.rows_flown == whole.n and none.t_end == whole.t[whole.n - 1]
     assert [c.n for c in chunks[:-1]] == [chunk] * (len(chunks) - 1) and sum(c.n for c in chunks) == whole.n
-    joined = {k: b"".join(np.ascontiguousarray(getattr(c, k)[: c.n]).tobytes() for c in chunks)
-              for k in whole.SERIES if k != "wrench_act"}
-    want = series(whole)
-    assert {k: v for k, v in series(spilled).items() if k != "wrench_act"} == {k: want[k] for k in joined}
+    joined = {k: b"".join(np.ascontiguousarray(getattr(c, k)[: c.n]).tobytes() for c in chunks) for k in whole.SERIES}
+    want = series(whole)  # wrench_act too: it is computed row by row, without BLAS, so chunks give the same bits
+    assert series(spilled) == {k: want[k] for k in joined}
     assert joined == {k: want[k] for k in joined}
     for name in scenario.METRICS:  # batch metrics on the file-backed log: the same bits
         assert metrics.metric(spilled, name).hex() == metrics.metric(whole, name).hex(), name
