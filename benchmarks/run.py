@@ -1,8 +1,11 @@
 """Benchmark: the closed loop against raw MuJoCo stepping, in one process and one run.
 
   (a) floor:      raw mj_step of models/scene.xml, the scenario's integrator and timestep, for its
-                  duration, with constant hover controls; beside it, the floor of any per-step Python
-                  loop (read qpos/qvel, write ctrl and xfrc_applied, mj_step), for reference
+                  duration, with constant hover controls, as the Python bindings step it; beside it the same
+                  with the bindings' timer hook off (a0: mjcb_time reads the clock ~16 times per step for
+                  mjData.timer only; qsmc's compiled loop flies with it off, so a0 is the physics alone and
+                  b/a0, c/a0 are the stricter ratios), and the floor of any per-step Python loop (read
+                  qpos/qvel, write ctrl and xfrc_applied, mj_step), for reference
   (b) no log:     qsmc's closed loop end to end without writing an .rrd (controller, faults,
                   disturbances, metrics and assertions); beside it the same in the Python loop,
                   for reference
@@ -60,8 +63,25 @@ EFFECTS = ["vehicle.motor_tau=0.0333333333333333", "wind.mean=[3, 0, 0]", "wind.
            "sensors.body_rates.std=0.005", "sensors.body_rates.random_walk=1e-4"]
 
 
-def raw_floor(sc):
-    """(a): raw mj_step of the scenario's plant at hover for its duration; returns (floor, model, plant, hover, n)."""
+@contextlib.contextmanager
+def timer_hook_off():
+    """MuJoCo's mjcb_time hook off (the Python bindings set one that reads the clock ~16 times per mj_step, for
+    mjData.timer only), as qsmc's compiled loop flies: the floor without it is the physics alone."""
+    import ctypes
+
+    from qsmc import kernel
+
+    hook = ctypes.c_void_p.from_address(kernel._mujoco_addresses()[3])
+    saved, hook.value = hook.value, None
+    try:
+        yield
+    finally:
+        hook.value = saved
+
+
+def raw_floor(sc, timer: bool = True):
+    """(a): raw mj_step of the scenario's plant at hover for its duration, as the bindings step it (timer=False:
+    their timer hook off); returns (floor, model, plant, hover, n)."""
     cfg = sc.cfg
     _, plant = sim.vehicle_params(cfg)
     model = build_model(plant, cfg["sim"]["timestep"], cfg["sim"]["integrator"])
@@ -73,8 +93,9 @@ def raw_floor(sc):
         data.qpos[2] = 0.5
         data.ctrl[:] = hover
         step = mujoco.mj_step
-        for _ in range(n_steps):
-            step(model, data)
+        with contextlib.nullcontext() if timer else timer_hook_off():
+            for _ in range(n_steps):
+                step(model, data)
 
     return floor, model, plant, hover, n_steps
 
@@ -127,6 +148,7 @@ def main() -> int:
     cfg = sc.cfg
     duration = cfg["duration"]
     floor, model, plant, hover, n_steps = raw_floor(sc)
+    floor_no_timer = raw_floor(sc, timer=False)[0]
 
     def python_floor() -> None:
         """What any per-step Python loop pays: read the state, write ctrl and xfrc_applied, mj_step."""
@@ -146,25 +168,25 @@ def main() -> int:
 
     def no_log() -> None:
         r = sim.run(scenario.load(args.scenario), None)
-        metrics.summarize(r.log)
+        r.summary  # what `qsmc run` prints
         loops.add(r.log.loop if r.log.loop == "compiled" else f"python ({r.log.loop_note})")
 
     def no_log_python() -> None:
         r = sim.run(scenario.load(args.scenario), None, loop="python")
-        metrics.summarize(r.log)
+        r.summary  # what `qsmc run` prints
 
     effects_loop = set()
 
     def effects() -> None:
         r = sim.run(scenario.load(args.scenario, EFFECTS), None)
-        metrics.summarize(r.log)
+        r.summary  # what `qsmc run` prints
         effects_loop.add(r.log.loop if r.log.loop == "compiled" else f"python ({r.log.loop_note})")
 
     rrd = tmp / "bench.rrd"
 
     def full() -> None:
         r = sim.run(scenario.load(args.scenario), str(rrd))
-        metrics.summarize(r.log)
+        r.summary  # what `qsmc run` prints
 
     if args.only_sweep:
         sweep_bench(args, tmp, floor, duration)
@@ -172,12 +194,15 @@ def main() -> int:
     no_log()  # warm-up: imports, first compile
     full()
     effects()
-    times = interleaved({"a": floor, "a2": python_floor, "b": no_log, "c": full, "e": effects}, args.repeat)
+    times = interleaved({"a": floor, "a0": floor_no_timer, "a2": python_floor, "b": no_log, "c": full,
+                         "e": effects}, args.repeat)
     b_py = median_time(no_log_python, max(1, args.repeat // 2))
-    a, a2, b, c, e = (statistics.median(times[k]) for k in ("a", "a2", "b", "c", "e"))
+    a, a0, a2, b, c, e = (statistics.median(times[k]) for k in ("a", "a0", "a2", "b", "c", "e"))
     ratio = {k: statistics.median(x / y for x, y in zip(times[k], times["a"])) for k in ("b", "c", "e")}
+    ratio0 = {k: statistics.median(x / y for x, y in zip(times[k], times["a0"])) for k in ("b", "c")}
     e_over_b = statistics.median(x / y for x, y in zip(times["e"], times["b"]))
-    rows = [("(a) raw mj_step", a), ("    Python loop floor: state in, ctrl out", a2),
+    rows = [("(a) raw mj_step", a), ("    the same, the bindings' timer hook off", a0),
+            ("    Python loop floor: state in, ctrl out", a2),
             ("(b) closed loop, no .rrd", b), ("    the same in the Python loop", b_py), ("(c) closed loop + .rrd", c),
             ("(e) (b) + lag, wind, full sensor noise", e)]
 
@@ -208,6 +233,8 @@ def main() -> int:
         print(f"{label:44} {t:9.3f} {duration / t:12.1f} {t / a:7.2f}")
     print(f"b/a = {ratio['b']:.2f}   c/a = {ratio['c']:.2f}   (medians of the per-round ratios; b, c flown in the "
           f"{', '.join(sorted(loops))} loop; Python loop / compiled loop = {b_py / b:.1f})")
+    print(f"against the floor with the timer hook off (the physics alone; qsmc's compiled loop flies so): "
+          f"b/a0 = {ratio0['b']:.2f}   c/a0 = {ratio0['c']:.2f}")
     print(f"e/b = {e_over_b:.2f}   (median of the per-round ratios; e flown in the {', '.join(sorted(effects_loop))} "
           f"loop; target <= 1.3 in the compiled loop)")
     if d is not None:
@@ -233,27 +260,30 @@ def long_flight(args) -> int:
     """(f): a long flight in one `qsmc run` with the .rrd, against raw mj_step of the same steps."""
     sc = scenario.load(args.scenario, [f"duration={args.long_duration:g}"])
     floor, model, plant, hover, n_steps = raw_floor(sc)
+    floor_no_timer = raw_floor(sc, timer=False)[0]
 
     tmp = Path(tempfile.mkdtemp(prefix="qsmc-bench-long-"))
     rrd = tmp / "long.rrd"
     cmd = [sys.executable, "-c", _RUN_AND_REPORT_RSS, "run", args.scenario, "--set",
            f"duration={args.long_duration:g}", "--quiet", "--out", str(rrd)]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    a1 = timed(floor)
+    a1, a01 = timed(floor), timed(floor_no_timer)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
     run_wall = time.perf_counter() - t0
-    a2 = timed(floor)
+    a02, a2 = timed(floor_no_timer), timed(floor)
     rss = [int(line.split()[1]) / 1024.0 for line in proc.stderr.splitlines() if line.startswith("MAXRSS_KB")]
     loop = "compiled" if "compiled loop" in proc.stdout else "Python"
     rerun = shutil.which("rerun", path=str(Path(sys.executable).parent)) or "rerun"  # the venv's, activated or not
     verify = subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True, text=True) \
         if rrd.exists() else None
-    floor_mean = (a1 + a2) / 2.0
+    floor_mean, floor0_mean = (a1 + a2) / 2.0, (a01 + a02) / 2.0
     print(f"(f) long flight: {Path(args.scenario).name} for {args.long_duration:g} s ({n_steps} steps), one `qsmc run` "
           f"with the .rrd ({loop} loop, exit {proc.returncode}); {os.cpu_count()} cores, load average "
           f"{os.getloadavg()[0]:.1f}")
-    print(f"    raw mj_step of the same steps: {a1:.2f} s before, {a2:.2f} s after (mean {floor_mean:.2f} s)")
+    print(f"    raw mj_step of the same steps: {a1:.2f} s before, {a2:.2f} s after (mean {floor_mean:.2f} s); the timer "
+          f"hook off: {a01:.2f} s, {a02:.2f} s (mean {floor0_mean:.2f} s: the run is "
+          f"{run_wall / floor0_mean:.2f} x that)")
     print(f"    qsmc run: {run_wall:.2f} s wall = {run_wall / floor_mean:.2f} x the floor (target <= 1.6);  peak RSS "
           f"{rss[0] if rss else float('nan'):.0f} MB (target <= 250);  .rrd "
           f"{rrd.stat().st_size / 1e6 if rrd.exists() else float('nan'):.1f} MB (target <= 50);  rerun rrd verify: "

@@ -287,7 +287,7 @@ def _print_summary(result, out=None) -> None:
     out = out or sys.stdout
 
     log = result.log
-    s = metrics.summarize(log, metrics.Settings.of(result.scenario.cfg), result.metrics)
+    s = result.summary
     w = max(len(r[0]) for r in s.rows)
     print(f"\n{result.scenario.name}: {log.controller}, {log.t_end if log.rows_flown else 0.0:.2f} s flown "
           f"in {result.wall_time:.2f} s wall, "

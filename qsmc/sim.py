@@ -289,8 +289,10 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
         def consume(rows: np.ndarray, k0: int) -> None:
             with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's values are ±inf, as in the batch
                 on_chunk(decode(rows))
-    out = logstore.Rows(n_steps, width, keep=keep, chunk=chunk or logstore.CHUNK_ROWS, consume=consume,
-                        threaded=True, spill_dir=spill_dir, taper=taper)
+    # kept in memory, the fields are the log (`columns`): the loop's rows pass through two chunk buffers
+    out = logstore.Rows(n_steps, width, keep="none" if columns is not None else keep,
+                        chunk=chunk or logstore.CHUNK_ROWS, consume=consume, threaded=True, spill_dir=spill_dir,
+                        taper=taper or (MEMORY_TAPER if columns is not None else None))
     with _mujoco_warnings() as mj_messages:
         why = "loop=python" if loop == "python" else kernel.unavailable()
         flown = None
@@ -317,13 +319,16 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     if rows is None:  # keep="none"
         rows = np.zeros((0, width))
     if columns is not None:
-        log = columns.log(len(rows), crash_time, crash_reason)
+        log = columns.log(out.emitted, crash_time, crash_reason)
     else:
         log = _to_log(rows, s.controller, s, crash_time, crash_reason, model, copy=False)
     log.loop, log.loop_note = ("compiled", "") if why is None else ("python", why)
     log.rows_flown, log.t_end = out.emitted, out.t_end
     log.crash_kind = None if crash is None else crash[1].name.lower()  # ExitStatus as a word: tilt, floor, ...
     return log
+
+
+MEMORY_TAPER = 2048  # rows: a log kept in memory is filled in while flying, but for at most this many after the loop
 
 
 def _decoder(s: Setup, model: mujoco.MjModel, copy: bool = True) -> Callable[[np.ndarray], FlightLog]:
@@ -584,6 +589,16 @@ class RunResult:
     # log not kept, else metrics.Windows over the log (its error arrays computed once for the assertions and table)
     metrics: object = None
     rrd_error: BaseException | None = None  # why the .rrd could not be written (run(defer_rrd_error=True))
+    _summary: object = dataclasses.field(default=None, repr=False)
+
+    @property
+    def summary(self):
+        """The table `qsmc run` prints (`metrics.summarize`); a run that writes an .rrd computes it meanwhile."""
+        if self._summary is None:
+            from . import metrics
+
+            self._summary = metrics.summarize(self.log, metrics.Settings.of(self.scenario.cfg), self.metrics)
+        return self._summary
 
     @property
     def applied(self) -> int:
@@ -668,12 +683,25 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
     if acc is not None:
         acc.finish(log.crash_time)
     windows = acc if acc is not None else metrics.Windows(log, settings)  # the assertions and the summary share it
-    results = metrics.check_assertions(log, asserted, settings, windows)
-    result = RunResult(scenario, log, results, None, wall, s.plant,
+    result = RunResult(scenario, log, [], None, wall, s.plant,
                        [a for a in cfg["assertions"] if not metrics.applies(a, log.controller)], windows)
+
+    def judge(summary: bool) -> None:
+        result.assertions = metrics.check_assertions(log, asserted, settings, windows)
+        if summary:
+            result.summary  # noqa: B018 (computed now, beside the .rrd's end)
+
+    early = keep == "memory" and log.n < n_steps  # ended early: the .rrd is decimated by the rows it has
+    judging = None
+    if stream is None or early:
+        judge(summary=False)
+    else:  # the assertions and the summary are computed in a thread of their own while the file's end is written
+        judging = _Background(lambda: judge(summary=True))  # here (Rerun's flush, the fsyncs and the rename wait
+        # without the GIL); an interrupt still stops the file here
     if stream is not None:
+        failed = None
         try:
-            if keep == "memory" and log.n < n_steps:  # ended early: decimate by the rows it has, not the planned
+            if early:
                 stream.abort()
                 write_rrd(result, rrd_path)
             else:
@@ -681,10 +709,35 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
                     stream.close(log)
                 result.rrd_path = rrd_path
         except Exception as e:  # noqa: BLE001 (an output failure: the flight and its metrics are good)
+            failed = e
+        finally:
+            if judging is not None:
+                judging.join()
+        if failed is not None:
             if not defer_rrd_error:
-                raise
-            result.rrd_error = e
+                raise failed
+            result.rrd_error = failed
     return result
+
+
+class _Background(threading.Thread):
+    """fn() in a thread of its own; `join` waits for it and re-raises what it raised."""
+
+    def __init__(self, fn: Callable[[], object]) -> None:
+        super().__init__(name="qsmc-background", daemon=True)
+        self.fn, self.error = fn, None
+        self.start()
+
+    def run(self) -> None:
+        try:
+            self.fn()
+        except BaseException as e:  # noqa: BLE001 (re-raised by join, in the flight's thread)
+            self.error = e
+
+    def join(self, timeout: float | None = None) -> None:
+        super().join(timeout)
+        if self.error is not None:
+            raise self.error
 
 
 def _rrd_params(sc: Scenario, plant: VehicleParams, controller: str) -> dict:
