@@ -291,8 +291,8 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
                 on_chunk(decode(rows))
     # kept in memory, the fields are the log (`columns`): the loop's rows pass through two chunk buffers
     out = logstore.Rows(n_steps, width, keep="none" if columns is not None else keep,
-                        chunk=chunk or logstore.CHUNK_ROWS, consume=consume, threaded=True, spill_dir=spill_dir,
-                        taper=taper or (MEMORY_TAPER if columns is not None else None))
+                        chunk=chunk or (MEMORY_CHUNK if columns is not None else logstore.CHUNK_ROWS), consume=consume,
+                        threaded=True, spill_dir=spill_dir, taper=taper or (MEMORY_TAPER if columns is not None else None))
     with _mujoco_warnings() as mj_messages:
         why = "loop=python" if loop == "python" else kernel.unavailable()
         flown = None
@@ -328,7 +328,9 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     return log
 
 
-MEMORY_TAPER = 2048  # rows: a log kept in memory is filled in while flying, but for at most this many after the loop
+# a log kept in memory is filled in while flying, from two buffers of MEMORY_CHUNK rows (4.6 MB each at 70 columns),
+# but for at most MEMORY_TAPER rows after the loop has ended
+MEMORY_CHUNK, MEMORY_TAPER = 8192, 2048
 
 
 def _decoder(s: Setup, model: mujoco.MjModel, copy: bool = True) -> Callable[[np.ndarray], FlightLog]:
