@@ -189,7 +189,7 @@ def main() -> int:
         r.summary  # what `qsmc run` prints
 
     if args.only_sweep:
-        sweep_bench(args, tmp, floor, duration)
+        sweep_bench(args, tmp, floor, duration, floor_no_timer)
         return 0
     no_log()  # warm-up: imports, first compile
     full()
@@ -246,7 +246,7 @@ def main() -> int:
                    capture_output=True, check=True)
     print(f"startup of `qsmc run --help`: {time.perf_counter() - t0:.2f} s")
     if not args.no_sweep:
-        sweep_bench(args, tmp, floor, duration)
+        sweep_bench(args, tmp, floor, duration, floor_no_timer)
     return 0 if args.no_long else long_flight(args)
 
 
@@ -294,7 +294,7 @@ def long_flight(args) -> int:
 FLEW = re.compile(r"flew (\d+) flights in ([\d.]+) s .* on (\d+) worker processes \(peak RSS (\d+) MB\)")
 
 
-def sweep_bench(args, tmp: Path, floor, duration: float) -> None:
+def sweep_bench(args, tmp: Path, floor, duration: float, floor0) -> None:
     """(e): qsmc sweep on 1 and 2 local processes and on a 2-node Ray cluster."""
     n = max(4, args.sweep_flights // 4 * 4)
     spec = tmp / "bench_sweep.yaml"
@@ -305,19 +305,19 @@ def sweep_bench(args, tmp: Path, floor, duration: float) -> None:
 
     def sweep(name: str, *extra: str, env=env) -> dict:
         """One sweep between two timings of (a): flights/s flying, end to end, (a) around it, worker RSS."""
-        a0 = timed(floor)
+        a0, z0 = timed(floor), timed(floor0)
         cmd = [sys.executable, "-m", "qsmc", "sweep", str(spec), "--out", str(tmp / f"sweep_{name}"), "--no-rrd",
                "--no-figures", *extra]
         t0 = time.perf_counter()
         r = subprocess.run(cmd, env=env, capture_output=True, text=True)
         total = time.perf_counter() - t0
-        a1 = timed(floor)
+        z1, a1 = timed(floor0), timed(floor)
         m = FLEW.search(r.stderr)
         if r.returncode not in (0, 1) or not m:
             raise RuntimeError(f"qsmc sweep {name} failed: {r.stderr[-2000:]}")
         flights, fly_s, workers, rss = int(m[1]), float(m[2]), int(m[3]), float(m[4])
-        return dict(name=name, flights=flights, fly=fly_s, total=total, a=(a0 + a1) / 2, workers=workers, rss=rss,
-                    load=os.getloadavg()[0])
+        return dict(name=name, flights=flights, fly=fly_s, total=total, a=(a0 + a1) / 2, a0=(z0 + z1) / 2,
+                    workers=workers, rss=rss, load=os.getloadavg()[0])
 
     # where one flight's time goes, in this process: set-up, the closed loop, the row (engines.fly's parts)
     from qsmc import engines
@@ -352,7 +352,7 @@ def sweep_bench(args, tmp: Path, floor, duration: float) -> None:
     print(f"\n(e) qsmc sweep of {n} flights of {Path(args.scenario).name} ({duration:g} s each; 4 controllers x "
           f"{n // 4} seeds), no .rrd; (a) = raw mj_step of one flight, timed before and after each sweep")
     print(f"{'':26} {'flying [s]':>10} {'flights/s':>9} {'end to end [s]':>14} {'(a) [s]':>8} "
-          f"{'per flight/(a)':>14} {'vs cores/(a)':>12} {'RSS/worker':>10} {'load':>5}")
+          f"{'per flight/(a)':>14} {'vs cores/(a)':>12} {'vs cores/(a0)':>13} {'RSS/worker':>10} {'load':>5}")
     by = {}
     for r in runs:
         cores = 1 if r["name"] == "local1" else 2
@@ -360,13 +360,15 @@ def sweep_bench(args, tmp: Path, floor, duration: float) -> None:
         r["thr"] = thr
         by[r["name"]] = r
         print(f"{r['name']:26} {r['fly']:10.1f} {thr:9.2f} {r['total']:14.1f} {r['a']:8.3f} "
-              f"{r['fly'] * cores / r['flights'] / r['a']:14.2f} {thr * r['a'] / cores:12.2f} {r['rss']:8.0f} MB "
+              f"{r['fly'] * cores / r['flights'] / r['a']:14.2f} {thr * r['a'] / cores:12.2f} "
+              f"{thr * r['a0'] / cores:13.2f} {r['rss']:8.0f} MB "
               f"{r['load']:5.1f}")
     print(f"one flight in this process, in units of (a) (medians of 3): set-up {share['setup']:.2f}, closed loop "
           f"{share['simulate']:.2f}, row (metrics) {share['row']:.2f}; sum {sum(share.values()):.2f}")
     two = by["local2"]
     one = by.get("local1")
-    print(f"throughput on 2 processes / (cores / (a)) = {two['thr'] * two['a'] / 2:.2f} (target >= 0.8)"
+    print(f"throughput on 2 processes / (cores / (a)) = {two['thr'] * two['a'] / 2:.2f} (target >= 0.8; against "
+          f"(a0), the floor with the bindings' timer hook off: {two['thr'] * two['a0'] / 2:.2f})"
           + (f"; 1 process: {one['thr'] * one['a']:.2f}; 2 / 1 process = {two['thr'] / one['thr']:.2f}" if one else ""))
     print(f"1000 flights at the 2-process rate: {1000 / two['thr'] / 60:.1f} min (target about 4 min); peak worker "
           f"RSS {max(r['rss'] for r in runs):.0f} MB (target <= 250 MB)")
