@@ -32,21 +32,24 @@ class Sensors:
     __slots__ = ("table", "delay")
 
     def __init__(self, cfg: dict, n_control: int, dt_ctrl: float, seed: int) -> None:
-        table = np.zeros((n_control, 12))
+        table = np.empty((n_control, 12))
+        part = np.empty((n_control, 3))  # one group's columns, summed contiguously: bias + white + random walk
+        draw = np.empty((n_control, 3))
         for g, name in enumerate(GROUPS):
             c = cfg[name]
-            cols = slice(3 * g, 3 * g + 3)
-            table[:, cols] += np.asarray(c["bias"], dtype=float)
+            part[...] = np.asarray(c["bias"], dtype=float)
             # a generator per group and kind, drawn in time order: a shorter flight sees a prefix of the same noise
             if c["std"]:
-                rng = np.random.default_rng((seed, SEED_STREAM, g, 0))
-                table[:, cols] += c["std"] * rng.standard_normal((n_control, 3))
+                np.random.default_rng((seed, SEED_STREAM, g, 0)).standard_normal(out=draw)
+                draw *= c["std"]
+                part += draw
             if c["random_walk"]:
-                rng = np.random.default_rng((seed, SEED_STREAM, g, 1))
-                steps = c["random_walk"] * math.sqrt(dt_ctrl) * rng.standard_normal((n_control, 3))
-                steps[0] = 0.0
-                table[:, cols] += np.cumsum(steps, axis=0)
-        self.table = np.ascontiguousarray(table)  # the Python loop reads it as lists (table.tolist()), the C as is
+                np.random.default_rng((seed, SEED_STREAM, g, 1)).standard_normal(out=draw)
+                draw *= c["random_walk"] * math.sqrt(dt_ctrl)
+                draw[0] = 0.0
+                part += np.cumsum(draw, axis=0, out=draw)
+            table[:, 3 * g:3 * g + 3] = part
+        self.table = table  # C-contiguous: the Python loop reads it as lists (table.tolist()), the C as is
         self.delay = int(cfg["delay_steps"])
 
     def __call__(self, j: int) -> list[float]:
