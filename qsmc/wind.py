@@ -69,53 +69,37 @@ def _second_order(n: int, a: float, dt: float, rng: np.random.Generator) -> np.n
     chol = np.linalg.cholesky(q)
     p = np.diag([1.0 / (4.0 * a**3), 1.0 / (4.0 * a)])  # stationary covariance (A P + P Aᵀ + B Bᵀ = 0)
     x0 = np.sqrt(np.diag(p)) * rng.standard_normal(2)
-    w = _matvec(chol, rng.standard_normal((n - 1, 2)))
+    w = rng.standard_normal((n - 1, 2)) @ chol.T
     return _recursion(phi, w, x0)
-
-
-def _matvec(mat: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """mat @ v[..., :] for a small matrix, one multiply or add per ufunc call: no BLAS (whose threads would spin on
-    the cores the flight uses, and whose sums depend on its kernel and thread count) and no fused multiply-add,
-    so the wind is the same bits on every machine."""
-    out = np.empty(v.shape[:-1] + (mat.shape[0],))
-    for i in range(mat.shape[0]):
-        acc = out[..., i]
-        np.multiply(v[..., 0], mat[i, 0], out=acc)
-        for j in range(1, mat.shape[1]):
-            acc += v[..., j] * mat[i, j]
-    return out
 
 
 def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256) -> np.ndarray:
     """x_0 = x0, x_{k+1} = Φ x_k + w_k, in blocks: inside one, x_{s+i+1} = Φ^{i+1} x_s + Σ_{j<=i} Φ^{i-j} w_{s+j}.
 
-    The sums of every block come from a doubling scan (after the pass for d, each row holds the sum over its last
-    2d inputs: y_i += Φ^d y_{i-d}), all blocks at once; only the block starts x_s run in sequence. Elementwise
-    ufuncs throughout (`_matvec`)."""
+    The sums of every block are one matrix product; only the block starts x_s run in sequence."""
     m = len(x0)
     n = len(w) + 1
     nb = -(-(n - 1) // block)
     powers = np.empty((block + 1, m, m))
     powers[0] = np.eye(m)
     for i in range(1, block + 1):
-        powers[i] = _matvec(phi, powers[i - 1].T).T
-    conv = np.zeros((nb, block, m))
-    conv.reshape(nb * block, m)[: n - 1] = w
-    d = 1
-    while d < block:
-        conv[:, d:] += _matvec(powers[d], conv[:, :-d])  # the right side is computed before the sum
-        d *= 2
+        powers[i] = phi @ powers[i - 1]
+    idx = np.arange(block)
+    lag = idx[:, None] - idx[None, :]  # T[i, j] = Φ^{i-j} for j <= i
+    tmat = np.where((lag >= 0)[:, :, None, None], powers[np.clip(lag, 0, block)], 0.0)  # (B, B, m, m)
+    tmat = tmat.transpose(0, 2, 1, 3).reshape(block * m, block * m)
+    wb = np.zeros((nb * block, m))
+    wb[: n - 1] = w
+    conv = (wb.reshape(nb, block * m) @ tmat.T).reshape(nb, block, m)
     starts = np.empty((nb, m))
     x = np.asarray(x0, dtype=float)
     for b in range(nb):
         starts[b] = x
-        x = conv[b, -1] + _matvec(powers[block], x)
-    for i in range(m):  # states = conv + Φ^{i+1} x_s, for every row i of every block
-        for j in range(m):
-            conv[..., i] += powers[1:, i, j][None, :] * starts[:, j][:, None]
+        x = conv[b, -1] + powers[block] @ x
+    states = conv + np.einsum("imn,bn->bim", powers[1:], starts)
     out = np.empty((n, m))
     out[0] = x0
-    out[1:] = conv.reshape(nb * block, m)[: n - 1]
+    out[1:] = states.reshape(nb * block, m)[: n - 1]
     return out
 
 
