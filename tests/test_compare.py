@@ -27,12 +27,16 @@ ASSERTS = [
 ]
 
 
+uses_short_runs = pytest.mark.xdist_group("compare_short_runs")  # its tests in one pytest-xdist worker: flown once
+
+
 @pytest.fixture(scope="module")
 def short_runs():
     sc = scenario.load(CASE0, SHORT + ASSERTS + ["metrics.settle=1.0"])
     return sc, compare.run(sc, ["proposed", "tsmc"], jobs=1), compare.run(sc, ["proposed", "tsmc"], jobs=2)
 
 
+@uses_short_runs
 def test_table_is_deterministic_for_a_seed_and_independent_of_jobs(short_runs):
     _, one, two = short_runs
     assert compare.table_csv(one) == compare.table_csv(two)
@@ -40,6 +44,7 @@ def test_table_is_deterministic_for_a_seed_and_independent_of_jobs(short_runs):
     assert list(one.flights) == ["proposed", "tsmc"]
 
 
+@uses_short_runs
 def test_comparison_assertions_are_evaluated_and_one_fails(short_runs):
     _, c, _ = short_runs
     comp = [r for who, r in c.results if who == "compare"]
@@ -57,6 +62,7 @@ def test_comparison_assertions_are_evaluated_and_one_fails(short_runs):
     assert not any(who == "tsmc" and r.text.startswith("chattering") for who, r in c.results)
 
 
+@uses_short_runs
 def test_each_controller_flies_its_own_gains(short_runs):
     sc, c, _ = short_runs
     assert c.flights["proposed"].gains == sc.cfg["controller"]
@@ -88,6 +94,7 @@ def test_a_crash_counts_as_infinitely_bad_in_comparisons():
     assert metrics.lost_time(log, SETTINGS) == pytest.approx(0.99)
 
 
+@uses_short_runs
 def test_figures_are_skipped_with_a_note_without_matplotlib(short_runs, tmp_path, monkeypatch, capsys):
     _, c, _ = short_runs
     monkeypatch.setitem(sys.modules, "matplotlib.figure", None)  # import fails as if not installed
@@ -96,6 +103,7 @@ def test_figures_are_skipped_with_a_note_without_matplotlib(short_runs, tmp_path
     assert not list(tmp_path.iterdir())
 
 
+@uses_short_runs
 def test_figures_are_written(short_runs, tmp_path):
     pytest.importorskip("matplotlib")
     _, c, _ = short_runs
@@ -110,6 +118,7 @@ def _series_bytes(c: compare.Comparison) -> dict[str, bytes]:
             for kind, f in c.flights.items() for k in FlightLog.SERIES}
 
 
+@uses_short_runs
 def test_logs_from_the_workers_are_bit_identical(short_runs):
     _, one, two = short_runs
     assert _series_bytes(one) == _series_bytes(two)

@@ -118,7 +118,9 @@ def test_an_interrupt_mid_flight_leaves_no_rrd_and_no_spill_file(tmp_path, monke
     def progress(t: float) -> None:
         seen.append(t)
         if t > 8.0:
-            time.sleep(0.5)  # for the consumer thread to have opened the .rrd
+            deadline = time.monotonic() + 60  # for the consumer thread to have opened the .rrd (a busy machine: later)
+            while not any(p.name.endswith(".partial") for p in tmp_path.iterdir()) and time.monotonic() < deadline:
+                time.sleep(0.01)
             assert any(p.name.endswith(".partial") for p in tmp_path.iterdir())  # the .rrd is being streamed
             raise KeyboardInterrupt
 

@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("ray", reason="Ray is not installed (pip install 'qsmc[cluster]')")
+# one worker of pytest-xdist runs this module: one cluster (the module's fixture) for all its tests, never two at once
+pytestmark = pytest.mark.xdist_group("ray_cluster")
 
 ROOT = Path(__file__).resolve().parent.parent
 BASE = ROOT / "scenarios" / "hexagon_fault.yaml"

@@ -72,6 +72,9 @@ def same(a: list[dict], b: list[dict]) -> bool:
     return [{k: repr(v) for k, v in r.items()} for r in a] == [{k: repr(v) for k, v in r.items()} for r in b]
 
 
+uses_reference = pytest.mark.xdist_group("sweep_reference")  # its tests in one pytest-xdist worker: flown once
+
+
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory) -> tuple[Path, list[dict]]:
     """The small sweep flown once, uninterrupted, on the local engine."""
@@ -241,6 +244,7 @@ def test_shipped_envelope_sweep_is_valid() -> None:
 
 
 # --------------------------------------------------------------------------- a real run
+@uses_reference
 def test_sweep_writes_rows_summary_figures_and_worst_rrd(reference, tmp_path: Path) -> None:
     out, rows = reference
     assert len(rows) == 12 and [r["index"] for r in rows] == list(range(12))
@@ -286,6 +290,7 @@ def test_a_crash_is_a_row_with_its_time_and_kind() -> None:
     assert json.loads(json.dumps(row, allow_nan=True))["crash_kind"] == "tilt"
 
 
+@uses_reference
 def test_rerun_skips_finished_flights_and_gives_the_same_rows(reference, tmp_path: Path) -> None:
     out, rows = reference
     import shutil
@@ -310,6 +315,7 @@ def _journal_lines(path: Path) -> int:
     return path.read_bytes().count(b"\n") if path.exists() else 0
 
 
+@uses_reference
 def test_killed_sweep_keeps_every_finished_row_and_resumes(reference, tmp_path: Path) -> None:
     _, ref = reference
     p = write(tmp_path, SMALL)
@@ -350,6 +356,7 @@ def _children(pid: int) -> list[int]:
         return []
 
 
+@uses_reference
 def test_killed_worker_loses_nothing(reference, tmp_path: Path) -> None:
     _, ref = reference
     p = write(tmp_path, SMALL)
@@ -392,6 +399,7 @@ def test_a_flight_that_raises_is_a_row_with_its_error(tmp_path: Path) -> None:
     assert "2 flights raised an error" in r.stderr
 
 
+@uses_reference
 def test_two_writers_the_second_is_refused(reference, tmp_path: Path) -> None:
     _, ref = reference
     p = write(tmp_path, SMALL)

@@ -25,6 +25,9 @@ N, DT, V, H = 2**21, 0.01, 10.0, 3.048
 W20 = wind.INTENSITY_W20["moderate"]
 
 
+uses_sample = pytest.mark.xdist_group("wind_sample")  # its tests in one pytest-xdist worker: drawn once
+
+
 @pytest.fixture(scope="module")
 def sample() -> np.ndarray:
     return wind.turbulence(N, DT, H, W20, V, seed=1)
@@ -40,6 +43,7 @@ def test_low_altitude_parameters() -> None:
         wind.dryden_params(1.0, W20)
 
 
+@uses_sample
 @pytest.mark.parametrize("c", [0, 1, 2])
 def test_variance_matches_dryden(sample: np.ndarray, c: int) -> None:
     (lengths, sigmas) = wind.dryden_params(H, W20)
@@ -48,6 +52,7 @@ def test_variance_matches_dryden(sample: np.ndarray, c: int) -> None:
     assert abs(sample[:, c].var() / sigmas[c] ** 2 - 1.0) < tol, (sample[:, c].var() / sigmas[c] ** 2, tol)
 
 
+@uses_sample
 @pytest.mark.parametrize("c", [0, 1, 2])
 def test_psd_matches_dryden(sample: np.ndarray, c: int) -> None:
     (lengths, sigmas) = wind.dryden_params(H, W20)
