@@ -29,6 +29,9 @@ def running_of(log, chunk: int, windows=WINDOWS) -> running.RunningMetrics:
     return r
 
 
+uses_flights = pytest.mark.xdist_group("running_flights")  # its tests in one pytest-xdist worker: flown once
+
+
 @pytest.fixture(scope="module")
 def flights():
     out = {}
@@ -40,6 +43,7 @@ def flights():
     return out
 
 
+@uses_flights
 @pytest.mark.parametrize("kind", ["proposed", "crash"])
 @pytest.mark.parametrize("chunk", [997, 4096, 10**9])
 def test_running_metrics_agree_with_the_batch_ones(flights, kind, chunk):
@@ -54,13 +58,38 @@ def test_running_metrics_agree_with_the_batch_ones(flights, kind, chunk):
     assert not bad
 
 
-def test_recovery_when_the_error_leaves_the_band_at_a_chunk_edge(synthetic_log):
-    log = synthetic_log(20_000, extra=0)
-    for band in (0.5, 3.0, 5.0, 100.0):
-        for hold in (0.0, 1.0, 100.0):
+BANDS, HOLDS = (0.5, 3.0, 5.0, 100.0), (0.0, 1.0, 100.0)
+CHUNKS = (1, 7, 333, 1000, 2_000)  # 1: every row is a chunk edge; 2 000: the whole log
+
+
+def recovery_log(synthetic_log, exit_row: int | None):
+    """2 000 random rows, fault onset at row 800 (0.8 s): with `exit_row`, the error is 1 km (outside every band)
+    on the row before it and 1 mm (inside every band) from it to the end, so that it leaves the band there."""
+    import numpy as np
+
+    log = synthetic_log(2_000, extra=0)
+    if exit_row is not None:
+        log.pos[exit_row - 1] = log.pos_ref[exit_row - 1] + 1e3
+        log.pos[exit_row:] = log.pos_ref[exit_row:] + 1e-3 * np.sign(log.pos[exit_row:])
+    return log
+
+
+# (exit_row, bands): in the random log the error leaves the bands wherever the draws put it; row 903 starts a
+# chunk of 7 (the last row out of the band ends the previous one) and leaves 1.097 s for the 1 s hold; row 1000
+# starts a chunk of 1 000 (and the one out of it, 999, starts a chunk of 333) and leaves 0.999 s, less than it.
+# The set rows are outside or inside every band alike: two bands cover them.
+RECOVERY_CASES = {"random": (None, BANDS), "exit_903": (903, (0.5, 100.0)), "exit_1000": (1000, (0.5, 100.0))}
+
+
+@pytest.mark.parametrize("case", RECOVERY_CASES)
+def test_recovery_when_the_error_leaves_the_band_at_a_chunk_edge(synthetic_log, case):
+    exit_row, bands = RECOVERY_CASES[case]
+    log = recovery_log(synthetic_log, exit_row)
+    for band in bands:
+        for hold in HOLDS:
             st = dataclasses.replace(metrics.default_settings(), recovery_band=band, recovery_hold=hold)
             batch = metrics.recovery(log, st)
-            for chunk in (1, 7, 1000, 20_000):
+            for chunk in CHUNKS:
                 r = running.RunningMetrics([], log.fault_onset, st)
                 for k in range(0, log.n, chunk):
                     r.add(log.rows(k, k + chunk))
@@ -68,6 +97,24 @@ def test_recovery_when_the_error_leaves_the_band_at_a_chunk_edge(synthetic_log):
                 assert r.recovery() == batch, (band, hold, chunk)
 
 
+def test_the_recovery_cases_reach_every_outcome(synthetic_log):
+    """The chunk-edge cases above end in each of metrics.recovery's outcomes for a flight that does not crash,
+    recovered after leaving the band with the hold met among them: the running recovery meets every one."""
+    outcomes = ("at the end", "less than the", "from then to the end", "throughout")
+    seen: dict[str, list] = {o: [] for o in outcomes}
+    for case, (exit_row, bands) in RECOVERY_CASES.items():
+        log = recovery_log(synthetic_log, exit_row)
+        for band in bands:
+            for hold in HOLDS:
+                st = dataclasses.replace(metrics.default_settings(), recovery_band=band, recovery_hold=hold)
+                rec = metrics.recovery(log, st)
+                seen[next(o for o in outcomes if o in rec.detail)].append((case, band, hold, rec.time))
+    assert all(seen.values()), seen
+    assert ("exit_903", 0.5, 1.0, pytest.approx(0.103)) in seen["from then to the end"]
+    assert ("exit_1000", 100.0, 1.0, math.inf) in seen["less than the"]
+
+
+@uses_flights
 def test_summary_and_assertions_from_running_metrics(flights):
     log = flights["proposed"]
     sc = scenario.load(ROOT / "scenarios/hexagon_fault.yaml", ["duration=44"])
@@ -84,6 +131,7 @@ def test_summary_and_assertions_from_running_metrics(flights):
     assert all(agree(a.value, b.value) for a, b in zip(got, want))
 
 
+@uses_flights
 def test_an_undeclared_window_is_refused(flights):
     r = running_of(flights["proposed"], 5000, [(None, None)])
     with pytest.raises(KeyError, match="not declared"):
