@@ -14,6 +14,7 @@ from qsmc.controllers.proposed import Proposed
 from qsmc.flightlog import FlightLog
 from qsmc.disturbance import Disturbance
 from qsmc.rotor_faults import RotorFaults
+from tests import test_pinned
 
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -28,6 +29,9 @@ def test_the_compiled_loop_is_built() -> None:
 
 
 def flights(path, overrides: list[str], kind: str = "proposed") -> tuple[FlightLog, FlightLog]:
+    pinned = test_pinned.case_of(path, overrides, kind)
+    if pinned is not None:  # the flights test_pinned flies (read-only): flown once for both modules
+        return test_pinned.flight(pinned, "compiled"), test_pinned.flight(pinned, "python")
     sc = scenario.for_controller(scenario.load(path, overrides), kind)
     return sim.simulate(sim.setup(sc), loop="compiled"), sim.simulate(sim.setup(sc), loop="python")
 
@@ -102,7 +106,8 @@ CASES = {  # name: (scenario, overrides, controller)
 
 
 @needs_kernel
-@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("case", [pytest.param(c, marks=test_pinned.shares_flights)  # in the pins' xdist worker
+                                  if test_pinned.case_of(SCEN[CASES[c][0]], *CASES[c][1:]) else c for c in sorted(CASES)])
 def test_compiled_and_python_loops_fly_the_same_bits(case: str) -> None:
     name, overrides, kind = CASES[case]
     a, b = flights(SCEN[name], overrides, kind)

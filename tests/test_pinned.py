@@ -6,6 +6,7 @@ compiled one. Regenerate (only after a deliberate change of behaviour) with: pyt
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import sys
@@ -14,8 +15,11 @@ from pathlib import Path
 import pytest
 
 from qsmc import kernel, metrics, scenario, sim
+from qsmc.flightlog import FlightLog
 
 ROOT = Path(__file__).resolve().parent.parent
+# one pytest-xdist worker flies the pinned flights for these tests and for test_kernel's tests of the same flights
+shares_flights = pytestmark = pytest.mark.xdist_group("pinned_flights")
 
 PINNED = Path(__file__).parent / "data" / "pinned_flights.json"
 CASES = {  # name: (scenario, --set overrides, controller kind)
@@ -47,18 +51,34 @@ def environment() -> dict:
             "libc": libc, "python": ".".join(platform.python_version_tuple()[:2])}
 
 
-_FLOWN: dict = {}
+def case_of(path: Path, overrides: list[str], kind: str) -> str | None:
+    """The pinned case that flies this scenario file (absolute path), overrides and controller, if one does."""
+    return next((c for c, (p, o, k) in CASES.items() if (ROOT / p, o, k) == (path, overrides, kind)), None)
 
 
+@functools.cache
+def flight(case: str, loop: str) -> FlightLog:
+    """One pinned case flown once per test process (a pytest-xdist worker) and loop, its arrays read-only:
+    the pins and test_kernel's comparison of the two loops read the same flights."""
+    path, overrides, kind = CASES[case]
+    log = fly(path, overrides, kind, loop)
+    for name in (*log.SERIES, *log.OPTIONAL_SERIES):
+        if getattr(log, name) is not None:
+            getattr(log, name).setflags(write=False)
+    return log
+
+
+@functools.cache
 def flown(case: str, loop: str) -> dict:
-    """The fingerprint of one pinned case, flown once per test session and loop."""
-    if (case, loop) not in _FLOWN:
-        _FLOWN[case, loop] = fingerprint(*CASES[case], loop=loop)
-    return _FLOWN[case, loop]
+    """The fingerprint of one pinned case, flown once per test process and loop."""
+    return fingerprint(flight(case, loop))
 
 
-def fingerprint(path: str, overrides: list[str], kind: str, loop: str = "python") -> dict:
-    log = sim.simulate(sim.setup(scenario.for_controller(scenario.load(ROOT / path, overrides), kind)), loop=loop)
+def fly(path: str, overrides: list[str], kind: str, loop: str = "python") -> FlightLog:
+    return sim.simulate(sim.setup(scenario.for_controller(scenario.load(ROOT / path, overrides), kind)), loop=loop)
+
+
+def fingerprint(log: FlightLog) -> dict:
     values = {name: metrics.metric(log, name).hex() for name in scenario.METRICS}
     values.update({f"{name}@40": metrics.metric(log, name, after=40.0).hex()
                    for name in ("rmse_pos", "max_pos_error", "rmse_att", "chattering_index")})
@@ -125,6 +145,6 @@ def test_a_mismatch_names_the_series_and_rows():
 
 if __name__ == "__main__" and sys.argv[1:] == ["--update"]:
     PINNED.parent.mkdir(exist_ok=True)
-    flights = {c: fingerprint(*a) for c, a in sorted(CASES.items())}
+    flights = {c: fingerprint(fly(*a)) for c, a in sorted(CASES.items())}
     PINNED.write_text(json.dumps({"environment": environment(), "flights": flights}, indent=1) + "\n")
     print(f"wrote {PINNED}")
