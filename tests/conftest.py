@@ -10,6 +10,12 @@ ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The tests marked slow first, each group in its order (pytest-xdist hands tests to whichever worker is free,
+    in this order: a slow test handed out last would keep one worker busy after the other ends)."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
 @pytest.fixture
 def root() -> Path:
     return ROOT

@@ -6,6 +6,8 @@ import os
 import re
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 BLOCK = re.compile(r"^```python\n(.*?)^```", re.S | re.M)
 
@@ -22,6 +24,7 @@ def test_api_doc_has_the_promised_sections() -> None:
     assert len(blocks()) >= 10
 
 
+@pytest.mark.slow
 def test_api_doc_examples_run(tmp_path: Path, monkeypatch, capsys) -> None:
     (tmp_path / "scenarios").symlink_to(ROOT / "scenarios")
     monkeypatch.chdir(tmp_path)

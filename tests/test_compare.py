@@ -186,6 +186,7 @@ print(same, compare.table_csv(one) == compare.table_csv(two), [p.read_bytes() ==
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="fork is used on Linux only")
+@pytest.mark.slow
 def test_forked_workers_fly_and_draw_the_same_bits(tmp_path):
     """In a fresh process (no Rerun loaded) the workers are forked and return the logs in memory files."""
     pytest.importorskip("matplotlib")
@@ -211,6 +212,7 @@ def test_help_labels_aibs_a_reconstruction():
     assert out.returncode == 0 and "RECONSTRUCTION" in out.stdout and "Jiao" in out.stdout
 
 
+@pytest.mark.slow
 def test_qsmc_compare_end_to_end(tmp_path):
     """The CLI on a shortened Case 1 with four controllers: table, .rrd, figures, exit by the assertions."""
     out = tmp_path / "cmp"

@@ -71,6 +71,7 @@ def test_a_crash_in_a_chunked_flight_ends_it_where_the_whole_one_ends():
     assert np.concatenate([c.pos for c in chunks]).tobytes() == whole.pos[: whole.n].tobytes()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("crash", [False, True])
 def test_a_run_that_keeps_no_rows_gives_the_batch_metrics_and_a_valid_rrd(crash, tmp_path, monkeypatch):
     """200 s with chunks of 5 000 steps (40 chunks): metrics accumulated while flying agree with the batch ones to
@@ -96,6 +97,7 @@ def test_a_run_that_keeps_no_rows_gives_the_batch_metrics_and_a_valid_rrd(crash,
     assert verify.returncode == 0, verify.stdout + verify.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path, log_rate", [(FAULT, 1000.0), (FAULT, 250.0), (WIND, 1000.0)])
 def test_the_rrd_streamed_while_flying_is_the_one_written_after(path, log_rate, tmp_path, monkeypatch):
     monkeypatch.setitem(sim._RrdStream.TARGET_CHUNK, "memory", 1_000)

@@ -170,6 +170,7 @@ def test_full_disk_at_the_start_of_the_rrd(tmp_path: Path) -> None:
         assert sorted(p.name for p in disk.iterdir()) == ["filler"]  # neither x.rrd nor a temporary file
 
 
+@pytest.mark.slow
 def test_full_disk_mid_rrd_keeps_the_previous_file(tmp_path: Path) -> None:
     """The file system fills in the middle of the .rrd: the previous complete recording stays under the name."""
     probe = tmp_path / "probe.rrd"
@@ -190,6 +191,7 @@ def test_full_disk_mid_rrd_keeps_the_previous_file(tmp_path: Path) -> None:
         assert_verified(out)
 
 
+@pytest.mark.slow
 def test_full_disk_in_compare(tmp_path: Path) -> None:
     """qsmc compare: a full disk at the tables, and one that fills in the middle of compare.rrd."""
     args = ["compare", str(FAULT), "--controllers", "proposed", "--set", "duration=2", "--set", ALWAYS,
@@ -262,6 +264,7 @@ def _flight_end(path: Path) -> tuple[set[str], list[int]]:
     return recordings, times
 
 
+@pytest.mark.slow
 def test_two_processes_writing_the_same_out(tmp_path: Path) -> None:
     """Started together, flying flights of different lengths: the name always holds one complete flight."""
     out = tmp_path / "same.rrd"

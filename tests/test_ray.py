@@ -109,6 +109,7 @@ def _rows(out: Path) -> list[dict]:
     return [{k: repr(v) for k, v in r.items() if k != "wall_time"} for r in pq.read_table(out / "rows.parquet").to_pylist()]
 
 
+@pytest.mark.slow
 def test_ray_two_nodes_give_the_local_rows(cluster) -> None:
     address, env, tmp = cluster
     sw = tmp / "s.yaml"

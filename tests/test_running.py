@@ -81,6 +81,7 @@ def recovery_log(synthetic_log, exit_row: int | None):
 RECOVERY_CASES = {"random": (None, BANDS), "exit_903": (903, (0.5, 100.0)), "exit_1000": (1000, (0.5, 100.0))}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", RECOVERY_CASES)
 def test_recovery_when_the_error_leaves_the_band_at_a_chunk_edge(synthetic_log, case):
     exit_row, bands = RECOVERY_CASES[case]

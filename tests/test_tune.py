@@ -48,6 +48,7 @@ def _run(tmp: Path, kind: str, jobs: int) -> tuple[tune.Result, list, float]:
     return res, trials, today
 
 
+@pytest.mark.slow
 def test_short_tuning_improves_and_repeats_exactly(tmp_path):
     """6 trials (2 random, then TPE) on two short disturbed flights: the proposed controller's Table 2 x/y gains
     follow the disturbance by ~0.1 m, so tuning must beat them, and its first draw."""
@@ -68,6 +69,7 @@ def test_short_tuning_improves_and_repeats_exactly(tmp_path):
     assert [t.value for t in trials2] == values and again.best_params == res.best_params
 
 
+@pytest.mark.slow
 def test_killed_study_resumes_where_it_stopped(tmp_path):
     """A real `qsmc tune` process killed mid-study; running it again finishes the budget, no trial lost or
     doubled, and ends with the same trials as an uninterrupted study."""
