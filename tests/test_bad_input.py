@@ -4,7 +4,8 @@ The corpus is tests/bad_scenarios/NN_name.yaml: the first line of each file is `
 the part of the message the file must produce (most name ``:line:col: key.path:``). Files that cannot
 live in git (missing, directories, pipes, unreadable ...) are made in tmp_path below, and the ``--set``
 and ``--out`` cases start from tests/bad_scenarios/base.yaml, a small valid scenario.
-Every case runs ``python -m qsmc run`` in a subprocess, so "no Traceback" is the real stderr.
+Most cases run ``qsmc run`` through cli.main in this process (``qsmc_in_process``); a few of each kind run
+``python -m qsmc run`` in a subprocess, so that "no Traceback" is also checked on the real stderr.
 """
 
 from __future__ import annotations
@@ -178,12 +179,17 @@ FS_CASES = {
 }
 
 
+# in a subprocess (the real stderr; a FIFO that were opened would block a process that the timeout ends)
+FS_SUBPROCESS_CASES = {"missing", "fifo", "device"}
+
+
 @pytest.mark.parametrize("case", FS_CASES, ids=str)
 def test_unreadable_scenario(case: str, out: Path, tmp_path: Path) -> None:
     make, expect = FS_CASES[case]
     src = tmp_path / "src"
     src.mkdir()
-    proc = qsmc(str(make(src)), "--out", str(out), cwd=tmp_path)
+    run = qsmc if case in FS_SUBPROCESS_CASES else qsmc_in_process
+    proc = run(str(make(src)), "--out", str(out), cwd=tmp_path)
     assert_bad_input(proc, expect, out)
 
 
@@ -272,22 +278,23 @@ def test_good_set_paths_reach_lists_and_profiles(out: Path, tmp_path: Path) -> N
 
 
 # --------------------------------------------------------------------------- output paths
+# in this process, but for a device and a directory that cannot be written (in a subprocess: the real stderr)
 def test_out_directory_missing(tmp_path: Path) -> None:
     out = tmp_path / "no" / "such" / "x.rrd"
-    proc = qsmc(str(FAULT), "--out", str(out), cwd=tmp_path)
+    proc = qsmc_in_process(str(FAULT), "--out", str(out), cwd=tmp_path)
     assert_bad_input(proc, f"--out {out}: the directory {out.parent} does not exist", out, out_dir_empty=False)
     assert not (tmp_path / "no").exists()
 
 
 def test_out_is_a_directory(out: Path, tmp_path: Path) -> None:
-    proc = qsmc(str(FAULT), "--out", str(out.parent), cwd=tmp_path)
+    proc = qsmc_in_process(str(FAULT), "--out", str(out.parent), cwd=tmp_path)
     assert_bad_input(proc, f"--out {out.parent}: is a directory; give a file name such as", out)
 
 
 def test_out_under_a_file(tmp_path: Path) -> None:
     (tmp_path / "plain").write_text("")
     out = tmp_path / "plain" / "x.rrd"
-    proc = qsmc(str(FAULT), "--out", str(out), cwd=tmp_path)
+    proc = qsmc_in_process(str(FAULT), "--out", str(out), cwd=tmp_path)
     assert_bad_input(proc, "plain is not a directory", out, out_dir_empty=False)
 
 
@@ -318,7 +325,7 @@ def test_out_directory_not_writable(tmp_path: Path) -> None:
 def test_scenario_output_rrd_is_a_directory(tmp_path: Path) -> None:
     d = tmp_path / "target"
     d.mkdir()
-    proc = qsmc(str(FAULT), "--set", f"output.rrd={d}", cwd=tmp_path)
+    proc = qsmc_in_process(str(FAULT), "--set", f"output.rrd={d}", cwd=tmp_path)
     assert_bad_input(proc, f"output.rrd {d}: is a directory", d / "x.rrd")
 
 
