@@ -71,6 +71,7 @@ def test_a_crash_in_a_chunked_flight_ends_it_where_the_whole_one_ends():
     assert np.concatenate([c.pos for c in chunks]).tobytes() == whole.pos[: whole.n].tobytes()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("crash", [False, True])
 def test_a_run_that_keeps_no_rows_gives_the_batch_metrics_and_a_valid_rrd(crash, tmp_path, monkeypatch):
     """200 s with chunks of 5 000 steps (40 chunks): metrics accumulated while flying agree with the batch ones to
@@ -96,6 +97,7 @@ def test_a_run_that_keeps_no_rows_gives_the_batch_metrics_and_a_valid_rrd(crash,
     assert verify.returncode == 0, verify.stdout + verify.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path, log_rate", [(FAULT, 1000.0), (FAULT, 250.0), (WIND, 1000.0)])
 def test_the_rrd_streamed_while_flying_is_the_one_written_after(path, log_rate, tmp_path, monkeypatch):
     monkeypatch.setitem(sim._RrdStream.TARGET_CHUNK, "memory", 1_000)
@@ -118,7 +120,9 @@ def test_an_interrupt_mid_flight_leaves_no_rrd_and_no_spill_file(tmp_path, monke
     def progress(t: float) -> None:
         seen.append(t)
         if t > 8.0:
-            time.sleep(0.5)  # for the consumer thread to have opened the .rrd
+            deadline = time.monotonic() + 60  # for the consumer thread to have opened the .rrd (a busy machine: later)
+            while not any(p.name.endswith(".partial") for p in tmp_path.iterdir()) and time.monotonic() < deadline:
+                time.sleep(0.01)
             assert any(p.name.endswith(".partial") for p in tmp_path.iterdir())  # the .rrd is being streamed
             raise KeyboardInterrupt
 

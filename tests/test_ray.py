@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("ray", reason="Ray is not installed (pip install 'qsmc[cluster]')")
+# one worker of pytest-xdist runs this module: one cluster (the module's fixture) for all its tests, never two at once
+pytestmark = pytest.mark.xdist_group("ray_cluster")
 
 ROOT = Path(__file__).resolve().parent.parent
 BASE = ROOT / "scenarios" / "hexagon_fault.yaml"
@@ -107,6 +109,7 @@ def _rows(out: Path) -> list[dict]:
     return [{k: repr(v) for k, v in r.items() if k != "wall_time"} for r in pq.read_table(out / "rows.parquet").to_pylist()]
 
 
+@pytest.mark.slow
 def test_ray_two_nodes_give_the_local_rows(cluster) -> None:
     address, env, tmp = cluster
     sw = tmp / "s.yaml"
