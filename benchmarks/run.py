@@ -40,7 +40,6 @@ import argparse
 import contextlib
 import os
 import re
-import resource
 import statistics
 import shutil
 import subprocess
@@ -138,11 +137,10 @@ def main() -> int:
         return long_flight(args)
 
     tmp = Path(tempfile.mkdtemp(prefix="qsmc-bench-"))
-    # First, while this process is still small: a forked child counts its parent's pages until it
-    # execs, so RUSAGE_CHILDREN's max is this `qsmc run`'s own peak only if the parent is smaller.
-    one = [sys.executable, "-m", "qsmc", "run", args.scenario, "--quiet", "--out", str(tmp / "rss.rrd")]
-    subprocess.run(one, env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, check=True)
-    rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    # the peak of one `qsmc run`, as the process reports it (VmHWM: see _RUN_AND_REPORT_RSS)
+    one = [sys.executable, "-c", _RUN_AND_REPORT_RSS, "run", args.scenario, "--quiet", "--out", str(tmp / "rss.rrd")]
+    proc = subprocess.run(one, env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True, check=True)
+    rss_mb = [int(line.split()[1]) / 1024.0 for line in proc.stderr.splitlines() if line.startswith("MAXRSS_KB")][0]
 
     sc = scenario.load(args.scenario)
     cfg = sc.cfg
@@ -250,9 +248,10 @@ def main() -> int:
     return 0 if args.no_long else long_flight(args)
 
 
-# the child reports its own peak RSS: RUSAGE_CHILDREN would give the largest of all children so far
-_RUN_AND_REPORT_RSS = ("import resource, sys\nfrom qsmc import cli\ncode = cli.main(sys.argv[1:])\n"
-                       "print(f'MAXRSS_KB {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}', file=sys.stderr)\n"
+# the child reports its own peak RSS, VmHWM: RUSAGE_CHILDREN would give the largest of all children so far, and
+# even the child's own ru_maxrss holds this (larger) process's peak, which Linux carries across the exec
+_RUN_AND_REPORT_RSS = ("import sys\nfrom qsmc import cli, engines\ncode = cli.main(sys.argv[1:])\n"
+                       "print(f'MAXRSS_KB {engines._rss_mb() * 1024:.0f}', file=sys.stderr)\n"
                        "sys.exit(code)")
 
 

@@ -28,6 +28,7 @@ import os
 import resource
 import signal
 import socket
+import sys
 import time
 import traceback
 from collections import deque
@@ -124,7 +125,17 @@ def _where(e: BaseException) -> str:
 
 
 def _rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+    """This process's peak resident memory, MB: VmHWM of /proc/self/status where there is one. Not ru_maxrss
+    there: Linux carries the peak of the process image an exec replaced into it, so a worker exec'd by a big
+    process (Ray's raylet, a benchmark) would report its parent's size."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0  # kB
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / (1024.0 if sys.platform != "darwin" else 1024.0**2)
 
 
 def code_digest() -> str:
