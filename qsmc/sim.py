@@ -256,8 +256,8 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     ``on_chunk(log)``: each block of `chunk` consecutive rows as they are flown, as a FlightLog of its own
     rows (its arrays are its own, or with `chunk_views` views of the loop's buffer valid only during the call;
     crash_time is not known yet); with `taper`, the compiled loop's last blocks shrink by halves down to `taper`
-    rows (`logstore.Rows`), so that little is left to consume when the loop ends. While the compiled loop flies it is called from a worker thread (the loop runs
-    without the GIL meanwhile); an exception in it ends the flight.
+    rows (`logstore.Rows`), so that little is left to consume when the loop ends. While the compiled loop flies it
+    is called from a worker thread (the loop runs without the GIL meanwhile); an exception in it ends the flight.
     """
     from . import kernel, logstore
 
@@ -290,9 +290,10 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
             with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's values are ±inf, as in the batch
                 on_chunk(decode(rows))
     # kept in memory, the fields are the log (`columns`): the loop's rows pass through two chunk buffers
-    out = logstore.Rows(n_steps, width, keep="none" if columns is not None else keep,
-                        chunk=chunk or (MEMORY_CHUNK if columns is not None else logstore.CHUNK_ROWS), consume=consume,
-                        threaded=True, spill_dir=spill_dir, taper=taper or (MEMORY_TAPER if columns is not None else None))
+    kept = columns is not None
+    out = logstore.Rows(n_steps, width, keep="none" if kept else keep,
+                        chunk=chunk or (MEMORY_CHUNK if kept else logstore.CHUNK_ROWS), consume=consume,
+                        threaded=True, spill_dir=spill_dir, taper=taper or (MEMORY_TAPER if kept else None))
     with _mujoco_warnings() as mj_messages:
         why = "loop=python" if loop == "python" else kernel.unavailable()
         flown = None
