@@ -494,16 +494,6 @@ def _rotate(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: fl
     return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz, vz + w * tz + x * ty - y * tx)
 
 
-def _times_allocation(u: np.ndarray, mc: np.ndarray) -> np.ndarray:
-    """u @ M_c.T, one rotor after the other in elementwise numpy: no BLAS call, whose threads would spin on the
-    cores the loop and the .rrd writer use, and whose sums differ with the number of rows (a chunk's rows would
-    not equal the same rows of the whole flight)."""
-    w = np.multiply.outer(u[:, 0], mc[:, 0])
-    for j in range(1, mc.shape[1]):
-        w += np.multiply.outer(u[:, j], mc[:, j])
-    return w
-
-
 def _fields(a: np.ndarray, ctrl: controllers.Controller, s: Setup) -> dict[str, np.ndarray]:
     """Views of the rows `a` by FlightLog field: flightlog.ROW_LAYOUT, the telemetry, then flightlog.EXTRA_LAYOUT
     when the flight has plant effects."""
@@ -521,9 +511,15 @@ def _fields(a: np.ndarray, ctrl: controllers.Controller, s: Setup) -> dict[str, 
 
 
 def _wrench_act(fields: dict[str, np.ndarray], mc: np.ndarray) -> np.ndarray:
-    """What the rotors produce: M_c @ (effectiveness * omega_act^2), row by row."""
+    """What the rotors produce: M_c @ (effectiveness * omega_act^2), row by row, one rotor after the other in
+    elementwise numpy: no BLAS call, whose threads would spin on the cores the loop and the .rrd writer use, and
+    whose sums differ with the number of rows (a chunk's rows would not equal the same rows of the whole flight)."""
     eff = fields["rotor_effectiveness"] if "rotor_effectiveness" in fields else 1.0
-    return _times_allocation(eff * fields["omega_act"] ** 2, mc)
+    u = eff * fields["omega_act"] ** 2
+    w = np.multiply.outer(u[:, 0], mc[:, 0])
+    for j in range(1, mc.shape[1]):
+        w += np.multiply.outer(u[:, j], mc[:, j])
+    return w
 
 
 def _log_of(fields: dict[str, np.ndarray], n: int, ctrl: controllers.Controller, s: Setup, crash_time: float | None,
