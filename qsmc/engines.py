@@ -208,7 +208,8 @@ def _serve(conn, parent: int) -> None:
 
 
 class LocalEngine(Engine):
-    """Worker processes on this machine, each flying one flight at a time and living for the whole run.
+    """Worker processes on this machine, each flying one flight at a time. They live until `close` (the
+    `with` block's end), so a tuning study's batches, each one `run`, reuse them instead of forking anew.
 
     Workers are forked where that is safe (they start with this process's imports; see
     compare._start_method), else spawned. Rows come back through a pipe (a few hundred bytes each).
@@ -221,6 +222,8 @@ class LocalEngine(Engine):
         self.processes = jobs or default_jobs()
         if self.processes < 1:
             raise ValueError("jobs must be at least 1")
+        self._idle: list = []  # (conn, process) of workers kept between runs, until close()
+        self._flying: dict = {}  # the current run's workers: conn -> [process, spec it flies or None]
 
     def run(self, specs: Iterable[FlightSpec]) -> Iterator[tuple[FlightSpec, dict]]:
         import multiprocessing
@@ -235,7 +238,7 @@ class LocalEngine(Engine):
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", r"This process .* is multi-threaded", DeprecationWarning)
             ctx = multiprocessing.get_context(_start_method())
-        workers: dict = {}  # conn -> [process, spec it flies or None]
+        self._flying = workers = {}
         deaths: dict[str, int] = {}  # key -> how many workers died flying it
 
         def start() -> None:
@@ -256,7 +259,14 @@ class LocalEngine(Engine):
                 workers[conn][1] = None
 
         try:
-            for _ in range(min(self.processes, len(todo))):
+            while self._idle and len(workers) < min(self.processes, len(todo)):  # the last run's workers
+                conn, p = self._idle.pop()
+                if p.is_alive():
+                    workers[conn] = [p, None]
+                else:
+                    p.join()
+                    conn.close()
+            while len(workers) < min(self.processes, len(todo)):
                 start()
             for conn in list(workers):
                 feed(conn)
@@ -290,17 +300,32 @@ class LocalEngine(Engine):
                     if deaths[spec.key] >= 2:
                         yield spec, error_row(f"the worker process died twice flying this flight "
                                               f"({_exit_text(proc.exitcode)})")
-        finally:
-            for conn, (proc, spec) in workers.items():  # idle workers are told to stop, busy ones ended
-                with contextlib.suppress(OSError, ValueError):
-                    conn.send(None) if spec is None else proc.terminate()
-            for conn, (proc, _) in workers.items():
-                proc.join(timeout=5)
-                if proc.is_alive():
-                    proc.kill()
-                    proc.join()
-                conn.close()
-            workers.clear()
+        finally:  # idle workers wait for the next run (a study's next batch); busy ones (Ctrl-C, an abandoned
+            for conn, (proc, spec) in list(workers.items()):  # run) are ended: their flights are not wanted
+                if spec is None and proc.is_alive():
+                    self._idle.append((conn, proc))
+                    del workers[conn]
+                else:
+                    with contextlib.suppress(OSError, ValueError):
+                        proc.terminate()
+            self._end(list(workers.items()))
+
+    def close(self) -> None:
+        """End the workers kept between runs."""
+        idle, self._idle = self._idle, []
+        for conn, _ in idle:
+            with contextlib.suppress(OSError, ValueError):
+                conn.send(None)
+        self._end([(conn, (proc, None)) for conn, proc in idle])
+
+    @staticmethod
+    def _end(workers: list) -> None:
+        for conn, (proc, _) in workers:
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+            conn.close()
 
 
 def _exit_text(code: int | None) -> str:

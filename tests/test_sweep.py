@@ -290,6 +290,37 @@ def test_a_crash_is_a_row_with_its_time_and_kind() -> None:
     assert json.loads(json.dumps(row, allow_nan=True))["crash_kind"] == "tilt"
 
 
+def test_local_workers_live_from_run_to_run_until_close() -> None:
+    """A tuning study's batches are one `run` each: they reuse the workers instead of forking anew, a worker
+    that died between runs is replaced, an abandoned run ends its busy workers, and close() ends the rest."""
+    sc = scenario.load(BASE, ["duration=0.2"])
+    specs = [engines.FlightSpec.of(sc, kind) for kind in ("proposed", "tsmc")]
+    engine = engines.LocalEngine(jobs=2)
+    try:
+        assert sorted(s.key for s, _ in engine.run(specs)) == sorted(s.key for s in specs)
+        first = {p.pid for _, p in engine._idle}
+        assert len(first) == 2 and len(engine.worker_rss) == 2
+        list(engine.run(specs))
+        assert {p.pid for _, p in engine._idle} == first  # the same two processes flew the second run
+        dead = engine._idle[0][1]
+        dead.kill()
+        dead.join()
+        assert len(list(engine.run(specs))) == 2
+        pids = {p.pid for _, p in engine._idle}
+        assert len(pids) == 2 and dead.pid not in pids
+        abandoned = engine.run(specs * 3)
+        next(abandoned)
+        flying = [p for p, spec in engine._flying.values() if spec is not None]
+        abandoned.close()  # the consumer stops mid-run: both workers were still flying, so both are ended
+        assert len(flying) == 2 and engine._idle == [] and not any(p.is_alive() for p in flying)
+        list(engine.run(specs))
+        kept = [p for _, p in engine._idle]
+        assert len(kept) == 2 and all(p.is_alive() for p in kept)
+    finally:
+        engine.close()
+    assert engine._idle == [] and not any(p.is_alive() for p in kept)
+
+
 @uses_reference
 def test_rerun_skips_finished_flights_and_gives_the_same_rows(reference, tmp_path: Path) -> None:
     out, rows = reference
