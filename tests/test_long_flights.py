@@ -74,10 +74,10 @@ def test_a_crash_in_a_chunked_flight_ends_it_where_the_whole_one_ends():
 @pytest.mark.slow
 @pytest.mark.parametrize("crash", [False, True])
 def test_a_run_that_keeps_no_rows_gives_the_batch_metrics_and_a_valid_rrd(crash, tmp_path, monkeypatch):
-    """200 s with chunks of 5 000 steps (40 chunks): metrics accumulated while flying agree with the batch ones to
+    """100 s with chunks of 2 500 steps (40 chunks): metrics accumulated while flying agree with the batch ones to
     1e-12, the .rrd is streamed, bounded and passes `rerun rrd verify`."""
-    monkeypatch.setitem(sim._RrdStream.TARGET_CHUNK, "none", 5_000)
-    sc = scenario.load(FAULT, ["duration=200"] + [CRASH.replace("20.", "150.")] * crash)
+    monkeypatch.setitem(sim._RrdStream.TARGET_CHUNK, "none", 2_500)
+    sc = scenario.load(FAULT, ["duration=100"] + [CRASH.replace("20.", "75.")] * crash)
     batch = sim.run(sc, str(tmp_path / "batch.rrd"), keep="memory")
     long = sim.run(sc, str(tmp_path / "long.rrd"), keep="none")
     assert long.log.n == 0 and long.metrics is not None and long.log.rows_flown == batch.log.n

@@ -271,11 +271,11 @@ def test_line_style_matches_series_lines(tmp_path: Path) -> None:
         assert data(chunks[f"/new/{i}"]) == data(chunks[f"/ref/{i}"])
 
 
-def _content(path: Path) -> dict[str, list]:
+def _content(path: Path) -> dict[str, tuple]:
     """Every column's values per entity path (temporal and static), sorted by time: the file's content however
     Rerun cut it into chunks."""
     _, chunks, _ = read_back(path)
-    out: dict[str, list] = {}
+    out: dict[str, tuple] = {}
     for entity, cs in chunks.items():
         if entity == "/__properties":  # the recording's start time
             continue
@@ -284,10 +284,28 @@ def _content(path: Path) -> dict[str, list]:
             if not sel:
                 continue
             names = sorted({n for c in sel for n in c.to_record_batch().schema.names} - {"rerun.controls.RowId"})
-            rows = list(zip(*(column(sel, n) for n in names))) if not static else [tuple(column(sel, n)[-1:])
-                                                                                     for n in names]
-            out[f"{entity} {static}"] = (names, sorted(rows, key=repr) if not static else rows)
+            if static:
+                out[f"{entity} {static}"] = (names, [tuple(column(sel, n)[-1:]) for n in names])
+            else:
+                out[f"{entity} {static}"] = (names, _in_time_order(sel, names))
     return out
+
+
+def _in_time_order(chunks: list, names: list[str]) -> pa.Table | list[tuple]:
+    """The temporal rows of `chunks` as one table sorted by its timelines (the columns that are not
+    "Archetype:component"); where rows share their times, as tuples sorted by their text. Either way one
+    order, whatever the chunks were."""
+    batches = [c.to_record_batch() for c in chunks]
+    assert all(set(b.schema.names) >= set(names) for b in batches)  # every chunk holds every column
+    cols = {}
+    for n in names:
+        col = pa.chunked_array([b.column(n) for b in batches]).combine_chunks()
+        cols[n] = col.cast(pa.int64()) if pa.types.is_duration(col.type) else col
+    table = pa.table(cols)
+    times = [n for n in names if ":" not in n]
+    if len(table.group_by(times).aggregate([])) == len(table):
+        return table.sort_by([(n, "ascending") for n in times])
+    return sorted(zip(*(cols[n].to_pylist() for n in names)), key=repr)
 
 
 @pytest.mark.parametrize("chunk", [333, 64, 1])
