@@ -54,9 +54,10 @@ needs_kernel = pytest.mark.skipif(kernel.unavailable() is not None, reason=str(k
 SCEN = {p.stem: p for p in (ROOT / "scenarios").glob("*.yaml")}
 CASES = {  # name: (scenario, overrides, controller)
     **{f"hexagon_fault_{k}": ("hexagon_fault", ["duration=44"], k) for k in ("proposed", "tsmc", "btsmc", "aibs")},
-    "case0": ("case0_hexagon_nofault", ["duration=25"], "proposed"),
-    "spiral_fault": ("spiral_fault", ["duration=44"], "proposed"),
-    "noise": ("hexagon_noise", ["duration=25"], "proposed"),
+    # the faults come earlier than in the shipped scenarios (t > 40 s), for the same paths in fewer steps
+    "case0": ("case0_hexagon_nofault", ["duration=21"], "proposed"),  # past the yaw step at 20 s
+    "spiral_fault": ("spiral_fault", ["duration=8", "faults.onset=4"], "proposed"),
+    "noise": ("hexagon_noise", ["duration=8"], "proposed"),
     "noise_aibs_250hz": ("hexagon_noise", ["duration=12", "sim.control_rate_hz=250"], "aibs"),
     "spiral_btsmc_rk4": ("spiral_fault", ["duration=10", "sim.integrator=rk4"], "btsmc"),
     "waypoints_tsmc": ("case0_hexagon_nofault", [
@@ -80,7 +81,8 @@ CASES = {  # name: (scenario, overrides, controller)
     "crash_round_inf": ("hexagon_noise", ["noise.yaw.profile={window: {start: 1.5, value: {sum: [1e308, 1e308]}}}",
                                           "duration=3"], "tsmc"),
     # the effects beyond the paper (docs/model.md), each alone and all together
-    "motor_lag": ("hexagon_fault", ["duration=44", "vehicle.motor_tau=0.0333333333333333"], "proposed"),
+    "motor_lag": ("hexagon_fault", ["duration=8", "faults.onset=4", "vehicle.motor_tau=0.0333333333333333"],
+                  "proposed"),
     "motor_rate_limit": ("hexagon_fault", ["duration=6", "vehicle.motor_tau=0.02", "vehicle.motor_rate_max=20000"],
                          "aibs"),
     "motor_from_hover": ("case0_hexagon_nofault", ["duration=4", "initial.position=[0, 0, 0.5]",
@@ -92,7 +94,7 @@ CASES = {  # name: (scenario, overrides, controller)
         " {rotor: 4, kind: speed_offset, start: 3, end: 9, delta: {sine: {amplitude: -80, omega: 2}}},"
         " {rotor: 4, kind: total_loss, start: 10.5, end: 10.52}, {rotor: 1, kind: loss_of_effectiveness, k: 0.0}]"],
         "proposed"),
-    "total_loss_crash": ("total_rotor_loss", ["duration=41"], "tsmc"),
+    "total_loss_crash": ("total_rotor_loss", ["duration=6", "faults.onset=4"], "tsmc"),  # flips at 4.18 s
     "wind_mean": ("hexagon_fault", ["duration=10", "wind.mean=[3, -1, 0.5]"], "btsmc"),
     "wind_turbulence": ("hexagon_fault", ["duration=10", "wind.mean=[2, 2, 0]", "wind.turbulence.intensity=severe",
                                           "sim.control_rate_hz=250"], "proposed"),
@@ -100,7 +102,7 @@ CASES = {  # name: (scenario, overrides, controller)
                                         "sensors.attitude.std=0.001", "sensors.body_rates.random_walk=1e-3"], "aibs"),
     "sensors_delay_250hz": ("hexagon_fault", ["duration=6", "sim.control_rate_hz=250", "sensors.delay_steps=2",
                                               "sensors.body_rates.std=0.002"], "tsmc"),
-    "all_effects": ("rotor_loss_lag_wind", ["duration=44"], "proposed"),
+    "all_effects": ("rotor_loss_lag_wind", ["duration=12", "faults.onset=8"], "proposed"),  # flies on
     "all_effects_x_rk4": ("rotor_loss_lag_wind", ["duration=8", "vehicle.layout=x", "sim.integrator=rk4"], "btsmc"),
 }
 
