@@ -13,7 +13,7 @@ import difflib
 import math
 import re
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
@@ -157,6 +157,11 @@ class Spec:
         """The spec of `key` inside a value of this spec (for --set paths); None if it has no such part."""
         return None
 
+    def freeze(self, value: Any) -> Any:
+        """`value` (checked by this spec) made read-only: mappings become records of their section's
+        class (`Map.type_name`, see qsmc/config.py), lists tuples."""
+        return freeze(value)
+
 
 class _Ctx:
     def __init__(self, file: str, top_line: int) -> None:
@@ -278,15 +283,26 @@ class ListOf(Spec):
             raise _fail(_loc(node, ctx.file), path, f"expected at least {self.min_len} items, got {len(node.value)}")
         return [self.item.check(c, _join(path, i), ctx) for i, c in enumerate(node.value)]
 
+    def freeze(self, value):
+        return tuple(self.item.freeze(v) for v in value)
+
 
 class Map(Spec):
     what = "a mapping"
 
     def __init__(self, fields: dict[str, Spec], doc: str = "", default_ok: bool = True, label: str = "",
-                 refused: dict[str, str] | None = None) -> None:
+                 refused: dict[str, str] | None = None, type_name: str = "") -> None:
         self.fields, self.doc, self.default_ok = fields, doc, default_ok
         self.label = label  # e.g. "trajectory kind 'hexagon'", named in unknown-key messages
         self.refused = refused or {}  # keys that are not allowed here, with why (e.g. where they moved)
+        self.type_name = type_name  # the class of its records (RECORD_TYPES); "" = a plain Record
+
+    def freeze(self, value):
+        cls = RECORD_TYPES.get(self.type_name, Record)
+        if type(value) is cls:
+            return value  # frozen already, by this spec
+        fields = self.fields
+        return cls({k: fields[k].freeze(v) if k in fields else freeze(v) for k, v in value.items()})
 
     def child(self, key):
         return self.fields.get(key) if isinstance(key, str) else None
@@ -327,9 +343,21 @@ class Tagged(Spec):
     what = "a mapping"
 
     def __init__(self, kinds: dict[str, dict[str, Spec]], default_kind: str | None, doc: str = "",
-                 refused: dict[str, dict[str, str]] | None = None) -> None:
+                 refused: dict[str, dict[str, str]] | None = None, type_name: str = "") -> None:
         self.kinds, self.default_kind, self.doc = kinds, default_kind, doc
         self.refused = refused or {}  # per kind: keys other kinds have that this one refuses, with why
+        self.type_name = type_name  # the class of its records, whatever the kind ("" = a plain Record) ...
+        self.kind_types: dict[str, str] = {}  # ... unless its kind has a class of its own here
+
+    def freeze(self, value):
+        kind = value.get("kind")
+        fields = self.kinds.get(kind, {})
+        cls = RECORD_TYPES.get(self.kind_types.get(kind, ""))
+        if cls is None or set(fields_of(cls)) != {"kind", *fields}:  # e.g. a plug-in kind that replaced a built-in
+            cls = RECORD_TYPES.get(self.type_name, Record)
+        if type(value) is cls:
+            return value
+        return cls({k: fields[k].freeze(v) if k in fields else freeze(v) for k, v in value.items()})
 
     def make_default(self, path, ctx, loc=None):
         if self.default_kind is None:
@@ -404,9 +432,13 @@ class Record(dict):
     It is a `dict` for everything that reads one (json, ``**``, iteration), but it cannot be changed:
     a different value is a new record (`replace`), or a ``--set`` override before loading. Lists in a
     record are tuples, so nothing inside it changes either.
+
+    A scenario's sections are subclasses, one per section of the schema (qsmc/config.py, generated):
+    `replace`, pickling and `repr` keep the class.
     """
 
     __slots__ = ()
+    _spec: ClassVar[Spec | None] = None  # the spec whose records this class holds (set by qsmc.scenario.schema)
 
     def __getattr__(self, name: str) -> Any:
         try:
@@ -426,14 +458,17 @@ class Record(dict):
         unknown = set(changes) - set(self)
         if unknown:
             raise KeyError(f"no such key: {', '.join(sorted(unknown))}")
-        return Record({**self, **{k: freeze(v) for k, v in changes.items()}})
+        spec = type(self)._spec
+        if spec is not None:  # changed values become records of their sections' classes, as when loaded
+            return spec.freeze({**self, **changes})
+        return type(self)({**self, **{k: freeze(v) for k, v in changes.items()}})
 
     def thaw(self) -> dict:
         """A plain, mutable deep copy (dicts and lists)."""
         return thaw(self)
 
     def __reduce__(self):
-        return (Record, (dict(self),))
+        return (type(self), (dict(self),))
 
     def __copy__(self) -> "Record":
         return self
@@ -442,11 +477,22 @@ class Record(dict):
         return self  # immutable all the way down
 
     def __repr__(self) -> str:
-        return f"Record({dict.__repr__(self)})"
+        return f"{type(self).__name__}({dict.__repr__(self)})"
+
+
+RECORD_TYPES: dict[str, type[Record]] = {}  # type name -> class (qsmc.config's, registered by qsmc.scenario.schema)
+
+
+def fields_of(cls: type) -> dict[str, Any]:
+    """The declared fields of a record class and its bases: {name: annotation (a string)}."""
+    out: dict[str, Any] = {}
+    for c in reversed(cls.__mro__):
+        out.update({k: v for k, v in vars(c).get("__annotations__", {}).items() if not k.startswith("_")})
+    return out
 
 
 def freeze(value: Any) -> Any:
-    """Mappings become `Record`s and lists tuples, recursively."""
+    """Mappings become `Record`s and lists tuples, recursively (a spec's `freeze` gives sections their classes)."""
     if isinstance(value, Record):
         return value
     if isinstance(value, dict):

@@ -194,7 +194,8 @@ def _yaw(cfg: dict) -> YawSteps:
     return YawSteps(tuple((float(a), float(b)) for a, b in cfg["yaw_steps"]))
 
 
-WAYPOINT = Map({"t": Num(ge=0.0, unit="s"), "pos": Vec(3), "yaw": Num(0.0, unit="rad")}, default_ok=False)
+WAYPOINT = Map({"t": Num(ge=0.0, unit="s"), "pos": Vec(3), "yaw": Num(0.0, unit="rad")}, default_ok=False,
+               type_name="WaypointConfig")
 YAW_STEPS = ListOf(Vec(2), default=list(PAPER_YAW_STEPS), min_len=1)
 
 register(Kind("hexagon", {"speed": Num(0.05, gt=0.0, unit="m/s"), "altitude": Num(0.5, unit="m"),

@@ -5,7 +5,7 @@ Every problem raises `ScenarioError`, whose text is one line naming the file, li
 No scenario string is ever evaluated: values are YAML scalars checked against the schema.
 
 The package, by concern: `schema` (the keys), `loading` (file to Scenario), `overrides` (--set),
-`semantics` (cross-field checks), `docs` (generated tables); the YAML rules and spec classes are
+`semantics` (cross-field checks), `docs` (generated tables), `classes` (the typed sections, qsmc/config.py); the YAML rules and spec classes are
 `qsmc.spec`. Everything is importable from here, as before.
 """
 
@@ -22,3 +22,6 @@ from .overrides import _apply_set, _copy_tree, _get_child, _parse_set, _put_chil
 from .schema import *  # noqa: F401,F403
 from .schema import _V  # noqa: F401
 from .semantics import _check_semantics, _node_at, _size, available_memory  # noqa: F401
+from . import classes as _classes
+
+_classes.bind()  # the schema's sections load as qsmc.config's classes

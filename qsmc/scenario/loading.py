@@ -182,7 +182,7 @@ def resolve(root: MappingNode, text: str, file: str = "<scenario>", overrides: l
     cfg["name"] = name
     _apply_gains_files(cfg, root, file, path)
     _check_semantics(cfg, root, file)
-    return Scenario(path=path, name=name, text=text, cfg=freeze(cfg), overrides=tuple(overrides))
+    return Scenario(path=path, name=name, text=text, cfg=SCHEMA.freeze(cfg), overrides=tuple(overrides))
 
 
 def with_overrides(sc: Scenario, overrides: list[str] | tuple[str, ...]) -> Scenario:

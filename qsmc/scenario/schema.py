@@ -11,6 +11,7 @@ from .. import trajectories
 from ..airframes import LAYOUTS, PRESET_NAMES
 from ..controllers import registry
 from ..controllers.registry import Gain
+from ..controllers.shaping import SHAPING
 from ..rotor_faults import KINDS as ROTOR_FAULT_KINDS
 from ..spec import (  # noqa: F401  (re-exported: scenario.ScenarioError, scenario.Num, ... as before)
     _NULL_TAG, _STD_TAGS, MAX_DEPTH, MISSING, Bool, ListOf, Loc, Map, Num, ProfileSpec, ScenarioError, Spec, Str,
@@ -43,7 +44,7 @@ ASSERTION = Map({
     "above": Num(None, nullable=True, doc="pass if value > above"),
     "equals": Bool(None, doc="for 'crashed': pass if crashed == equals"),
     "controller": Str(None, nullable=True, doc="check only when this kind flies; default (or any): whatever flies"),
-})
+}, type_name="AssertionConfig")
 
 # --------------------------------------------------------------------------- controllers (from the registry)
 def _gain_spec(g: Gain) -> Num:
@@ -54,6 +55,7 @@ _GAINS_CACHE: dict[int, dict[str, dict[str, Spec]]] = {}
 GAINS_FILE_DOC = ("a gains file (qsmc tune's output) whose values replace these gains; relative to the scenario "
                   "file (to the current directory when given by --set); --set on a gain overrides it")
 MAX_GAINS_FILE_BYTES = 100_000
+GAINS_FILE = Str(None, nullable=True, doc=GAINS_FILE_DOC)
 
 
 def controller_gains() -> dict[str, dict[str, Spec]]:
@@ -65,13 +67,14 @@ def controller_gains() -> dict[str, dict[str, Spec]]:
 
         def as_map(gains) -> Map:
             if id(gains) not in maps:
-                maps[id(gains)] = Map({k: _gain_spec(g) for k, g in gains.items()})
+                maps[id(gains)] = Map({k: _gain_spec(g) for k, g in gains.items()},
+                                      type_name="ShapingConfig" if gains is SHAPING else "GainBlock")
             return maps[id(gains)]
 
         _GAINS_CACHE[version] = {name: {b: as_map(gains) for b, gains in e.gains.items()}
                                  for name, e in registry.entries().items()}
         _KEYS_CACHE.clear()
-        _KEYS_CACHE[version] = {name: {**blocks, "gains_file": Str(None, nullable=True, doc=GAINS_FILE_DOC)}
+        _KEYS_CACHE[version] = {name: {**blocks, "gains_file": GAINS_FILE}
                                 for name, blocks in _GAINS_CACHE[version].items()}  # one spec per kind
     return _GAINS_CACHE[version]
 
@@ -106,7 +109,8 @@ class _ControllerBlock(Tagged):
 
     def __init__(self, default_kind: str, doc: str = "") -> None:
         super().__init__({}, default_kind, doc, refused={"waypoints": {  # hexagon and spiral have yaw_steps
-            "yaw_steps": "not used by waypoints, which set their own yaw: give each waypoint a yaw (rad) instead"}})
+            "yaw_steps": "not used by waypoints, which set their own yaw: give each waypoint a yaw (rad) instead"}},
+            type_name="ControllerConfig")
 
     @property
     def kinds(self) -> dict[str, dict[str, Spec]]:
@@ -121,11 +125,11 @@ class _GainsByKind(Map):
     """`compare.gains`: a block per registered controller."""
 
     def __init__(self, doc: str = "") -> None:
-        super().__init__({}, doc)
+        super().__init__({}, doc, type_name="CompareGainsConfig")
 
     @property
     def fields(self) -> dict[str, Spec]:
-        return {k: Map(v) for k, v in controller_keys().items()}
+        return {k: Map(v, type_name="ControllerGainsConfig") for k, v in controller_keys().items()}
 
     @fields.setter
     def fields(self, _value) -> None:
@@ -146,7 +150,7 @@ COMPARE_ASSERTION = Map({  # qsmc compare: a claim about `controller`'s flight, 
     "below": Num(None, nullable=True, doc="a claim on its own flight: pass if its value < below"),
     "above": Num(None, nullable=True, doc="a claim on its own flight: pass if its value > above"),
     "equals": Bool(None, doc="for 'crashed': pass if it crashed == equals"),
-}, default_ok=False)
+}, default_ok=False, type_name="CompareAssertionConfig")
 
 _MOVED = "moved to metrics.{} (one setting for qsmc run, its assertions and qsmc compare)"
 METRICS_SECTION = Map({  # how the metrics are defined, for qsmc run, the assertions and qsmc compare alike
@@ -173,14 +177,15 @@ ROTOR_FAULT = Map({  # faults.rotors[]: qsmc/rotor_faults.py
     "end": Num(math.inf, unit="s"),
     "delta": ProfileSpec(None, doc="speed_offset: rad/s added to the rotor speed"),
     "k": ProfileSpec(None, doc="loss_of_effectiveness: thrust and drag torque x (1 - k), k in [0, 1]"),
-}, default_ok=False)
+}, default_ok=False, type_name="RotorFaultConfig")
 
 class _TrajectoryBlock(Tagged):
     """`trajectory:`: `kind` selects a registered trajectory kind, whose keys are the other keys."""
 
     def __init__(self, default_kind: str, doc: str = "") -> None:
         super().__init__({}, default_kind, doc, refused={"waypoints": {  # hexagon and spiral have yaw_steps
-            "yaw_steps": "not used by waypoints, which set their own yaw: give each waypoint a yaw (rad) instead"}})
+            "yaw_steps": "not used by waypoints, which set their own yaw: give each waypoint a yaw (rad) instead"}},
+            type_name="TrajectoryConfig")
 
     @property
     def kinds(self) -> dict[str, dict[str, Spec]]:
@@ -222,7 +227,8 @@ SCHEMA = Map({
         "velocity": Vec(3, (0.0, 0.0, 0.0), Num(unit="m/s"), doc="world frame"),
         "attitude": Vec(3, (0.0, 0.0, 0.0), Num(unit="rad"), doc="roll, pitch, yaw (ZYX)"),
         "rates": Vec(3, (0.0, 0.0, 0.0), Num(unit="rad/s"), doc="body rates p, q, r"),
-    }, doc="a flight that starts above the take-off height is airborne from t = 0 (floor contact is a crash)"),
+    }, doc="a flight that starts above the take-off height is airborne from t = 0 (floor contact is a crash)",
+        type_name="InitialStateConfig"),
     "model_error": Map({  # [Z25] Table 4: added to the plant only
         "mass": Num(0.0, unit="kg"),
         "inertia": Vec(3, (0.0, 0.0, 0.0)),
@@ -235,7 +241,7 @@ SCHEMA = Map({
     "faults": Map({  # [Z25] Table 5
         "onset": Num(40.0, ge=0.0, unit="s", doc="faults act for t > onset"),
         "rotor_speed": ListOf(Map({"rotor": Num(integer=True, ge=1, le=4), "delta": ProfileSpec(MISSING)},
-                                  default_ok=False), default=[]),
+                                  default_ok=False, type_name="RotorSpeedFaultConfig"), default=[]),
         "rotors": ListOf(ROTOR_FAULT, default=[], doc="the fault library (docs/model.md): per rotor, own window"),
     }),
     "wind": Map({  # mean wind + Dryden turbulence, through the drag on the air-relative velocity (qsmc/wind.py)
@@ -252,14 +258,15 @@ SCHEMA = Map({
         "delay_steps": Num(0, integer=True, ge=0, le=1000, doc="measurement delay, control steps"),
         **{group: Map({"std": Num(0.0, ge=0.0, unit=unit, doc="white Gaussian, per control step"),
                        "bias": Vec(3, (0.0, 0.0, 0.0), Num(unit=unit)),
-                       "random_walk": Num(0.0, ge=0.0, unit=f"{unit}/sqrt(s)", doc="random-walk bias")})
+                       "random_walk": Num(0.0, ge=0.0, unit=f"{unit}/sqrt(s)", doc="random-walk bias")},
+                      type_name="SensorChannelConfig")
            for group, unit in (("position", "m"), ("velocity", "m/s"), ("attitude", "rad"), ("body_rates", "rad/s"))},
     }),
     "noise": Map({  # [Z25] Case 3, on the attitude the controller measures
         "start": Num(0.0, ge=0.0, unit="s"),
         **{axis: Map({"mean": Num(0.0, unit="rad"), "variance": Num(0.0, ge=0.0, unit="rad^2"),
-                      "profile": ProfileSpec()}) for axis in ("roll", "pitch", "yaw")},
-    }),
+                      "profile": ProfileSpec()}, type_name="NoiseAxisConfig") for axis in ("roll", "pitch", "yaw")},
+    }, type_name="AttitudeNoiseConfig"),
     "controller": _ControllerBlock("proposed",
                          doc="proposed = STATSMC-STABATSMC; tsmc, btsmc, aibs = the baselines (docs/baselines.md)"),
     "assertions": ListOf(ASSERTION, default=[]),
@@ -269,4 +276,4 @@ SCHEMA = Map({
         "rrd": Str(None, nullable=True, doc="default runs/<name>.rrd"),
         "log_rate_hz": Num(1000.0, gt=0.0, unit="Hz", doc="rate at which flight rows reach the .rrd (long series are then min/max-enveloped, see rerun_log.py)"),
     }),
-})
+}, type_name="ScenarioConfig")
