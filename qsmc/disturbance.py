@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from .profiles import Profile, _is_zero
+from .profiles import Profile, _is_zero, profile_from_config
+
+if TYPE_CHECKING:
+    from .config import DisturbanceConfig
 
 
 @dataclass
@@ -13,6 +17,12 @@ class Disturbance:
 
     force: tuple[Profile, Profile, Profile]
     torque: tuple[Profile, Profile, Profile]
+
+    @classmethod
+    def from_config(cls, d: DisturbanceConfig) -> Disturbance:
+        """The `disturbance` section of a scenario."""
+        return cls(tuple(profile_from_config(p) for p in (d.force.x, d.force.y, d.force.z)),
+                   tuple(profile_from_config(p) for p in (d.torque.x, d.torque.y, d.torque.z)))
 
     @property
     def has_torque(self) -> bool:

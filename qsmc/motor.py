@@ -13,6 +13,10 @@ has no motor at all (`sim.setup` builds none). Why a lag on ω and not MuJoCo's 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .config import VehicleConfig
 
 
 class MotorLag:
@@ -27,6 +31,14 @@ class MotorLag:
         self.decay = math.exp(-self.dt / self.tau)  # exact ZOH discretisation
         self.max_step = math.inf if rate_max is None else float(rate_max) * self.dt
         self.omega = [float(omega0)] * 4  # rad/s, the rotor speeds now
+
+    @classmethod
+    def from_config(cls, vehicle: VehicleConfig, dt: float, omega0: float = 0.0) -> MotorLag | None:
+        """The motors of a scenario's `vehicle` section (motor_tau, motor_rate_max) at physics step `dt` (s),
+        starting at `omega0` rad/s; None for the ideal rotor (motor_tau = 0): the loop then has no motor."""
+        if not vehicle.motor_tau > 0.0:
+            return None
+        return cls(vehicle.motor_tau, dt, vehicle.motor_rate_max, omega0)
 
     def step(self, omega_cmd: list[float]) -> list[float]:
         """Return the speeds applied over this step (the state now), then advance the state by dt."""

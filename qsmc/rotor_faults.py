@@ -21,8 +21,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from .profiles import Profile
+from .profiles import Constant, Profile, profile_from_config
+
+if TYPE_CHECKING:
+    from .config import FaultsConfig, ProfileConfig
 
 SPEED_OFFSET, LOSS_OF_EFFECTIVENESS, STUCK, TOTAL_LOSS = "speed_offset", "loss_of_effectiveness", "stuck", "total_loss"
 KINDS = (SPEED_OFFSET, LOSS_OF_EFFECTIVENESS, STUCK, TOTAL_LOSS)
@@ -52,6 +56,21 @@ class FaultSet:
         self.state = [0.0] * 4  # per rotor: bits of the active kinds (float, for the log)
         self.effectiveness = [1.0] * 4  # per rotor: thrust fraction of step 5
         self.overridden = [False] * 4  # per rotor: stuck or lost this step (the motor state follows)
+
+    @classmethod
+    def from_config(cls, faults: FaultsConfig, omega_max: float) -> FaultSet | None:
+        """The fault library of a scenario's `faults` section; None when `faults.rotors` is empty (the paper's
+        faults alone are `RotorFaults`). With the library, the paper's faults (faults.rotor_speed) become its
+        first speed offsets, active for t > onset (the same arithmetic)."""
+        if not faults.rotors:
+            return None
+        lib = [RotorFault(i, SPEED_OFFSET, faults.onset, math.inf, _table5_profile(d))
+               for i, d in enumerate(_table5_offsets(faults)) if d]
+        for r in faults.rotors:
+            value = r.delta if r.delta is not None else r.k
+            lib.append(RotorFault(r.rotor - 1, r.kind, faults.onset if r.start is None else r.start, r.end,
+                                  None if value is None else profile_from_config(value)))
+        return cls(lib, omega_max)
 
     def reset(self) -> None:
         self.frozen = [None] * len(self.faults)
@@ -136,6 +155,14 @@ class RotorFaults:
     delta: tuple[Profile, Profile, Profile, Profile]  # rad/s per rotor
     omega_max: float  # rad/s
 
+    @classmethod
+    def from_config(cls, faults: FaultsConfig, omega_max: float) -> RotorFaults:
+        """The Table 5 faults of a scenario's `faults` section (faults.rotor_speed, summed per rotor); all zero
+        when the section uses the fault library, whose `FaultSet` then carries them (`FaultSet.from_config`)."""
+        if faults.rotors:
+            return cls(faults.onset, (Constant(0.0),) * 4, omega_max)
+        return cls(faults.onset, tuple(_table5_profile(d) for d in _table5_offsets(faults)), omega_max)
+
     def apply(self, t: float, omega_cmd: list[float]) -> list[float]:
         hi = self.omega_max
         if t <= self.onset:
@@ -145,3 +172,16 @@ class RotorFaults:
             w = w + d(t)
             out.append(0.0 if w < 0.0 else hi if w > hi else w)
         return out
+
+
+def _table5_offsets(faults: FaultsConfig) -> list[list[ProfileConfig]]:
+    """Per rotor (0-based), the Δω profiles that faults.rotor_speed gives it, in file order."""
+    delta: list[list[ProfileConfig]] = [[] for _ in range(4)]
+    for entry in faults.rotor_speed:
+        delta[entry.rotor - 1].append(entry.delta)
+    return delta
+
+
+def _table5_profile(terms: list[ProfileConfig]) -> Profile:
+    """One rotor's Table 5 fault: the sum of its terms (the constant 0 when it has none)."""
+    return profile_from_config({"sum": terms} if terms else 0.0)

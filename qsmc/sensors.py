@@ -17,10 +17,14 @@ An optional delay of d control steps hands the controller the measurement taken 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
 
-from .profiles import Profile
+from .profiles import Profile, profile_from_config
+
+if TYPE_CHECKING:
+    from .config import AttitudeNoiseConfig, SensorsConfig
 
 GROUPS = ("position", "velocity", "attitude", "body_rates")  # 3 axes each, in the controller's order
 SEED_STREAM = 11
@@ -31,7 +35,8 @@ class Sensors:
 
     __slots__ = ("table", "delay")
 
-    def __init__(self, cfg: dict, n_control: int, dt_ctrl: float, seed: int) -> None:
+    def __init__(self, cfg: SensorsConfig | Mapping, n_control: int, dt_ctrl: float, seed: int) -> None:
+        """`cfg`: a scenario's `sensors` section (or a mapping of the same keys)."""
         table = np.empty((n_control, 12))
         part = np.empty((n_control, 3))  # one group's columns, summed contiguously: bias + white + random walk
         draw = np.empty((n_control, 3))
@@ -52,12 +57,18 @@ class Sensors:
         self.table = table  # C-contiguous: the Python loop reads it as lists (table.tolist()), the C as is
         self.delay = int(cfg["delay_steps"])
 
+    @classmethod
+    def from_config(cls, sensors: SensorsConfig, n_control: int, dt_ctrl: float, seed: int) -> Sensors | None:
+        """The sensor model of a scenario's `sensors` section for n_control control steps of `dt_ctrl` s; None
+        when the section adds nothing (`any_on`): the controller then measures the true state."""
+        return cls(sensors, n_control, dt_ctrl, seed) if any_on(sensors) else None
+
     def __call__(self, j: int) -> list[float]:
         """The noise of control step j (12 values)."""
         return self.table[j].tolist()
 
 
-def any_on(cfg: dict) -> bool:
+def any_on(cfg: SensorsConfig | Mapping) -> bool:
     """Does the ``sensors:`` block add anything (else the loop has no sensor model at all)?"""
     return bool(cfg["delay_steps"]) or any(
         cfg[g]["std"] or cfg[g]["random_walk"] or any(cfg[g]["bias"]) for g in GROUPS)
@@ -80,6 +91,16 @@ class AttitudeNoise:
         self.samples = draws.tolist()
         self.profile = profile
         self.start = float(start)
+
+    @classmethod
+    def from_config(cls, noise: AttitudeNoiseConfig, n_control: int, seed: int) -> AttitudeNoise | None:
+        """The noise of a scenario's `noise` section, drawn for n_control control steps; None when every axis
+        has zero mean, zero variance and the constant-0 profile (the loop then adds nothing)."""
+        axes = (noise.roll, noise.pitch, noise.yaw)
+        if not any(a.mean or a.variance or a.profile != 0.0 for a in axes):
+            return None
+        return cls(tuple(a.mean for a in axes), tuple(a.variance for a in axes),
+                   tuple(profile_from_config(a.profile) for a in axes), noise.start, n_control, seed)
 
     def __call__(self, k: int, t: float) -> tuple[float, float, float]:
         if t < self.start:

@@ -11,7 +11,7 @@ import threading
 from array import array
 import sys
 from dataclasses import dataclass
-from typing import Callable, Iterator
+from typing import TYPE_CHECKING, Callable, Iterator
 
 import mujoco
 import numpy as np
@@ -21,25 +21,21 @@ from .flightlog import BOOL_FIELDS, EXTRA_LAYOUT, EXTRA_WIDTH, ROW_LAYOUT, ROW_W
 from .disturbance import Disturbance
 from .motor import MotorLag
 from .plant import BODY, ROTOR_SPIN, Allocator, VehicleParams, allocation_matrix, build_model, rotor_positions
-from .profiles import Constant, profile_from_config
-from .rotor_faults import SPEED_OFFSET, FaultSet, RotorFault, RotorFaults
+from .rotor_faults import FaultSet, RotorFaults
 from .sensors import AttitudeNoise, Sensors
-from .sensors import any_on as sensors_on
-from .wind import INTENSITY_W20, Wind
+from .wind import Wind
 from .scenario import Scenario, ScenarioError
+
+if TYPE_CHECKING:
+    from .config import InitialStateConfig, ScenarioConfig
 
 TAKEOFF_HEIGHT = 0.05  # m above the start: from here on, floor contact is a crash
 MAX_TILT_CRASH = math.radians(80.0)
 
 
-def vehicle_params(cfg: dict) -> tuple[VehicleParams, VehicleParams]:
+def vehicle_params(cfg: ScenarioConfig) -> tuple[VehicleParams, VehicleParams]:
     """(nominal, true) vehicle parameters of a scenario: the plant carries the model error of Table 4."""
-    v = cfg["vehicle"]
-    nominal = VehicleParams(mass=v["mass"], inertia=tuple(v["inertia"]), arm_length=v["arm_length"], c_t=v["c_t"],
-                            c_m=v["c_m"], c_f=v["c_f"], omega_max=v["omega_max"], gravity=v["gravity"],
-                            layout=v["layout"])
-    me = cfg["model_error"]
-    return nominal, nominal.with_error(me["mass"], tuple(me["inertia"]))
+    return VehicleParams.from_config(cfg.vehicle), VehicleParams.from_config(cfg.vehicle, cfg.model_error)
 
 
 @dataclass
@@ -93,6 +89,11 @@ class InitialState:
     attitude: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad: roll, pitch, yaw
     rates: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad/s: p, q, r
 
+    @classmethod
+    def from_config(cls, initial: InitialStateConfig) -> InitialState:
+        """The `initial` section of a scenario."""
+        return cls(initial.position, initial.velocity, initial.attitude, initial.rates)
+
     @property
     def airborne(self) -> bool:
         """Above the take-off height at t = 0: floor contact from then on is a crash."""
@@ -118,62 +119,40 @@ def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, 
 
 
 def setup(scenario: Scenario, controller: controllers.Controller | None = None) -> Setup:
+    """Everything one flight of `scenario` needs: each part built from its typed section of `scenario.cfg`."""
     cfg = scenario.cfg
-    nominal, plant = vehicle_params(cfg)
-    sim = cfg["sim"]
-    dt = sim["timestep"]
+    nominal = VehicleParams.from_config(cfg.vehicle)  # what the controller is told
+    plant = VehicleParams.from_config(cfg.vehicle, cfg.model_error)  # what flies ([Z25] Table 4)
+    dt = cfg.sim.timestep
+    every = 1 if cfg.sim.control_rate_hz is None else round(1.0 / (cfg.sim.control_rate_hz * dt))
+    n_steps = int(round(cfg.duration / dt))
+    n_control = n_steps // every + 1
+    model, allocator = _build(scenario, nominal, plant)
+    traj = trajectories.from_config(cfg.trajectory)
+    ctrl = controller or controllers.make(cfg.controller, nominal, yaw0=traj(0.0)[9])
+    initial = InitialState.from_config(cfg.initial)
+    omega0 = plant.hover_omega if initial.airborne else 0.0  # a flight that starts in the air: rotors at hover
+    return Setup(model, nominal, plant, allocator, ctrl, traj,
+                 faults=RotorFaults.from_config(cfg.faults, plant.omega_max),
+                 disturbance=Disturbance.from_config(cfg.disturbance),
+                 noise=AttitudeNoise.from_config(cfg.noise, n_control, cfg.seed),
+                 duration=cfg.duration, control_every=every, initial=initial,
+                 motors=MotorLag.from_config(cfg.vehicle, dt, omega0),
+                 rotor_faults=FaultSet.from_config(cfg.faults, plant.omega_max),
+                 wind=Wind.from_config(cfg.wind, n_steps, dt, cfg.seed),
+                 sensors=Sensors.from_config(cfg.sensors, n_control, dt * every, cfg.seed))
+
+
+def _build(scenario: Scenario, nominal: VehicleParams, plant: VehicleParams) -> tuple[mujoco.MjModel, Allocator]:
+    """The compiled plant and the allocation of the nominal vehicle (M_c read off its own compiled model)."""
+    sim = scenario.cfg.sim
     try:  # the schema keeps MuJoCo's own limits; this turns anything it still refuses into bad input
-        model = build_model(plant, dt, sim["integrator"])
-        allocator = Allocator(allocation_matrix(build_model(nominal, dt, sim["integrator"])), nominal.omega_max)
+        model = build_model(plant, sim.timestep, sim.integrator)
+        allocator = Allocator(allocation_matrix(build_model(nominal, sim.timestep, sim.integrator)), nominal.omega_max)
     except (ValueError, OverflowError) as e:  # MuJoCo compile errors are ValueError, so is LinAlgError
         raise ScenarioError(f"{scenario.path}: vehicle: MuJoCo cannot build this vehicle: "
                             f"{str(e).replace('Error: ', '').splitlines()[0]}") from None
-    traj = trajectories.from_config(cfg["trajectory"])
-    ctrl = controller or controllers.make(cfg["controller"], nominal, yaw0=traj(0.0)[9])
-    f = cfg["faults"]
-    delta = [[] for _ in range(4)]
-    for entry in f["rotor_speed"]:
-        delta[entry["rotor"] - 1].append(entry["delta"])
-    faults = RotorFaults(f["onset"], tuple(profile_from_config({"sum": d} if d else 0.0) for d in delta),
-                         plant.omega_max)
-    fault_set = None
-    if f["rotors"]:  # the library: the paper's faults become its first speed offsets (same arithmetic)
-        lib = [RotorFault(i, SPEED_OFFSET, f["onset"], math.inf, p) for i, p in enumerate(faults.delta)
-               if delta[i]]
-        for r in f["rotors"]:
-            value = r["delta"] if r["delta"] is not None else r["k"]
-            lib.append(RotorFault(r["rotor"] - 1, r["kind"], f["onset"] if r["start"] is None else r["start"],
-                                  r["end"], None if value is None else profile_from_config(value)))
-        fault_set = FaultSet(lib, plant.omega_max)
-        faults = RotorFaults(f["onset"], (Constant(0.0),) * 4, plant.omega_max)
-    d = cfg["disturbance"]
-    dist = Disturbance(tuple(profile_from_config(d["force"][a]) for a in "xyz"),
-                       tuple(profile_from_config(d["torque"][a]) for a in "xyz"))
-    every = 1 if sim["control_rate_hz"] is None else round(1.0 / (sim["control_rate_hz"] * dt))
-    n_steps = int(round(cfg["duration"] / dt))
-    nz = cfg["noise"]
-    axes = [nz[a] for a in ("roll", "pitch", "yaw")]
-    noisy = any(a["mean"] or a["variance"] or a["profile"] != 0.0 for a in axes)
-    noise = AttitudeNoise(tuple(a["mean"] for a in axes), tuple(a["variance"] for a in axes),
-                          tuple(profile_from_config(a["profile"]) for a in axes), nz["start"],
-                          n_steps // every + 1, cfg["seed"]) if noisy else None
-    ini = cfg["initial"]
-    initial = InitialState(ini["position"], ini["velocity"], ini["attitude"], ini["rates"])
-    v = cfg["vehicle"]
-    motors = None
-    if v["motor_tau"] > 0.0:  # a flight that starts in the air starts with its rotors at the plant's hover speed
-        motors = MotorLag(v["motor_tau"], dt, v["motor_rate_max"], plant.hover_omega if initial.airborne else 0.0)
-    w = cfg["wind"]
-    tb = w["turbulence"]
-    w20 = tb["w20"] if tb["w20"] is not None else INTENSITY_W20.get(tb["intensity"])
-    turbulence = None if w20 is None else {
-        "w20": w20, "altitude": tb["altitude"],
-        "airspeed": tb["airspeed"] if tb["airspeed"] is not None else math.sqrt(sum(c * c for c in w["mean"]))}
-    wind = Wind(w["mean"], n_steps, dt, turbulence, cfg["seed"]) if turbulence or any(w["mean"]) else None
-    sensors = Sensors(cfg["sensors"], n_steps // every + 1, dt * every, cfg["seed"]) \
-        if sensors_on(cfg["sensors"]) else None
-    return Setup(model, nominal, plant, allocator, ctrl, traj, faults, dist, noise, cfg["duration"], every, initial,
-                 motors=motors, rotor_faults=fault_set, wind=wind, sensors=sensors)
+    return model, allocator
 
 
 # MuJoCo warnings after which it has reset the state (auto-reset): the flight cannot go on.

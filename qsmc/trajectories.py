@@ -15,9 +15,12 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import TYPE_CHECKING, Callable, Protocol
 
 from .spec import ListOf, Map, Num, Spec, Vec
+
+if TYPE_CHECKING:
+    from .config import HexagonConfig, SpiralConfig, TrajectoryConfig, WaypointsConfig
 
 # (x, y, z, vx, vy, vz, ax, ay, az, yaw, yaw_rate)
 Ref = tuple[float, float, float, float, float, float, float, float, float, float, float]
@@ -141,7 +144,8 @@ class Kind:
 
     name: str
     fields: dict[str, Spec]
-    factory: Callable[[dict], Trajectory] = field(compare=False)
+    factory: Callable[[TrajectoryConfig], Trajectory] = field(compare=False)  # the validated block (its keys
+    # as attributes and items; the built-in kinds' blocks are qsmc.config classes, e.g. HexagonConfig)
     doc: str = ""
 
 
@@ -182,16 +186,28 @@ def kinds() -> dict[str, Kind]:
     return dict(_KINDS)
 
 
-def from_config(cfg: dict) -> Trajectory:
-    """Build a trajectory from the validated ``trajectory:`` block of a scenario."""
-    kind = kinds().get(cfg["kind"])
+def from_config(cfg: TrajectoryConfig) -> Trajectory:
+    """Build a trajectory from the validated ``trajectory:`` section of a scenario, by its registered kind."""
+    kind = kinds().get(cfg.kind)
     if kind is None:
-        raise ValueError(f"unknown trajectory kind {cfg['kind']!r}")
+        raise ValueError(f"unknown trajectory kind {cfg.kind!r}")
     return kind.factory(cfg)
 
 
-def _yaw(cfg: dict) -> YawSteps:
-    return YawSteps(tuple((float(a), float(b)) for a, b in cfg["yaw_steps"]))
+def _yaw(cfg: HexagonConfig | SpiralConfig) -> YawSteps:
+    return YawSteps(tuple((float(a), float(b)) for a, b in cfg.yaw_steps))
+
+
+def _hexagon(c: HexagonConfig) -> Hexagon:
+    return Hexagon(speed=c.speed, altitude=c.altitude, yaw=_yaw(c))
+
+
+def _spiral(c: SpiralConfig) -> Spiral:
+    return Spiral(radius=c.radius, omega=c.omega, climb_rate=c.climb_rate, yaw=_yaw(c))
+
+
+def _waypoints(c: WaypointsConfig) -> Waypoints:
+    return Waypoints([(w.t, *w.pos, w.yaw) for w in c.waypoints])
 
 
 WAYPOINT = Map({"t": Num(ge=0.0, unit="s"), "pos": Vec(3), "yaw": Num(0.0, unit="rad")}, default_ok=False,
@@ -200,11 +216,9 @@ YAW_STEPS = ListOf(Vec(2), default=list(PAPER_YAW_STEPS), min_len=1)
 
 register(Kind("hexagon", {"speed": Num(0.05, gt=0.0, unit="m/s"), "altitude": Num(0.5, unit="m"),
                           "yaw_steps": YAW_STEPS},
-              lambda c: Hexagon(speed=c["speed"], altitude=c["altitude"], yaw=_yaw(c)), "[Z25] eqs. 58-61"))
+              _hexagon, "[Z25] eqs. 58-61"))
 register(Kind("spiral", {"radius": Num(0.5, gt=0.0, unit="m"), "omega": Num(0.5, gt=0.0, unit="rad/s"),
                          "climb_rate": Num(0.025, unit="m/s"), "yaw_steps": YAW_STEPS},
-              lambda c: Spiral(radius=c["radius"], omega=c["omega"], climb_rate=c["climb_rate"], yaw=_yaw(c)),
-              "[Z25] eqs. 62-65"))
+              _spiral, "[Z25] eqs. 62-65"))
 register(Kind("waypoints", {"waypoints": ListOf(WAYPOINT, min_len=1)},  # each waypoint has its own yaw
-              lambda c: Waypoints([(w["t"], *w["pos"], w["yaw"]) for w in c["waypoints"]]),
-              "timed waypoints, piecewise linear"))
+              _waypoints, "timed waypoints, piecewise linear"))

@@ -8,7 +8,11 @@ on its own in MuJoCo's viewer, and tests/test_plant.py checks the two agree.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .config import ModelErrorConfig, VehicleConfig
 
 
 @dataclass(frozen=True)
@@ -24,6 +28,14 @@ class VehicleParams:
     omega_max: float = 1200.0  # rad/s ([S21])
     gravity: float = 9.78  # m/s^2
     layout: str = "+"  # rotor layout, a key of airframes.LAYOUTS; M_c follows from the compiled model
+
+    @classmethod
+    def from_config(cls, vehicle: VehicleConfig, model_error: ModelErrorConfig | None = None) -> VehicleParams:
+        """The nominal vehicle of a scenario's `vehicle` section (what the controller is told); with the
+        `model_error` section, the true plant of [Z25] Table 4 (`with_error`)."""
+        given = {f.name: vehicle[f.name] for f in fields(cls)}
+        nominal = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in given.items()})
+        return nominal if model_error is None else nominal.with_error(model_error.mass, tuple(model_error.inertia))
 
     @property
     def hover_omega(self) -> float:

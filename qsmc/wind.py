@@ -20,8 +20,12 @@ Both loops only read the table.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .config import WindConfig
 
 FT = 0.3048  # m
 KNOT = 0.514444  # m/s
@@ -139,6 +143,18 @@ class Wind:
             table[:, 2] += uvw[:, 2]
         self.mean = mean
         self.table = np.ascontiguousarray(table)  # the Python loop reads it as lists (table.tolist()), the C as is
+
+    @classmethod
+    def from_config(cls, wind: WindConfig, n_steps: int, dt: float, seed: int) -> Wind | None:
+        """The wind of a scenario's `wind` section over n_steps physics steps of `dt` s; None when it has no mean
+        and no turbulence. W20 is `turbulence.w20`, else the intensity's (INTENSITY_W20); the Dryden airspeed is
+        `turbulence.airspeed`, else |mean|."""
+        tb = wind.turbulence
+        w20 = tb.w20 if tb.w20 is not None else INTENSITY_W20.get(tb.intensity)
+        turbulence = None if w20 is None else {
+            "w20": w20, "altitude": tb.altitude,
+            "airspeed": tb.airspeed if tb.airspeed is not None else math.sqrt(sum(c * c for c in wind.mean))}
+        return cls(wind.mean, n_steps, dt, turbulence, seed) if turbulence or any(wind.mean) else None
 
     def __call__(self, k: int) -> tuple[float, float, float]:
         """The wind at physics step k (m/s, world frame)."""
