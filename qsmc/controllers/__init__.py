@@ -7,6 +7,8 @@ notebook's own) is listed too.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from ..vehicle import VehicleParams
 from .base import Controller, Meas, Wrench, sat, sig
 from .registry import Entry, Gain, block, get, names, register, unregister
@@ -14,9 +16,13 @@ from .registry import Entry, Gain, block, get, names, register, unregister
 __all__ = ["Controller", "Meas", "Wrench", "Entry", "Gain", "block", "get", "names", "register", "unregister",
            "make", "KINDS", "TITLES", "sat", "sig"]
 
+if TYPE_CHECKING:
+    from ..config import ControllerConfig
 
-def make(cfg: dict, vehicle: VehicleParams, yaw0: float = 0.0) -> Controller:
-    """Build the controller described by a validated ``controller:`` block with nominal `vehicle`."""
+
+def make(cfg: ControllerConfig, vehicle: VehicleParams, yaw0: float = 0.0) -> Controller:
+    """Build the controller a scenario's validated ``controller:`` section names, with nominal `vehicle`; its
+    factory gets the section's gain blocks (`GainBlock`s, the shared `shaping` a `ShapingConfig`)."""
     try:
         entry = get(cfg["kind"])
     except KeyError as e:

@@ -17,8 +17,13 @@ first and second derivatives. See docs/controllers.md, "Thrust and attitude refe
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Mapping
+
 from .command_filter import CommandFilter, wrap_near
 from .registry import Gain, block
+
+if TYPE_CHECKING:
+    from ..config import ShapingConfig
 
 # Shared by every controller (the `shaping:` block of each); qsmc's choices, docs/controllers.md.
 SHAPING = block(
@@ -34,7 +39,10 @@ class AttitudeReference:
 
     __slots__ = ("m", "g", "tan_tilt", "min_lift", "f_roll", "f_pitch", "f_yaw")
 
-    def __init__(self, mass: float, gravity: float, shaping: dict, yaw0: float = 0.0) -> None:
+    def __init__(self, mass: float, gravity: float, shaping: ShapingConfig | Mapping[str, float],
+                 yaw0: float = 0.0) -> None:
+        """`shaping`: a controller's `shaping` section (`ShapingConfig`), or a mapping of some of its keys
+        (the others take SHAPING's defaults)."""
         unknown = set(shaping) - set(SHAPING)
         if unknown:
             raise TypeError(f"unknown shaping keys: {', '.join(sorted(unknown))}")
