@@ -10,10 +10,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cache, cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .flightlog import FlightLog
+
+if TYPE_CHECKING:
+    from .config import ScenarioConfig
 
 
 
@@ -30,11 +34,11 @@ class Settings:
     duration: float | None = None  # s: the planned end; a window up to it runs past an earlier crash
 
     @classmethod
-    def of(cls, cfg: dict) -> Settings:
-        """The settings of a validated scenario's cfg."""
-        m, f = cfg["metrics"], cfg["faults"]
-        return cls(m["settle"], m["recovery"]["band"], m["recovery"]["hold"], m["lost_band"], f["onset"],
-                   bool(f["rotor_speed"] or f["rotors"]), cfg["duration"])
+    def of(cls, cfg: ScenarioConfig) -> Settings:
+        """The settings of a validated scenario's cfg (its `metrics` section, the fault onset, the duration)."""
+        m, f = cfg.metrics, cfg.faults
+        return cls(m.settle, m.recovery.band, m.recovery.hold, m.lost_band, f.onset, bool(f.rotor_speed or f.rotors),
+                   cfg.duration)
 
 
 @cache

@@ -634,7 +634,7 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
     s = setup(scenario, controller)
     cfg = scenario.cfg
     settings = metrics.Settings.of(cfg)
-    asserted = [a for a in cfg["assertions"] if metrics.applies(a, s.controller.name)]  # the rest: other kinds' (skipped)
+    asserted = [a for a in cfg.assertions if metrics.applies(a, s.controller.name)]  # the rest: other kinds' (skipped)
     n_steps = int(round(s.duration / s.model.opt.timestep))
     if keep == "auto":
         keep = "memory" if log_fits_in_memory(n_steps, len(s.controller.telemetry_names)) else "none"
@@ -662,7 +662,7 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
         acc.finish(log.crash_time)
     windows = acc if acc is not None else metrics.Windows(log, settings)  # the assertions and the summary share it
     result = RunResult(scenario, log, [], None, wall, s.plant,
-                       [a for a in cfg["assertions"] if not metrics.applies(a, log.controller)], windows)
+                       [a for a in cfg.assertions if not metrics.applies(a, log.controller)], windows)
 
     def judge(summary: bool) -> None:
         result.assertions = metrics.check_assertions(log, asserted, settings, windows)
@@ -727,7 +727,7 @@ def _rrd_params(sc: Scenario, plant: VehicleParams, controller: str) -> dict:
 
 def _log_every(sc: Scenario) -> int:
     """Steps per row sent to the .rrd (output.log_rate_hz)."""
-    return max(1, round(1.0 / (sc.cfg["output"]["log_rate_hz"] * sc.cfg["sim"]["timestep"])))
+    return max(1, round(1.0 / (sc.cfg.output.log_rate_hz * sc.cfg.sim.timestep)))
 
 
 def _pick(log: FlightLog, idx: np.ndarray) -> FlightLog:
