@@ -448,7 +448,7 @@ class Record(dict):
 
     def _frozen(self, *args, **kwargs):
         raise TypeError("a scenario's configuration is read-only: use .replace(key=value), "
-                        "scenario.replace(sc, 'a.b=value') or a --set override")
+                        "scenario.with_overrides(sc, ['a.b=value']) or a --set override")
 
     __setitem__ = __delitem__ = __setattr__ = __delattr__ = _frozen
     clear = pop = popitem = setdefault = update = __ior__ = _frozen  # type: ignore[assignment]
