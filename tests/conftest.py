@@ -11,28 +11,14 @@ SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """One bytecode cache, in a temporary directory, for every Python process the session starts (the
-    pytest-xdist workers and the tests' `qsmc ...` subprocesses, which inherit the environment): with
-    PYTHONDONTWRITEBYTECODE set (as in this project's sandbox and many CI images) each of them compiled qsmc
-    from source again, 0.2 s of CPU each. Nothing is written beside the sources, and the cache goes at the end."""
-    if hasattr(config, "workerinput"):  # an xdist worker: its controller has set the environment up
-        return
-    import os
-    import sys
-    import tempfile
+    """Python's bytecode cache for the Python processes the session starts (the pytest-xdist workers and the
+    tests' `qsmc ...` subprocesses, which inherit the environment). With PYTHONDONTWRITEBYTECODE set (as in this
+    project's sandbox and many CI images) every one of them compiled qsmc from source again, 0.2 s of CPU each;
+    without it, the first one writes qsmc/__pycache__ (git-ignored), as Python does by default."""
+    if not hasattr(config, "workerinput"):  # the controller: the workers and their subprocesses inherit this
+        import os
 
-    config._qsmc_pycache = cache = tempfile.mkdtemp(prefix="qsmc-tests-pycache-")
-    os.environ["PYTHONPYCACHEPREFIX"] = cache
-    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
-    sys.pycache_prefix, sys.dont_write_bytecode = cache, False
-
-
-def pytest_unconfigure(config: pytest.Config) -> None:
-    cache = getattr(config, "_qsmc_pycache", None)
-    if cache is not None:
-        import shutil
-
-        shutil.rmtree(cache, ignore_errors=True)
+        os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
