@@ -173,12 +173,11 @@ def test_full_disk_at_the_start_of_the_rrd(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_full_disk_mid_rrd_keeps_the_previous_file(tmp_path: Path) -> None:
     """The file system fills in the middle of the .rrd: the previous complete recording stays under the name."""
-    probe = tmp_path / "probe.rrd"
-    assert qsmc("run", str(FAULT), "--set", "duration=2", "--out", str(probe), *QUIET, cwd=tmp_path).returncode == 0
+    probe = tmp_path / "probe.rrd"  # the two files it needs are made in this process; the run that fails is real
+    assert cli.main(["run", str(FAULT), "--set", "duration=2", "--out", str(probe), *QUIET]) == cli.EXIT_OK
     full = probe.stat().st_size
     previous = tmp_path / "previous.rrd"
-    assert qsmc("run", str(FAULT), "--set", "duration=0.3", "--out", str(previous), *QUIET,
-                cwd=tmp_path).returncode == 0
+    assert cli.main(["run", str(FAULT), "--set", "duration=0.3", "--out", str(previous), *QUIET]) == cli.EXIT_OK
     room = previous.stat().st_size + full // 2  # the previous file, and half of the new one
     with tmpfs(tmp_path / "disk", -(-room // 4096) * 4096) as disk:
         out = disk / "x.rrd"
@@ -196,8 +195,7 @@ def test_full_disk_in_compare(tmp_path: Path) -> None:
     """qsmc compare: a full disk at the tables, and one that fills in the middle of compare.rrd."""
     args = ["compare", str(FAULT), "--controllers", "proposed", "--set", "duration=2", "--set", ALWAYS,
             "--set", "compare.assertions=[]", "--no-figures"]
-    probe = qsmc(*args, "--out", str(tmp_path / "probe"), cwd=tmp_path)
-    assert probe.returncode == 0, probe.stderr
+    assert cli.main([*args, "--out", str(tmp_path / "probe")]) == cli.EXIT_OK  # the sizes; the failing runs are real
     sizes = {p.name: p.stat().st_size for p in (tmp_path / "probe").iterdir()}
     assert sorted(sizes) == ["compare.rrd", "table.csv", "table.md"]
     with tmpfs(tmp_path / "full", 256 * 1024) as disk:
