@@ -72,8 +72,10 @@ def test_short_tuning_improves_and_repeats_exactly(tmp_path):
 @pytest.mark.slow
 def test_killed_study_resumes_where_it_stopped(tmp_path):
     """A real `qsmc tune` process killed mid-study; running it again finishes the budget, no trial lost or
-    doubled, and ends with the same trials as an uninterrupted study."""
-    train = _train_file(tmp_path, trials=6, batch=1)
+    doubled, and ends with the same trials as an uninterrupted study. It is killed after its first trial, with
+    nine to go (about 2 s of flying): a busy machine must not let it finish before the kill arrives."""
+    trials = 10
+    train = _train_file(tmp_path, trials=trials, batch=1)
     out = tmp_path / "g" / "btsmc.yaml"
     db = out.with_suffix(".db")
     cmd = [sys.executable, "-m", "qsmc", "tune", str(train), "--controller", "btsmc", "--out", str(out),
@@ -81,13 +83,13 @@ def test_killed_study_resumes_where_it_stopped(tmp_path):
     p = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     seen = []
     deadline = time.monotonic() + 300
-    while time.monotonic() < deadline:  # wait for two finished trials, then kill it mid-flight
+    while time.monotonic() < deadline:  # wait for the first finished trial, then kill it mid-flight
         line = p.stderr.readline()
         if not line:
             break
         if line.strip().startswith("trial"):
             seen.append(line)
-            if len(seen) == 2:
+            if len(seen) == 1:
                 p.send_signal(signal.SIGKILL)
                 break
     p.wait(timeout=60)
@@ -95,14 +97,14 @@ def test_killed_study_resumes_where_it_stopped(tmp_path):
     assert not out.exists()  # killed before the end: no gains file
     before = _study(db, "btsmc").trials
     finished = [t for t in before if t.state.is_finished()]
-    assert 2 <= len(finished) < 6
+    assert 1 <= len(finished) < trials
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=600)
     assert r.returncode == 0, r.stderr
     after = sorted(_study(db, "btsmc").trials, key=lambda t: t.number)
-    assert [t.number for t in after] == list(range(6)) and all(t.state.name == "COMPLETE" for t in after)
+    assert [t.number for t in after] == list(range(trials)) and all(t.state.name == "COMPLETE" for t in after)
     assert [t.params for t in after[:len(finished)]] == [t.params for t in sorted(finished, key=lambda t: t.number)]
     # the resumed lines continue the numbering
-    assert f"trial    {len(finished)}" in r.stderr or any(f"trial    {n}" in r.stderr for n in range(len(finished), 6))
+    assert f"trial    {len(finished)}" in r.stderr or any(f"trial    {n}" in r.stderr for n in range(len(finished), trials))
     # ... and the study is the one an uninterrupted run makes
     training = tune.load_training(train, SHORT)
     with tune.Runner("local", 1) as runner:
@@ -111,7 +113,7 @@ def test_killed_study_resumes_where_it_stopped(tmp_path):
     assert [t.params for t in whole] == [t.params for t in after]
     assert [t.value for t in whole] == [t.value for t in after]
     summary = json.loads(out.with_name("btsmc.summary.json").read_text())
-    assert summary["trials"] == 6 and summary["best_value"] == min(t.value for t in after)
+    assert summary["trials"] == trials and summary["best_value"] == min(t.value for t in after)
     # the gains file flies: a scenario naming it gets the best trial's gains
     sc = scenario.load(ROOT / "scenarios" / "hexagon_fault.yaml", [f"compare.gains.btsmc.gains_file={out}"])
     best = min(after, key=lambda t: t.value)
