@@ -328,7 +328,7 @@ def test_rerun_skips_finished_flights_and_gives_the_same_rows(reference, tmp_pat
 
     copy = tmp_path / "out"
     shutil.copytree(out, copy)
-    r = qsmc("sweep", str(write(tmp_path, SMALL)), "--out", str(copy), "--no-rrd", cwd=tmp_path)
+    r = qsmc("sweep", str(write(tmp_path, SMALL)), "--out", str(copy), "--no-rrd", "--no-figures", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "12 already flown, 0 to fly" in r.stderr
     assert same(rows_of(copy), rows)
@@ -360,7 +360,7 @@ def test_killed_sweep_keeps_every_finished_row_and_resumes(reference, tmp_path: 
     kept = journal.read(out / "rows.jsonl")
     assert 3 <= len(kept) < 12
     assert not (out / "rows.parquet").exists()
-    r = qsmc("sweep", str(p), "--out", str(out), "--no-rrd", cwd=tmp_path)
+    r = qsmc("sweep", str(p), "--out", str(out), "--no-rrd", "--no-figures", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert f"{len(kept)} already flown, {12 - len(kept)} to fly" in r.stderr
     assert same(rows_of(out), ref)
@@ -450,7 +450,7 @@ def test_two_writers_the_second_is_refused(reference, tmp_path: Path) -> None:
     finally:
         holder.kill()
         holder.wait()
-    r = qsmc("sweep", str(p), "--out", str(out), "--no-rrd", cwd=tmp_path)  # the lock went with its process
+    r = qsmc("sweep", str(p), "--out", str(out), "--no-rrd", "--no-figures", cwd=tmp_path)  # the lock went with it
     assert r.returncode == 0, r.stderr
     assert same(rows_of(out), ref)
 
@@ -472,7 +472,7 @@ def tiny_tmpfs(tmp_path: Path):
 
 def test_full_disk_keeps_every_written_row(tiny_tmpfs: Path, tmp_path: Path) -> None:
     out = tiny_tmpfs / "out"
-    r = qsmc("sweep", str(write(tmp_path, SMALL)), "--out", str(out), "--no-rrd", cwd=tmp_path)
+    r = qsmc("sweep", str(write(tmp_path, SMALL)), "--out", str(out), "--no-rrd", "--no-figures", cwd=tmp_path)
     assert r.returncode == 3, r.stderr  # an output file could not be written
     last = r.stderr.splitlines()[-1]
     assert last.startswith("qsmc: ") and "No space left on device" in last and "Traceback" not in r.stderr
@@ -487,7 +487,7 @@ def test_full_disk_keeps_every_written_row(tiny_tmpfs: Path, tmp_path: Path) -> 
 def test_ctrl_c_keeps_the_rows_ends_the_workers_and_exits_130(tmp_path: Path) -> None:
     p = write(tmp_path, SMALL)
     out = tmp_path / "out"
-    proc = popen("sweep", str(p), "--out", str(out), "--jobs", "2", "--no-rrd", cwd=tmp_path)
+    proc = popen("sweep", str(p), "--out", str(out), "--jobs", "2", "--no-rrd", "--no-figures", cwd=tmp_path)
     deadline = time.monotonic() + 120
     while _journal_lines(out / "rows.jsonl") < 2 and time.monotonic() < deadline:
         time.sleep(0.01)
