@@ -37,23 +37,23 @@ def _probe_rate(flights: list, seconds: float = 2.0) -> dict[str, float]:
         if f.controller in rate:
             continue
         sc = f.spec.scenario
-        cfg = sc.cfg.replace(duration=min(seconds, sc.cfg["duration"]))
+        cfg = sc.cfg.replace(duration=min(seconds, sc.cfg.duration))
         row = engines.fly(engines.FlightSpec(dataclasses.replace(sc, cfg=cfg), ""))
-        rate[f.controller] = row["wall_time"] / cfg["duration"]
+        rate[f.controller] = row["wall_time"] / cfg.duration
     return rate
 
 
 def _estimate(flights: list, rows: dict, processes: int) -> tuple[float, str]:
     done = [f for f in flights if f.spec.key in rows and rows[f.spec.key].get("wall_time")]
     if done:
-        sim_s = sum(f.spec.scenario.cfg["duration"] for f in done)
+        sim_s = sum(f.spec.scenario.cfg.duration for f in done)
         per = {None: sum(rows[f.spec.key]["wall_time"] for f in done) / sim_s}
         how = f"from the wall time of {len(done)} finished flights"
     else:
         per = _probe_rate(flights)
         how = "from a 2 s probe flight of each controller in this process"
     todo = [f for f in flights if f.spec.key not in rows]
-    cpu = sum(f.spec.scenario.cfg["duration"] * per.get(f.controller, per.get(None, 0.0)) for f in todo)
+    cpu = sum(f.spec.scenario.cfg.duration * per.get(f.controller, per.get(None, 0.0)) for f in todo)
     return cpu / processes, how
 
 
@@ -259,7 +259,7 @@ def _write_worst(sw, flights, table, out: Path, written: list) -> list[str]:
             again = engines.measure(log, spec.scenario.cfg)
             same = all(repr(again[c]) == repr(r[c]) for c in again)
             name = f"{kind}_{rank}_flight{r['index']}"
-            every = max(1, round(1.0 / (spec.scenario.cfg["output"]["log_rate_hz"] * s.model.opt.timestep)))
+            every = max(1, round(1.0 / (spec.scenario.cfg.output.log_rate_hz * s.model.opt.timestep)))
             logs[name] = log.decimated(every)
             params[f"{name}.flight"] = f"{r['index']}: {sweep_mod.describe(flights[r['index']].point)}, seed {r['seed']}"
             params[f"{name}.state"] = results.worst_text(r)

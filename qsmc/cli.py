@@ -226,7 +226,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     from . import compare
 
-    names = kinds or list(sc.cfg["compare"]["controllers"])
+    names = kinds or list(sc.cfg.compare.controllers)
     print(f"{sc.name}: flying {', '.join(names)} ({args.jobs or compare.default_jobs()} processes)", file=sys.stderr)
     result = compare.run(sc, kinds, args.jobs)
     print(f"\n{sc.name}: qsmc compare, {sc.cfg['duration']:g} s, seed {sc.cfg['seed']}")
@@ -323,12 +323,12 @@ def cmd_run(args: argparse.Namespace) -> int:
             sc = scn.for_controller(sc, args.controller)
         except KeyError as e:
             raise BadInput(f"--controller {args.controller}: {e.args[0]}") from None
-    out = None if args.no_rrd else _output_path(args.out, sc.cfg["output"]["rrd"], sc.name)
+    out = None if args.no_rrd else _output_path(args.out, sc.cfg.output.rrd, sc.name)
     from . import sim  # MuJoCo and NumPy load only once the input is known to be good
 
     progress = None
     if not args.quiet and sys.stderr.isatty():
-        progress = sim.progress_printer(sc.cfg["duration"])
+        progress = sim.progress_printer(sc.cfg.duration)
     try:
         result = sim.run(sc, None if out is None else str(out), progress=progress, defer_rrd_error=True)
     finally:

@@ -43,6 +43,8 @@ from .scenario import Scenario
 if TYPE_CHECKING:
     from multiprocessing.pool import Pool
 
+    from .config import ScenarioConfig
+
 # (key, Markdown header, CSV unit); the window words are filled in by _headers
 COLUMNS = (
     "rmse_pre", "max_pre", "rmse_post", "max_post", "rmse_att", "crash_time", "lost_time", "recovery_time",
@@ -96,11 +98,11 @@ class Comparison:
 
     @property
     def onset(self) -> float:
-        return self.cfg["faults"]["onset"]
+        return self.cfg.faults.onset
 
     @property
     def has_fault(self) -> bool:
-        return bool(self.cfg["faults"]["rotor_speed"] or self.cfg["faults"]["rotors"])
+        return bool(self.cfg.faults.rotor_speed or self.cfg.faults.rotors)
 
     @property
     def passed(self) -> bool:
@@ -125,17 +127,17 @@ def _windowed(log: FlightLog, name: str, after: float | None, before: float | No
     return (windows or metrics.Windows(log, settings)).metric(name, after, before)
 
 
-def table_row(log: FlightLog, cfg: dict, windows: metrics.Windows | None = None) -> tuple[dict[str, float], frozenset[str]]:
+def table_row(log: FlightLog, cfg: ScenarioConfig, windows: metrics.Windows | None = None) -> tuple[dict[str, float], frozenset[str]]:
     """The metrics of one flight for the comparison table (full-rate log)."""
     with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's values are inf or nan: no warning
         return _table_row(log, cfg, windows)
 
 
-def _table_row(log: FlightLog, cfg: dict, windows: metrics.Windows | None) -> tuple[dict[str, float], frozenset[str]]:
+def _table_row(log: FlightLog, cfg: ScenarioConfig, windows: metrics.Windows | None) -> tuple[dict[str, float], frozenset[str]]:
     st = metrics.Settings.of(cfg)
     sp = metrics.spans(st)  # the named windows, as qsmc run's summary has them
     pre, post, track = sp["pre"], sp["post"], sp["tracking"]
-    settle, onset, end = st.settle, st.onset, cfg["duration"]
+    settle, onset, end = st.settle, st.onset, cfg.duration
     crash = log.crash_time
     win = windows or metrics.Windows(log, st)
     m = win.metric
@@ -198,15 +200,15 @@ def fly(sc: Scenario, kind: str, keep_every: int | None = None) -> Flight:
     st = metrics.Settings.of(cfg)
     windows = metrics.Windows(log, st)
     row, truncated = table_row(log, cfg, windows)
-    comparisons = cfg["compare"]["assertions"]
+    comparisons = cfg.compare.assertions
     values = tuple(_windowed(log, a["metric"], a["after"], a["before"], st, windows)
                    if _is_comparison(a) and kind in (a["controller"], *a["less_than"], *a["greater_than"])
                    else math.nan for a in comparisons)
     claims = {i: metrics.evaluate(log, a, st, windows, text=f"{a['metric']}{_window_text(a)}: {kind} {_bound(a)}")
               for i, a in enumerate(comparisons) if not _is_comparison(a) and a["controller"] == kind}
-    every = keep_every or max(1, round(1.0 / (cfg["output"]["log_rate_hz"] * cfg["sim"]["timestep"])))
+    every = keep_every or max(1, round(1.0 / (cfg.output.log_rate_hz * cfg.sim.timestep)))
     return Flight(kind, log.decimated(every), row, truncated, values, own,
-                  {k: v for k, v in cfg["controller"].items()}, wall, claims)
+                  dict(cfg.controller), wall, claims)
 
 
 def _is_comparison(a: dict) -> bool:
@@ -341,7 +343,7 @@ def run(sc: Scenario, kinds: list[str] | None = None, jobs: int | None = None) -
     one process, the Comparison keeps them for `write_figures`, which ends them; `Comparison.close` ends
     them too, as does dropping the Comparison.
     """
-    kinds = list(kinds if kinds is not None else sc.cfg["compare"]["controllers"])
+    kinds = list(kinds if kinds is not None else sc.cfg.compare.controllers)
     for k in kinds:
         if k not in registry.names():
             raise ValueError(f"unknown controller kind {k!r}; expected one of {', '.join(registry.names())}")
@@ -402,10 +404,10 @@ def check(c: Comparison) -> None:
     c.results, c.skipped = [], []
     for kind, f in c.flights.items():
         c.results.extend((kind, r) for r in f.assertions)
-    for a in c.cfg["assertions"]:
+    for a in c.cfg.assertions:
         if a["controller"] not in c.flights and a["controller"] not in (None, "any"):
             c.skipped.append(f"{a['controller']}: {a['metric']}{_window_text(a)} (not flown)")
-    for i, a in enumerate(c.cfg["compare"]["assertions"]):
+    for i, a in enumerate(c.cfg.compare.assertions):
         who = a["controller"]
         name = f"{a['metric']}{_window_text(a)}"
         if not _is_comparison(a):  # a claim on one flight, evaluated where it flew

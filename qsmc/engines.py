@@ -34,9 +34,12 @@ import traceback
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import TYPE_CHECKING, Iterable, Iterator
 
 from .scenario import Scenario
+
+if TYPE_CHECKING:
+    from .config import ScenarioConfig
 
 ROW_VERSION = 1  # part of every flight key: change it when the numbers in a row change meaning
 # keys of the resolved scenario that do not change a flight or its row (left out of the flight key)
@@ -71,7 +74,7 @@ class FlightSpec:
 
     @property
     def kind(self) -> str:
-        return self.scenario.cfg["controller"]["kind"]
+        return self.scenario.cfg.controller.kind
 
     @classmethod
     def of(cls, sc: Scenario, kind: str | None = None) -> "FlightSpec":
@@ -96,7 +99,7 @@ def fly(spec: FlightSpec) -> dict:
     return row
 
 
-def measure(log, cfg: dict) -> dict:
+def measure(log, cfg: ScenarioConfig) -> dict:
     """The row of a flown log (without wall_time): success, crash, the metrics of `metric_names`."""
     from . import compare, metrics
 
