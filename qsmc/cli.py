@@ -229,7 +229,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     names = kinds or list(sc.cfg.compare.controllers)
     print(f"{sc.name}: flying {', '.join(names)} ({args.jobs or compare.default_jobs()} processes)", file=sys.stderr)
     result = compare.run(sc, kinds, args.jobs)
-    print(f"\n{sc.name}: qsmc compare, {sc.cfg['duration']:g} s, seed {sc.cfg['seed']}")
+    print(f"\n{sc.name}: qsmc compare, {sc.cfg.duration:g} s, seed {sc.cfg.seed}")
     print(compare.table_text(result))
     for f in result.flights.values():
         if f.crashed:

@@ -127,13 +127,15 @@ def _windowed(log: FlightLog, name: str, after: float | None, before: float | No
     return (windows or metrics.Windows(log, settings)).metric(name, after, before)
 
 
-def table_row(log: FlightLog, cfg: ScenarioConfig, windows: metrics.Windows | None = None) -> tuple[dict[str, float], frozenset[str]]:
+def table_row(log: FlightLog, cfg: ScenarioConfig,
+              windows: metrics.Windows | None = None) -> tuple[dict[str, float], frozenset[str]]:
     """The metrics of one flight for the comparison table (full-rate log)."""
     with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's values are inf or nan: no warning
         return _table_row(log, cfg, windows)
 
 
-def _table_row(log: FlightLog, cfg: ScenarioConfig, windows: metrics.Windows | None) -> tuple[dict[str, float], frozenset[str]]:
+def _table_row(log: FlightLog, cfg: ScenarioConfig,
+               windows: metrics.Windows | None) -> tuple[dict[str, float], frozenset[str]]:
     st = metrics.Settings.of(cfg)
     sp = metrics.spans(st)  # the named windows, as qsmc run's summary has them
     pre, post, track = sp["pre"], sp["post"], sp["tracking"]
