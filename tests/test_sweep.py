@@ -46,9 +46,23 @@ def qsmc(*args: str, cwd: Path, **kw) -> subprocess.CompletedProcess:
                           timeout=300, stdin=subprocess.DEVNULL, **kw)
 
 
-def popen(*args: str, cwd: Path) -> subprocess.Popen:
+def slow_popen(*args: str, cwd: Path, delay: float = 0.2) -> subprocess.Popen:
+    """`qsmc sweep ARGS` in a process of its own whose flights each wait `delay` s before their set-up (in the
+    forked workers too), with the rows `qsmc sweep` gives (wall_time aside). A flight of SMALL takes 25 ms, so a
+    kill or an interrupt sent after the first rows had only about 0.2 s to arrive before the sweep ended; on a
+    busy machine that is too little. With the wait it has seconds."""
+    script = textwrap.dedent(f"""
+        import sys, time
+        from qsmc import cli, sim
+        real = sim.setup
+        def setup(*a, **k):
+            time.sleep({delay!r})
+            return real(*a, **k)
+        sim.setup = setup
+        sys.exit(cli.main(["sweep", *sys.argv[1:]]))
+    """)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.Popen([sys.executable, "-m", "qsmc", *args], cwd=cwd, env=env, stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-c", script, *args], cwd=cwd, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
 
 
@@ -351,7 +365,7 @@ def test_killed_sweep_keeps_every_finished_row_and_resumes(reference, tmp_path: 
     _, ref = reference
     p = write(tmp_path, SMALL)
     out = tmp_path / "out"
-    proc = popen("sweep", str(p), "--out", str(out), "--jobs", "1", "--no-rrd", cwd=tmp_path)
+    proc = slow_popen(str(p), "--out", str(out), "--jobs", "1", "--no-rrd", cwd=tmp_path)
     deadline = time.monotonic() + 120
     while _journal_lines(out / "rows.jsonl") < 3 and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.02)
@@ -392,7 +406,7 @@ def test_killed_worker_loses_nothing(reference, tmp_path: Path) -> None:
     _, ref = reference
     p = write(tmp_path, SMALL)
     out = tmp_path / "out"
-    proc = popen("sweep", str(p), "--out", str(out), "--jobs", "2", "--no-rrd", "--no-figures", cwd=tmp_path)
+    proc = slow_popen(str(p), "--out", str(out), "--jobs", "2", "--no-rrd", "--no-figures", cwd=tmp_path)
     deadline = time.monotonic() + 120
     while _journal_lines(out / "rows.jsonl") < 1 and time.monotonic() < deadline:
         time.sleep(0.01)
@@ -487,7 +501,7 @@ def test_full_disk_keeps_every_written_row(tiny_tmpfs: Path, tmp_path: Path) -> 
 def test_ctrl_c_keeps_the_rows_ends_the_workers_and_exits_130(tmp_path: Path) -> None:
     p = write(tmp_path, SMALL)
     out = tmp_path / "out"
-    proc = popen("sweep", str(p), "--out", str(out), "--jobs", "2", "--no-rrd", "--no-figures", cwd=tmp_path)
+    proc = slow_popen(str(p), "--out", str(out), "--jobs", "2", "--no-rrd", "--no-figures", cwd=tmp_path)
     deadline = time.monotonic() + 120
     while _journal_lines(out / "rows.jsonl") < 2 and time.monotonic() < deadline:
         time.sleep(0.01)
