@@ -121,8 +121,7 @@ def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, 
 def setup(scenario: Scenario, controller: controllers.Controller | None = None) -> Setup:
     """Everything one flight of `scenario` needs: each part built from its typed section of `scenario.cfg`."""
     cfg = scenario.cfg
-    nominal = VehicleParams.from_config(cfg.vehicle)  # what the controller is told
-    plant = VehicleParams.from_config(cfg.vehicle, cfg.model_error)  # what flies ([Z25] Table 4)
+    nominal, plant = vehicle_params(cfg)  # what the controller is told; what flies ([Z25] Table 4)
     dt = cfg.sim.timestep
     every = 1 if cfg.sim.control_rate_hz is None else round(1.0 / (cfg.sim.control_rate_hz * dt))
     n_steps = int(round(cfg.duration / dt))

@@ -5,8 +5,9 @@ Every problem raises `ScenarioError`, whose text is one line naming the file, li
 No scenario string is ever evaluated: values are YAML scalars checked against the schema.
 
 The package, by concern: `schema` (the keys), `loading` (file to Scenario), `overrides` (--set),
-`semantics` (cross-field checks), `docs` (generated tables), `classes` (the typed sections, qsmc/config.py); the YAML rules and spec classes are
-`qsmc.spec`. Everything is importable from here, as before.
+`semantics` (cross-field checks), `docs` (generated tables), `classes` (the typed sections,
+qsmc/config.py); the YAML rules and spec classes are `qsmc.spec`. Everything is importable from
+here, as before.
 """
 
 from __future__ import annotations
