@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qsmc import cli, metrics, scenario, sim
+from qsmc import cli, flightsetup, metrics, scenario, sim
 
 ROOT = Path(__file__).resolve().parent.parent
 FAULT = ROOT / "scenarios" / "hexagon_fault.yaml"
@@ -133,7 +133,7 @@ def test_vehicle_mujoco_refuses_is_bad_input(capsys, monkeypatch) -> None:
     def refuse(*args, **kwargs):
         raise ValueError("Error: mass and inertia of moving bodies must be larger than mjMINVAL\nElement name ...")
 
-    monkeypatch.setattr(sim, "build_model", refuse)
+    monkeypatch.setattr(flightsetup, "build_model", refuse)
     code = cli.main(["run", str(FAULT), "--no-rrd", "-q"])
     out, err = capsys.readouterr()
     assert code == 2 and out == ""
