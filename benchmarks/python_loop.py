@@ -1,4 +1,4 @@
-"""Benchmark (issue #22, point 6): what the Python loop itself costs per physics step, in one process and run.
+"""Benchmark (issue #22, point 6): what the loops flying a Python controller cost per physics step, in one run.
 
 Flies `--duration` s of a scenario (default hexagon_fault, 1 kHz physics and control) with the built-in proposed
 controller, `--repeat` rounds, each round running every variant once (a shared machine's drift then hits them
@@ -13,9 +13,13 @@ alike), and prints the median per physics step of:
   (d)  update             the controller's own `update`, timed by a wrapper in a separate Python-loop flight
                           (its timer's own cost taken off); beside it `applied`, which the loop calls after it
   (e)  loop's own cost    (c) - (d): what the Python loop costs without the controller's update
+  (f)  compiled plant     sim.simulate(loop="plant"): the same flight, bit for bit, with the controller flown as a
+                          Python controller on the compiled plant (qsmc/plantloop.py), as a plug-in flies
+  (g)  its update         the controller's `update`, timed by the wrapper in a separate loop="plant" flight
+  (h)  plant's own cost   (f) - (g): what the compiled plant with a Python controller costs without its update
 
-and the ratio (e) / (b) against the issue's target of <= 2 (the loop's own cost at most twice the compiled
-loop's per-step cost). Every per-step time is the flight's `sim.simulate` wall time (not the set-up) divided by
+and the ratios (e) / (b) and (h) / (b) against the issue's target of <= 2 (the loop's own cost at most twice the
+compiled loop's per-step cost). Every per-step time is the flight's `sim.simulate` wall time (not the set-up) divided by
 its physics steps; (d) is per physics step too (summed over the control steps, divided by the physics steps).
 
     python benchmarks/python_loop.py [--repeat 5] [--duration 10] [--scenario scenarios/hexagon_fault.yaml]
@@ -112,15 +116,18 @@ def main() -> int:
         assert log.loop == loop and log.crash_time is None and log.n == n_steps, (log.loop, log.crash_time, log.n)
         return wall, {k: v[0] - v[1] * overhead for k, v in spent.items()}
 
-    rounds: dict[str, list[float]] = {k: [] for k in ("a", "a0", "a2", "b", "c", "d", "applied", "e", "ratio")}
+    rounds: dict[str, list[float]] = {k: [] for k in ("a", "a0", "a2", "b", "c", "d", "applied", "e", "ratio",
+                                                      "f", "g", "h", "ratio_h")}
     for _ in range(args.repeat):
         a, a0, a2 = timing(floor) / n_floor, timing(floor0) / n_floor, timing(python_floor) / n_floor
         b = flight("compiled")[0] / n_steps
         c = flight("python")[0] / n_steps
         _, parts = flight("python", ("update", "applied"))
         d, applied = parts["update"] / n_steps, parts["applied"] / n_steps
+        f = flight("plant")[0] / n_steps
+        g = flight("plant", ("update",))[1]["update"] / n_steps
         for k, v in (("a", a), ("a0", a0), ("a2", a2), ("b", b), ("c", c), ("d", d), ("applied", applied), ("e", c - d),
-                     ("ratio", (c - d) / b)):
+                     ("ratio", (c - d) / b), ("f", f), ("g", g), ("h", f - g), ("ratio_h", (f - g) / b)):
             rounds[k].append(v)
     med = {k: statistics.median(v) for k, v in rounds.items()}
     us = lambda v: f"{v * 1e6:8.2f} us"  # noqa: E731
@@ -138,9 +145,13 @@ def main() -> int:
           f"(applied: {med['applied'] * 1e6:.2f} us, counted in (e))")
     print(f"  (e)  Python loop's own cost, (c) - (d)             {us(med['e'])}   e - a = {us(med['e'] - med['a'])}"
           " beside mj_step")
-    ratio = med["ratio"]
-    print(f"Python loop own cost / compiled loop per-step cost: (e)/(b) = {ratio:.2f} (median of the per-round "
-          f"ratios; target <= {TARGET:g}: {'met' if ratio <= TARGET else 'NOT met'})")
+    print(f"  (f)  compiled plant, Python controller              {us(med['f'])}   f/b = {med['f'] / med['b']:.2f}")
+    print(f"  (g)  its update (timed separately)                 {us(med['g'])}")
+    print(f"  (h)  compiled plant's own cost, (f) - (g)          {us(med['h'])}")
+    for key, what in (("ratio", "Python loop own cost, (e)/(b)"), ("ratio_h", "compiled plant own cost, (h)/(b)")):
+        ratio = med[key]
+        print(f"{what} / compiled loop per-step cost = {ratio:.2f} (median of the per-round ratios; target <= "
+              f"{TARGET:g}: {'met' if ratio <= TARGET else 'NOT met'})")
     return 0
 
 

@@ -269,6 +269,13 @@ typedef struct {
   int has_meas;                           /* sensors: meas holds the controller's last measurement */
   double meas[12];
   double ring[(MAX_DELAY + 1) * 12];      /* the sensors' delay line (collections.deque(maxlen=delay + 1)) */
+  /* a Python controller on the compiled plant (py_ctrl): the loop pauses at each control step with the measured
+   * state in pmeas and the reference in ref; Python runs the controller and hands back the command (command() or
+   * rotors()), its euler_ref and telemetry (into ptel, tel_n values), and the step resumes where it paused */
+  int resume;
+  double psat; /* the saturation flag as Python's loop logs it (float(sat)) */
+  double pmeas[12];
+  double *ptel;
 } Flight;
 
 /* command_filter.CommandFilter.step */
@@ -528,7 +535,9 @@ static int one_step(Flight *F, int *err) {
   double pitch = asin(s > 1.0 ? 1.0 : s < -1.0 ? -1.0 : s);
   double yaw = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz));
 
-  if (k % every == 0) {
+  if (k % every == 0 && F->resume) {
+    F->resume = 0; /* the command of this control step came from Python (command(), rotors()) */
+  } else if (k % every == 0) {
     trajectory(F, t, F->ref, err);
     if (P->noisy != 0.0) {
       double n0 = 0.0, n1 = 0.0, n2 = 0.0;
@@ -556,6 +565,12 @@ static int one_step(Flight *F, int *err) {
       memcpy(F->meas, ms, sizeof ms);
       F->has_meas = 1;
       F->meas_eul[0] = ms[6]; F->meas_eul[1] = ms[7]; F->meas_eul[2] = ms[8];
+    }
+    if (P->py_ctrl != 0.0) { /* the controller is Python's: pause here, before its update */
+      if (*err) return EXIT_NUMERIC;
+      memcpy(F->pmeas, ms, sizeof ms);
+      F->resume = 1;
+      return KERNEL_PAUSE;
     }
     control(F, ms, P->dt_ctrl, err);
     if (*err) return EXIT_NUMERIC;
@@ -638,13 +653,17 @@ static int one_step(Flight *F, int *err) {
   put4(o + COL_OMEGA_CMD, F->omega_cmd[0], F->omega_cmd[1], F->omega_cmd[2], F->omega_cmd[3]);
   put4(o + COL_OMEGA_ACT, omega[0], omega[1], omega[2], omega[3]);
   put4(o + COL_WRENCH_CMD, F->cmd[0], F->cmd[1], F->cmd[2], F->cmd[3]);
-  o[COL_SATURATED] = (double)F->sat;
+  o[COL_SATURATED] = P->py_ctrl != 0.0 ? F->psat : (double)F->sat;
   put3(o + COL_DIST_FORCE, F->fx, F->fy, F->fz);
   put3(o + COL_DIST_TORQUE, F->mx, F->my, F->mz);
   put3(o + COL_DRAG_FORCE, drag[0], drag[1], drag[2]);
-  const double *tel = tab + (long)P->tel_off; /* (slot, state index) pairs */
-  for (long i = 0; i < (long)P->tel_n; i++)
-    o[COL_TELEMETRY + i] = F->axis[(int)tel[2 * i]].s[(int)tel[2 * i + 1]];
+  if (P->py_ctrl != 0.0) { /* the Python controller's telemetry, as it left it after its last update */
+    for (long i = 0; i < (long)P->tel_n; i++) o[COL_TELEMETRY + i] = F->ptel[i];
+  } else {
+    const double *tel = tab + (long)P->tel_off; /* (slot, state index) pairs */
+    for (long i = 0; i < (long)P->tel_n; i++)
+      o[COL_TELEMETRY + i] = F->axis[(int)tel[2 * i]].s[(int)tel[2 * i + 1]];
+  }
   if (P->extra != 0.0) { /* flightlog.EXTRA_LAYOUT, after the telemetry */
     double *e = o + COL_TELEMETRY + (long)P->tel_n;
     put3(e + XCOL_WIND, F->wind[0], F->wind[1], F->wind[2]);
@@ -754,6 +773,32 @@ static PyObject *py_set_hooks(PyObject *self, PyObject *args) {
   Py_RETURN_NONE;
 }
 
+/* Steps until k_end, a crash or a pause (KERNEL_PAUSE): returns the code, *t_out the time of the step it ended in.
+ * A mju_error inside mj_step jumps back here: KERNEL_FATAL, with fatal_message. */
+static int run_steps(Flight *F, long k_end, int *err, double *t_out) {
+  volatile int code = EXIT_COMPLETE;
+  volatile double t = 0.0;
+  void (*previous)(const char *) = *F->mju_user_error;
+  jmp_buf jump;
+  fatal_message[0] = '\0';
+  if (setjmp(jump) == 0) {
+    fatal_jump = &jump;
+    *F->mju_user_error = on_fatal;
+    while (F->k < k_end) {
+      t = F->d->time;
+      code = one_step(F, err);
+      if (code != EXIT_COMPLETE) break;
+      F->k++;
+    }
+  } else {
+    code = KERNEL_FATAL;
+  }
+  *F->mju_user_error = previous;
+  fatal_jump = NULL;
+  *t_out = t;
+  return code;
+}
+
 /* Fly steps until k_end or a crash: returns (k, crash code, error code, t of the crash, fatal message). */
 static PyObject *py_advance(PyObject *self, PyObject *args) {
   unsigned long long flight;
@@ -761,9 +806,7 @@ static PyObject *py_advance(PyObject *self, PyObject *args) {
   if (!PyArg_ParseTuple(args, "Kl", &flight, &k_end)) return NULL;
   Flight *F = (Flight *)(uintptr_t)flight;
   int err = ERR_NONE;
-  volatile int code = EXIT_COMPLETE;
-  volatile double t = 0.0;
-  void (*previous)(const char *) = *F->mju_user_error;
+  double t = 0.0;
   void (*previous_warning)(const char *) = NULL;
   mjtNum (*previous_timer)(void) = NULL;
   int release = F->mju_user_warning != NULL && !gil_released;
@@ -779,22 +822,7 @@ static PyObject *py_advance(PyObject *self, PyObject *args) {
     }
     state = PyEval_SaveThread();
   }
-  jmp_buf jump;
-  fatal_message[0] = '\0';
-  if (setjmp(jump) == 0) {
-    fatal_jump = &jump;
-    *F->mju_user_error = on_fatal;
-    while (F->k < k_end) {
-      t = F->d->time;
-      code = one_step(F, &err);
-      if (code != EXIT_COMPLETE) break;
-      F->k++;
-    }
-  } else {
-    code = KERNEL_FATAL;
-  }
-  *F->mju_user_error = previous;
-  fatal_jump = NULL;
+  int code = run_steps(F, k_end, &err, &t);
   if (release) {
     PyEval_RestoreThread(state);
     *F->mju_user_warning = previous_warning;
@@ -802,7 +830,113 @@ static PyObject *py_advance(PyObject *self, PyObject *args) {
     gil_released = 0;
     for (int i = 0; i < n_warnings && previous_warning != NULL; i++) previous_warning(warnings[i]);
   }
-  return Py_BuildValue("liids", F->k, (int)code, err, (double)t, fatal_message);
+  return Py_BuildValue("liids", F->k, code, err, t, fatal_message);
+}
+
+/* ------------------------------------------------------------------ a Python controller on the compiled plant */
+/* qsmc/plantloop.py drives these, holding the GIL (the controller is Python): step() flies to the next control step
+ * and pauses there (KERNEL_PAUSE) with the controller's inputs; command() or rotors() take its command back; the
+ * next step() takes its euler_ref and telemetry for the log rows and resumes the paused step. */
+
+static int copy_values(PyObject *seq, double *dst, long n, const char *what) {
+  PyObject *fast = PySequence_Fast(seq, what);
+  if (!fast) return -1;
+  if (PySequence_Fast_GET_SIZE(fast) != n) {
+    PyErr_Format(PyExc_ValueError, "%s: %ld values expected, not %zd", what, n, PySequence_Fast_GET_SIZE(fast));
+    Py_DECREF(fast);
+    return -1;
+  }
+  PyObject **items = PySequence_Fast_ITEMS(fast);
+  for (long i = 0; i < n; i++) {
+    double v = PyFloat_AsDouble(items[i]);
+    if (v == -1.0 && PyErr_Occurred()) { Py_DECREF(fast); return -1; }
+    dst[i] = v;
+  }
+  Py_DECREF(fast);
+  return 0;
+}
+
+static PyObject *tuple_of(const double *v, int n) {
+  PyObject *out = PyTuple_New(n);
+  if (!out) return NULL;
+  for (int i = 0; i < n; i++) {
+    PyObject *x = PyFloat_FromDouble(v[i]);
+    if (!x) { Py_DECREF(out); return NULL; }
+    PyTuple_SET_ITEM(out, i, x);
+  }
+  return out;
+}
+
+/* step(flight, k_end, euler_ref, telemetry): the controller's euler_ref (3) and telemetry (tel_n) after its last
+ * update (None: unchanged), then steps until k_end, a crash or the next control step. Returns (k, code, error code,
+ * t, fatal message, meas, ref): meas (12) and ref (11) tuples at a pause (code KERNEL_PAUSE, mjData at time t), else
+ * None. MuJoCo's timer hook is off meanwhile; its warnings go to the hook that is set (the GIL is held). */
+static PyObject *py_step(PyObject *self, PyObject *args) {
+  unsigned long long flight;
+  long k_end;
+  PyObject *eref, *tel;
+  if (!PyArg_ParseTuple(args, "KlOO", &flight, &k_end, &eref, &tel)) return NULL;
+  Flight *F = (Flight *)(uintptr_t)flight;
+  if (eref != Py_None && copy_values(eref, F->euler_ref, 3, "the controller's euler_ref") < 0) return NULL;
+  if (tel != Py_None && copy_values(tel, F->ptel, (long)F->P.tel_n, "the controller's telemetry") < 0) return NULL;
+  int err = ERR_NONE;
+  double t = 0.0;
+  mjtNum (*previous_timer)(void) = NULL;
+  if (F->mjcb_time != NULL) {
+    previous_timer = *F->mjcb_time;
+    *F->mjcb_time = NULL;
+  }
+  int code = run_steps(F, k_end, &err, &t);
+  if (F->mjcb_time != NULL) *F->mjcb_time = previous_timer;
+  if (code != KERNEL_PAUSE) return Py_BuildValue("liidsOO", F->k, code, err, t, fatal_message, Py_None, Py_None);
+  PyObject *meas = tuple_of(F->pmeas, 12), *ref = meas ? tuple_of(F->ref, 11) : NULL;
+  if (!ref) { Py_XDECREF(meas); return NULL; }
+  return Py_BuildValue("liidsNN", F->k, code, err, t, "", meas, ref);
+}
+
+/* command(flight, cmd): the wrench (T, Mx, My, Mz) of a Python controller through the compiled allocator
+ * (plant.Allocator.allocate), as sim's loop does after update; returns (Allocator.wrench(u), saturated) for the
+ * controller's applied(), or None when cmd is not a tuple or list of 4 floats (Python allocates it, then rotors()). */
+static PyObject *py_command(PyObject *self, PyObject *args) {
+  unsigned long long flight;
+  PyObject *cmd;
+  if (!PyArg_ParseTuple(args, "KO", &flight, &cmd)) return NULL;
+  if (!(PyTuple_CheckExact(cmd) || PyList_CheckExact(cmd)) || PySequence_Fast_GET_SIZE(cmd) != 4) Py_RETURN_NONE;
+  PyObject **items = PySequence_Fast_ITEMS(cmd);
+  double c[4], u[4], w[4];
+  for (int i = 0; i < 4; i++) {
+    if (!PyFloat_CheckExact(items[i])) Py_RETURN_NONE;
+    c[i] = PyFloat_AS_DOUBLE(items[i]);
+  }
+  Flight *F = (Flight *)(uintptr_t)flight;
+  F->sat = allocate(F, c, u);
+  F->psat = (double)F->sat;
+  for (int i = 0; i < 4; i++) { F->cmd[i] = c[i]; F->omega_cmd[i] = sqrt(u[i]); }
+  const double *mc = F->tab + (long)F->P.mc_off; /* plant.Allocator.wrench: M_c @ u, row by row, left to right */
+  for (int r = 0; r < 4; r++) w[r] = mc[4 * r] * u[0] + mc[4 * r + 1] * u[1] + mc[4 * r + 2] * u[2] + mc[4 * r + 3] * u[3];
+  return Py_BuildValue("(dddd)O", w[0], w[1], w[2], w[3], F->sat ? Py_True : Py_False);
+}
+
+/* rotors(flight, omega_cmd, cmd, saturated): a command Python allocated itself (per-rotor outputs, the controller's
+ * own allocator): the rotor speeds, the logged wrench command and the saturation flag (as float(saturated)). */
+static PyObject *py_rotors(PyObject *self, PyObject *args) {
+  unsigned long long flight;
+  PyObject *omega, *cmd;
+  double sat;
+  if (!PyArg_ParseTuple(args, "KOOd", &flight, &omega, &cmd, &sat)) return NULL;
+  Flight *F = (Flight *)(uintptr_t)flight;
+  if (copy_values(omega, F->omega_cmd, 4, "rotor speeds") < 0 || copy_values(cmd, F->cmd, 4, "the command") < 0)
+    return NULL;
+  F->psat = sat;
+  Py_RETURN_NONE;
+}
+
+/* set_python(flight, telemetry buffer): this flight's controller is Python's (py_ctrl); its telemetry goes there */
+static PyObject *py_set_python(PyObject *self, PyObject *args) {
+  unsigned long long flight, tel;
+  if (!PyArg_ParseTuple(args, "KK", &flight, &tel)) return NULL;
+  ((Flight *)(uintptr_t)flight)->ptel = (double *)(uintptr_t)tel;
+  Py_RETURN_NONE;
 }
 
 /* ------------------------------------------------------------------ what the switches implement */
@@ -878,6 +1012,12 @@ static PyMethodDef methods[] = {
     {"init", py_init, METH_VARARGS,
      "init(flight, params, n_params, tab, noise, out, width, model, data, mj_step, &mju_user_error)"},
     {"advance", py_advance, METH_VARARGS, "advance(flight, k_end) -> (k, crash, error, t, fatal message)"},
+    {"step", py_step, METH_VARARGS,
+     "step(flight, k_end, euler_ref, telemetry) -> (k, code, error, t, fatal message, meas, ref): a Python "
+     "controller's flight, to its next control step (KERNEL_PAUSE)"},
+    {"command", py_command, METH_VARARGS, "command(flight, cmd) -> (wrench, saturated) or None"},
+    {"rotors", py_rotors, METH_VARARGS, "rotors(flight, omega_cmd, cmd, saturated)"},
+    {"set_python", py_set_python, METH_VARARGS, "set_python(flight, telemetry buffer)"},
     {"set_out", py_set_out, METH_VARARGS, "set_out(flight, out, k0): rows from step k0 on go to out"},
     {"set_hooks", py_set_hooks, METH_VARARGS,
      "set_hooks(flight, &mju_user_warning, &mjcb_time): advance() releases the GIL, buffering MuJoCo's warnings, "
@@ -896,6 +1036,7 @@ PyMODINIT_FUNC PyInit__kernel(void) {
   PyModule_AddIntConstant(mod, "FLIGHT_SIZE", (long)sizeof(Flight));
   PyModule_AddIntConstant(mod, "AXIS_P", AXIS_P);
   PyModule_AddIntConstant(mod, "AXIS_S", AXIS_S);
+  PyModule_AddIntConstant(mod, "PAUSE", KERNEL_PAUSE);
   PyModule_AddIntConstant(mod, "MJ_VERSION_HEADER", mjVERSION_HEADER);
   PyModule_AddStringConstant(mod, "LAYOUT", QSMC_LAYOUT);
   return mod;

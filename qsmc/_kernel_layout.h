@@ -12,7 +12,7 @@
   X(fault1) X(fault2) X(fault3) X(force0) X(force1) X(force2) X(torque0) X(torque1) \
   X(torque2) X(noisy) X(noise_start) X(noise0) X(noise1) X(noise2) X(axes_off) X(tel_n) \
   X(tel_off) X(extra) X(motor_on) X(motor_decay) X(motor_max_step) X(motor_off) X(fs_on) X(fs_n) \
-  X(fs_off) X(wind_on) X(wind_off) X(sens_on) X(sens_off) X(sens_delay)
+  X(fs_off) X(wind_on) X(wind_off) X(sens_on) X(sens_off) X(sens_delay) X(py_ctrl) X(mc_off)
 
 /* the columns of a log row (flightlog.ROW_LAYOUT); the controller's telemetry follows */
 #define COL_T 0
@@ -67,6 +67,7 @@
 #define EXIT_FLOOR 4
 #define EXIT_TILT 5
 #define KERNEL_FATAL 100
+#define KERNEL_PAUSE 101 /* step(): a Python controller's turn (qsmc/plantloop.py) */
 
 /* numerical failures in the control loop, by kind (flightlog.NumericError) */
 #define ERR_NONE 0
@@ -183,6 +184,6 @@
 #define ABFNITSM_S_s 2
 
 /* checked at import against the declarations (kernel.unavailable) */
-#define QSMC_LAYOUT "3771c267f511cd7a"
+#define QSMC_LAYOUT "3a6ae10c8d8fe063"
 
 #endif

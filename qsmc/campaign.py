@@ -256,7 +256,7 @@ def _fly_and_report(args, sw, flights, keys, journal, out: Path) -> int:
     _print_report(sw, gs, verdicts, table, worst_lines)
     python = {}  # a flight of each controller that flew the Python loop: the kernel says why
     for r in table:
-        if r["loop"] == "python":
+        if r["loop"] in ("python", "plant"):
             python.setdefault(r["controller"], flights[r["index"]].spec.scenario)
     from . import sim
 

@@ -329,7 +329,7 @@ def _compare_seeds(args: argparse.Namespace, sc, kinds: list[str] | None, out: P
     print(f"\n{sc.name}: qsmc compare, {sc.cfg.duration:g} s, {seeds._seeds_text(result)}")
     print(seeds.table_text(result))
     flown = [f for c in result.by_seed.values() for f in c.flights.values()]
-    python = {f.kind: f.log.loop_note for f in reversed(flown) if f.log.loop == "python"}  # its first note
+    python = {f.kind: f.log.loop_note for f in reversed(flown) if f.log.loop != "compiled"}  # its first note
     for line in sim.loop_lines(((f.kind, f.log.loop) for f in flown), python.get):
         print(line)
     if result.results or result.skipped:
@@ -451,7 +451,7 @@ def _output_path(arg: str | None, cfg_rrd: str | None, name: str, rrd_from_cli: 
 
 
 def _print_summary(result, out=None) -> None:
-    from . import metrics
+    from . import metrics, sim
 
     out = out or sys.stdout
 
@@ -460,7 +460,7 @@ def _print_summary(result, out=None) -> None:
     w = max(len(r[0]) for r in s.rows)
     print(f"\n{result.scenario.name}: {log.controller}, {log.t_end if log.rows_flown else 0.0:.2f} s flown "
           f"in {result.wall_time:.2f} s wall, "
-          f"{'compiled loop' if log.loop == 'compiled' else f'Python loop ({log.loop_note})'}", file=out)
+          f"{sim.loop_text(log.loop, log.loop_note)}", file=out)
     print(f"  {'':<{w}}" + "".join(f"  {c.name:>12}" for c in s.windows), file=out)
     print(f"  {'':<{w}}" + "".join(f"  {c.range:>12}" for c in s.windows), file=out)
     for label, *cells in s.rows:

@@ -20,7 +20,9 @@ from .plant import BODY, ROTOR_SPIN, allocation_matrix, rotor_positions
 from .pyloop import _crash_reason, _mujoco_warnings, _python_loop, _short
 from .scenario import Scenario, ScenarioError
 
-LOOPS = ("auto", "compiled", "python")
+LOOPS = ("auto", "compiled", "plant", "python")
+# FlightLog.loop: which loop flew a flight, as the commands say it (loop_text, loop_lines)
+LOOP_WORDS = {"compiled": "compiled loop", "plant": "compiled plant, Python controller", "python": "Python loop"}
 
 
 LOG_MEMORY = 1 << 30  # bytes: a flight whose log needs more is not kept in memory (QSMC_LOG_MEMORY_MB overrides)
@@ -61,7 +63,7 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
     rows (`logstore.Rows`), so that little is left to consume when the loop ends. While the compiled loop flies it
     is called from a worker thread (the loop runs without the GIL meanwhile); an exception in it ends the flight.
     """
-    from . import kernel, logstore
+    from . import kernel, logstore, plantloop
 
     if loop not in LOOPS:
         raise ValueError(f"loop must be one of {LOOPS}, not {loop!r}")
@@ -98,15 +100,24 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
                         threaded=True, spill_dir=spill_dir, taper=taper or (MEMORY_TAPER if kept else None))
     with _mujoco_warnings() as mj_messages:
         why = "loop=python" if loop == "python" else kernel.unavailable()
-        flown = None
+        flown, plant = None, None  # plant: why the controller is Python's on the compiled plant
+        cos_crash = math.cos(MAX_TILT_CRASH)
         try:
             if why is None:
-                try:
-                    flown = kernel.simulate(s, data, body, width, takeoff, math.cos(MAX_TILT_CRASH), progress, out)
-                except kernel.Unsupported as e:  # raised before the first step
+                try:  # what the kernel knows, asked before the first step
+                    encoded = kernel._encode(s, model, body, takeoff, cos_crash,
+                                             python={"auto": None, "compiled": False, "plant": True}[loop])
+                except kernel.Unsupported as e:
                     why = str(e)
+                else:
+                    plant = encoded[3]
+                    if plant is None:
+                        flown = kernel.simulate(s, data, body, width, takeoff, cos_crash, progress, out, encoded)
+                    else:
+                        flown = _run(plantloop.plant_steps(s, data, body, width, takeoff, cos_crash, progress, out,
+                                                           encoded))
             if flown is None:
-                if loop == "compiled":
+                if loop in ("compiled", "plant"):
                     raise kernel.Unsupported(why)
                 flown = _python_loop(s, data, body, progress, takeoff, out)
         except BaseException:  # an interrupt, a fatal error, an exception in on_chunk: the consumer stops
@@ -125,7 +136,8 @@ def simulate(s: Setup, progress: Callable[[float], None] | None = None, loop: st
         log = columns.log(out.emitted, crash_time, crash_reason)
     else:
         log = _to_log(rows, s.controller, s, crash_time, crash_reason, model, copy=False)
-    log.loop, log.loop_note = ("compiled", "") if why is None else ("python", why)
+    log.loop, log.loop_note = ("python", why) if why is not None else ("plant", plant) if plant is not None \
+        else ("compiled", "")
     log.rows_flown, log.t_end = out.emitted, out.t_end
     log.crash_kind = None if crash is None else crash[1].name.lower()  # ExitStatus as a word: tilt, floor, ...
     return log
@@ -141,42 +153,67 @@ def _decoder(s: Setup, model: mujoco.MjModel, copy: bool = True) -> Callable[[np
     return lambda rows: _to_log(rows, s.controller, s, None, None, model, copy=copy)
 
 
-def python_loop_reason(sc: Scenario) -> str | None:
-    """Why `simulate` ("auto") flies `sc` in the Python loop, in the words its `FlightLog.loop_note` gets (the
-    kernel's: `kernel.unavailable`, or the `kernel.Unsupported` its encoder raises before the first step), or None
-    where it flies the compiled loop. Builds the set-up, flies nothing (tests/test_loops.py checks it against
-    flown notes)."""
+def _run(steps) -> tuple:
+    """A flight generator (pyloop.flight_steps, plantloop.plant_steps) run to its end: its return value."""
+    try:
+        while True:
+            next(steps)
+    except StopIteration as end:
+        return end.value
+
+
+def loop_of(sc: Scenario) -> tuple[str, str]:
+    """(FlightLog.loop, FlightLog.loop_note) that `simulate` ("auto") gives a flight of `sc`: "compiled" (note ""),
+    "plant" (the compiled plant with a Python controller; the note says why the controller is Python's) or "python"
+    (the kernel's reason: `kernel.unavailable`, or the `kernel.Unsupported` its encoder raises before the first step).
+    Builds the set-up, flies nothing (tests/test_loops.py checks it against flown notes)."""
     from . import kernel
 
     why = kernel.unavailable()
     if why is not None:
-        return why
+        return "python", why
     s = setup(sc)
     try:
-        kernel._encode(s, s.model, 0, 0.0, 1.0)  # what kernel.simulate asks first; no MjData is touched
+        note = kernel._encode(s, s.model, 0, 0.0, 1.0, python=None)[3]  # what simulate asks first; no MjData touched
     except kernel.Unsupported as e:
-        return str(e)
-    return None
+        return "python", str(e)
+    return ("compiled", "") if note is None else ("plant", note)
+
+
+def python_loop_reason(sc: Scenario) -> str | None:
+    """Why `simulate` ("auto") does not fly all of `sc` in C (`loop_of`'s note: the Python loop's reason, or why the
+    controller is Python's on the compiled plant), or None where it flies the compiled loop."""
+    return loop_of(sc)[1] or None
+
+
+def loop_text(loop: str, note: str) -> str:
+    """How `qsmc run` names the loop of a flight: "compiled loop", "compiled plant, Python controller (why)",
+    "Python loop (why)"."""
+    return LOOP_WORDS[loop] + (f" ({note})" if note and loop != "compiled" else "")
 
 
 def loop_lines(flown: Iterable[tuple[str, str | None]], why: Callable[[str], str | None]) -> list[str]:
     """What `qsmc compare`, `compare --seeds`, `sweep` and `tune` say about the loops, from (controller, loop) per
     flight (`FlightLog.loop`, a row's ``loop``; None for a flight that raised): one line per controller of which a
-    flight flew the Python loop, with `why(controller)` (the kernel's reason), then one naming the controllers that
-    flew the compiled loop (docs/loop.md, "What the Python loop costs": its measured cost per step)."""
-    counts: dict[str, list[int]] = {}
+    flight flew the Python loop, with `why(controller)` (the kernel's reason), one per controller that flew the
+    compiled plant with its Python controller (`why`: why the controller is Python's), then one naming the
+    controllers that flew the compiled loop (docs/loop.md, "What the Python loop costs": its measured cost per step)."""
+    counts: dict[str, dict[str, int]] = {}
     for kind, loop in flown:
         if loop is not None:
-            c = counts.setdefault(kind, [0, 0])
-            c[0] += loop == "python"
-            c[1] += 1
+            c = counts.setdefault(kind, {"compiled": 0, "plant": 0, "python": 0})
+            c[loop] += 1
     lines = []
-    for kind, (n_py, n) in counts.items():
-        if n_py:
-            some = "" if n_py == n else f" in {n_py} of its {n} flights"
-            lines.append(f"{kind}: Python loop{some}, an order of magnitude slower per step than the compiled "
-                         f"loop: {why(kind) or 'see FlightLog.loop_note'} (docs/loop.md)")
-    compiled = [k for k, (n_py, n) in counts.items() if n_py < n]
+    for kind, c in counts.items():
+        n = sum(c.values())
+        for loop, what in (("python", "Python loop{some}, an order of magnitude slower per step than the compiled loop"),
+                           ("plant", "compiled plant{some}, Python controller (the kernel flies the plant and pauses "
+                                     "for its update at each control step)")):
+            if c[loop]:
+                some = "" if c[loop] == n else f" in {c[loop]} of its {n} flights"
+                lines.append(f"{kind}: {what.format(some=some)}: {why(kind) or 'see FlightLog.loop_note'} "
+                             "(docs/loop.md)")
+    compiled = [k for k, c in counts.items() if c["compiled"]]
     if compiled:
         lines.append(f"compiled loop: {', '.join(compiled)}")
     return lines

@@ -87,10 +87,12 @@ PARAMS = (  # the scalar parameter block, by name (offsets point into the table 
     "axes_off", "tel_n", "tel_off",
     "extra", "motor_on", "motor_decay", "motor_max_step", "motor_off", "fs_on", "fs_n", "fs_off",
     "wind_on", "wind_off", "sens_on", "sens_off", "sens_delay",
+    "py_ctrl", "mc_off",  # a Python controller on the compiled plant (qsmc/plantloop.py); M_c for its applied()
 )
 UNIMPLEMENTED = 99  # ERR_UNIMPLEMENTED: a switch of _kernel.c met a code it does not implement (its default:)
 MAX_CODE = 64  # the codes implemented() probes: LAW_ID, KERNEL_ID and FaultKind.code stay below it
 FATAL = 100  # advance()'s code for a mju_error inside mj_step: raised as mujoco.FatalError, as the bindings do
+PAUSE = 101  # step()'s code at a control step of a Python controller (qsmc/plantloop.py)
 HEADER = Path(__file__).with_name("_kernel_layout.h")
 
 
@@ -224,7 +226,8 @@ def layout_header() -> str:
             _define("MAX_FAULTS", MAX_FAULTS), _define("MAX_DELAY", MAX_DELAY), _define("MAX_CODE", MAX_CODE),
             _define("ERR_UNIMPLEMENTED", UNIMPLEMENTED), "",
             "/* how a flight ends (flightlog.ExitStatus); KERNEL_FATAL: mju_error inside mj_step */"]
-    out += [_define(f"EXIT_{e.name}", e.value) for e in ExitStatus] + [_define("KERNEL_FATAL", FATAL), ""]
+    out += [_define(f"EXIT_{e.name}", e.value) for e in ExitStatus] + [_define("KERNEL_FATAL", FATAL)]
+    out += [_define("KERNEL_PAUSE", PAUSE) + " /* step(): a Python controller's turn (qsmc/plantloop.py) */", ""]
     out += ["/* numerical failures in the control loop, by kind (flightlog.NumericError) */", _define("ERR_NONE", 0)]
     out += [_define(f"ERR_{e.name}", e.value) for e in NumericError] + [""]
     out += ["/* profile terms (qsmc.profiles): PROFILE_X is the term's KERNEL_ID; X_P_name indexes its KERNEL_PARAMS "
@@ -401,16 +404,13 @@ _EFFECT_NAMES = {"motors": "motor dynamics (vehicle.motor_tau)", "rotor_faults":
                  "rotor_effects": "spinning-flight physics (vehicle.rotor_inertia, rotational_drag, rotor_drag)"}
 
 
-def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
-            cos_crash: float) -> tuple[dict[str, float], _Table, np.ndarray | None]:
-    unknown = [e for e in s.effects if e not in _EFFECTS]
-    if unknown:
-        raise Unsupported(f"{', '.join(_EFFECT_NAMES.get(e, e) for e in unknown)}: not in the compiled loop yet")
-    ctrl, traj, tab = s.controller, s.trajectory, _Table()
+def _controller(s, p: dict[str, float], tab: "_Table") -> None:
+    """The compiled controller's part of the encoding (gains, states, shaping, telemetry picks), or Unsupported with
+    the reason the compiled loop cannot run this controller (it may still fly on the compiled plant: plantloop)."""
+    ctrl = s.controller
     if getattr(ctrl, "OUTPUT", "wrench") != "wrench" or getattr(ctrl, "INPUTS", ()) or hasattr(ctrl, "make_allocator"):
         raise Unsupported(f"controller {type(ctrl).__name__} uses the extended interface (per-rotor commands, its own "
-                          "allocator or extra inputs: controllers.base), which only the Python loop flies")
-    _check(s, "setup", SETUP_FIELDS)
+                          "allocator or extra inputs: controllers.base), which only a Python controller has")
     if not compiled_controller(type(ctrl)):
         raise Unsupported(f"controller {type(ctrl).__name__}")
     _check(ctrl, "controller", CASCADE_FIELDS + _SLOTS)
@@ -429,8 +429,71 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
         raise Unsupported("command filter state")
     if ctrl.hold_pos or ctrl.hold_att or ctrl.euler_ref != (0.0, 0.0, filters[2].x):
         raise Unsupported("a controller that has flown already")
+    f = filters[0]
+    p.update(mass=sh.m, gravity=sh.g, tan_tilt=sh.tan_tilt, min_lift=sh.min_lift, wn2=f.wn2, two_zeta_wn=f.two_zeta_wn,
+             yaw0=filters[2].x, jx=ctrl.jx, jy=ctrl.jy, jz=ctrl.jz, gx=ctrl.gx, gy=ctrl.gy, gz=ctrl.gz, py_ctrl=0.0)
+    axes: list[float] = []
+    for attr in _SLOTS:
+        axis = getattr(ctrl, attr)
+        law = type(axis)
+        params = [getattr(axis, n) for n in law.PARAMS]
+        states = [getattr(axis, n) for n in law.STATE]
+        axes += [float(law.LAW_ID)] + params + [0.0] * (_kernel.AXIS_P - len(params)) \
+            + states + [0.0] * (_kernel.AXIS_S - len(states))
+    p["axes_off"] = tab.add(axes)
+    picks = _telemetry_picks(ctrl)
+    p.update(tel_n=float(len(picks)), tel_off=tab.add([v for pick in picks for v in pick]))
 
+
+def _python_controller(s, p: dict[str, float], tab: "_Table") -> None:
+    """A Python controller on the compiled plant (plantloop): no gains in C; its telemetry comes from Python."""
+    p.update({name: 0.0 for name in ("mass", "gravity", "tan_tilt", "min_lift", "wn2", "two_zeta_wn", "yaw0",
+                                     "jx", "jy", "jz", "gx", "gy", "gz", "tel_off")})
+    p.update(py_ctrl=1.0, tel_n=float(len(s.controller.telemetry_names)),
+             axes_off=tab.add([0.0] * (len(_SLOTS) * (1 + _kernel.AXIS_P + _kernel.AXIS_S))))
+
+
+def compiled_allocation(s) -> bool:
+    """Whether the compiled plant allocates a Python controller's command itself: a wrench (OUTPUT) through qsmc's
+    own allocator, known exactly (not the controller's make_allocator)."""
+    if getattr(s.controller, "OUTPUT", "wrench") != "wrench" or type(s.allocator) is not Allocator:
+        return False
+    try:
+        _check(s.allocator, "allocator")
+    except Unsupported:
+        return False
+    return [len(row) for row in s.allocator.minv] == [4] * 4
+
+
+def _encode(s, model: mujoco.MjModel, body: int, takeoff: float, cos_crash: float,
+            python: bool | None = False) -> tuple[dict[str, float], _Table, np.ndarray | None, str | None]:
+    """The flight `s` as the C side reads it: (parameters, table, noise samples, why the controller is Python's).
+
+    ``python``: False: the controller must be compiled (else Unsupported, its reason); None: a controller the
+    compiled loop cannot run flies as Python on the compiled plant, its reason the last item; True: the controller is
+    Python's whatever it is (its reason: "python controller forced"). Unsupported for any other part it does not
+    know: that flight flies the Python loop."""
+    unknown = [e for e in s.effects if e not in _EFFECTS]
+    if unknown:
+        raise Unsupported(f"{', '.join(_EFFECT_NAMES.get(e, e) for e in unknown)}: not in the compiled loop yet")
+    traj, tab = s.trajectory, _Table()
+    _check(s, "setup", SETUP_FIELDS)
     p: dict[str, float] = {}
+    note = None
+    if python:
+        note = "a Python controller on the compiled plant (loop=\"plant\")"
+    else:
+        try:
+            _controller(s, p, tab)
+        except Unsupported as e:
+            if python is False:
+                raise
+            note = str(e)
+    if note is not None:
+        p.clear()
+        _python_controller(s, p, tab)
+    c_alloc = note is None or compiled_allocation(s)
+
     kind = type(traj)
     if kind in trajectory_kinds():
         _check(traj, "trajectory")
@@ -447,25 +510,25 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
     dist, faults, noise, alloc = s.disturbance, s.faults, s.noise, s.allocator
     _check(dist, "disturbance")
     _check(faults, "faults")
-    _check(alloc, "allocator")
+    if c_alloc:
+        _check(alloc, "allocator")
     _check(s.plant, "vehicle")
     if noise is not None:
         _check(noise, "noise")
     n_steps = int(round(s.duration / model.opt.timestep))
     n_samples = (n_steps - 1) // s.control_every + 1  # the noise rows the flight reads
     if len(faults.delta) != 4 or len(dist.force) != 3 or len(dist.torque) != 3 \
-            or [len(row) for row in alloc.minv] != [4] * 4 \
+            or c_alloc and [len(row) for row in alloc.minv] != [4] * 4 \
             or noise is not None and (len(noise.profile) != 3 or len(noise.samples) < n_samples):
         raise Unsupported("the sizes of faults, disturbance, allocator or noise")
     has_torque, has_force = dist.has_torque, dist.has_force
-    f = filters[0]
     p.update(
         n_steps=float(n_steps), every=float(s.control_every),
         dt_ctrl=model.opt.timestep * s.control_every, takeoff=takeoff, cos_crash=cos_crash,
         c_f=s.plant.c_f, body=float(body), has_force=float(has_force), has_torque=float(has_torque),
-        mass=sh.m, gravity=sh.g, tan_tilt=sh.tan_tilt, min_lift=sh.min_lift, wn2=f.wn2, two_zeta_wn=f.two_zeta_wn,
-        yaw0=filters[2].x, jx=ctrl.jx, jy=ctrl.jy, jz=ctrl.jz, gx=ctrl.gx, gy=ctrl.gy, gz=ctrl.gz,
-        hi=alloc.hi, t_max=alloc.t_max, minv_off=tab.add([v for row in alloc.minv for v in row]),
+        hi=alloc.hi if c_alloc else 0.0, t_max=alloc.t_max if c_alloc else 0.0,
+        minv_off=tab.add([v for row in alloc.minv for v in row]) if c_alloc else 0.0,
+        mc_off=tab.add([v for row in alloc.mc for v in row]) if c_alloc else 0.0,
         onset=faults.onset, omega_max=faults.omega_max,
         noisy=float(noise is not None), noise_start=noise.start if noise is not None else 0.0,
     )
@@ -478,20 +541,9 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
     for i in range(3):
         p[f"noise{i}"] = tab.add(_program(noise.profile[i])) if noise is not None else 0.0
 
-    axes: list[float] = []
-    for attr in _SLOTS:
-        axis = getattr(ctrl, attr)
-        law = type(axis)
-        params = [getattr(axis, n) for n in law.PARAMS]
-        states = [getattr(axis, n) for n in law.STATE]
-        axes += [float(law.LAW_ID)] + params + [0.0] * (_kernel.AXIS_P - len(params)) \
-            + states + [0.0] * (_kernel.AXIS_S - len(states))
-    p["axes_off"] = tab.add(axes)
-    picks = _telemetry_picks(ctrl)
-    p.update(tel_n=float(len(picks)), tel_off=tab.add([v for pick in picks for v in pick]))
     _encode_effects(s, p, tab, n_steps, n_samples)
     samples = np.ascontiguousarray(noise.samples, dtype=float) if noise is not None else None
-    return p, tab, samples
+    return p, tab, samples, note
 
 
 def _encode_effects(s, p: dict[str, float], tab: "_Table", n_steps: int, n_samples: int) -> None:
@@ -535,65 +587,90 @@ def _encode_effects(s, p: dict[str, float], tab: "_Table", n_steps: int, n_sampl
 STRIDE = 65_536  # steps per advance() without a progress line: Ctrl-C is seen within about 0.3 s
 
 
+class Flight:
+    """One flight set up in the C side (`_kernel.init`): its Flight struct and the arrays the kernel reads through raw
+    pointers (kept alive here), the encoded parameters and why its controller is Python's (None: compiled)."""
+
+    def __init__(self, encoded, model: mujoco.MjModel, data: mujoco.MjData, width: int, out: logstore.Rows) -> None:
+        params, tab, samples, self.python = encoded
+        assert set(params) == set(PARAMS), set(params) ^ set(PARAMS)
+        parts, off = [np.array(tab.values if tab.values else [0.0], dtype=float)], max(1, len(tab.values))
+        for name, arr in tab.arrays:  # the wind and sensor tables, as they are (no list of floats on the way)
+            params[name] = float(off)
+            parts.append(np.ascontiguousarray(arr, dtype=float).ravel())
+            off += arr.size
+        self.params = params
+        self.block = np.array([params[name] for name in PARAMS], dtype=float)
+        self.table = np.concatenate(parts) if len(parts) > 1 else parts[0]
+        self.samples = samples
+        self.n_steps = int(params["n_steps"])
+        self.buffer = np.zeros(_kernel.FLIGHT_SIZE, dtype=np.uint8)
+        self.address = self.buffer.ctypes.data
+        noise_addr = samples.ctypes.data if samples is not None else 0
+        step, on_error, self.on_warning, self.timer = _mujoco_addresses()
+        self.out = out
+        buf, k0, self.k_stop = out.start()
+        _kernel.init(self.address, self.block.ctypes.data, len(self.block), self.table.ctypes.data, noise_addr,
+                     buf.ctypes.data, width, model._address, data._address, step, on_error)
+        _kernel.set_out(self.address, buf.ctypes.data, k0)
+
+    def next_chunk(self, k: int) -> None:
+        """Row k ends the output chunk: the rows from k on go to the next one."""
+        buf, k0, self.k_stop = self.out.filled(k)
+        _kernel.set_out(self.address, buf.ctypes.data, k0)
+
+    def end(self, k: int, code: int, err: int, t: float, fatal: str):
+        """(rows, crash) of a flight that stopped at step k with `code` (0: flown to the end), as sim's loops return
+        them; a mju_error is raised as mujoco.FatalError, an unimplemented code as KernelError."""
+        out = self.out
+        if not code:
+            return out.finish(self.n_steps), None
+        if code == FATAL:  # as mujoco.mj_step raises it in the Python loop
+            out.abort()
+            raise mujoco.FatalError(fatal)
+        if err == UNIMPLEMENTED:  # implemented() vouched for every code of this flight: a bug, never a result
+            out.abort()
+            raise KernelError("the compiled loop met a code that _kernel.c does not implement")
+        status = ExitStatus(code)
+        n = k + 1 if status.after_step else k
+        return out.finish(n), (t, status, NumericError(err).text if status is ExitStatus.NUMERIC else "")
+
+
 def simulate(s, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_crash: float,
              progress: Callable[[float], None] | None,
-             out: logstore.Rows | None = None) -> tuple[np.ndarray | None, tuple[float, str, str] | None]:
+             out: logstore.Rows | None = None, encoded=None) -> tuple[np.ndarray | None, tuple[float, str, str] | None]:
     """Fly `s` on `data`; returns (log rows, crash) exactly as `sim._python_loop` does.
 
     `takeoff` (m above the start) and `cos_crash` (cosine of the tilt limit) are sim's crash limits. The rows go
     to `out` (by default all of them kept in memory), whose buffers the C side writes into directly; advance()
-    runs with the GIL released, so `out`'s consumer thread works meanwhile.
+    runs with the GIL released, so `out`'s consumer thread works meanwhile. `encoded`: `_encode`'s result, if the
+    caller has it (with a compiled controller).
     Raises Unsupported (before touching `data`) when the flight needs the Python loop.
     """
     model = s.model
-    params, tab, samples = _encode(s, model, body, takeoff, cos_crash)
-    assert set(params) == set(PARAMS), set(params) ^ set(PARAMS)
-    parts, off = [np.array(tab.values if tab.values else [0.0], dtype=float)], max(1, len(tab.values))
-    for name, arr in tab.arrays:  # the wind and sensor tables, as they are (no list of floats on the way)
-        params[name] = float(off)
-        parts.append(np.ascontiguousarray(arr, dtype=float).ravel())
-        off += arr.size
-    block = np.array([params[name] for name in PARAMS], dtype=float)
-    table = np.concatenate(parts) if len(parts) > 1 else parts[0]
-    n_steps = int(params["n_steps"])
+    encoded = encoded if encoded is not None else _encode(s, model, body, takeoff, cos_crash)
+    n_steps = int(encoded[0]["n_steps"])
     out = out if out is not None else logstore.Rows(n_steps, width)
-    flight = np.zeros(_kernel.FLIGHT_SIZE, dtype=np.uint8)
-    noise_addr = samples.ctypes.data if samples is not None else 0
-    step, on_error, on_warning, timer = _mujoco_addresses()
-    buf, k0, k_stop = out.start()
-    _kernel.init(flight.ctypes.data, block.ctypes.data, len(block), table.ctypes.data, noise_addr, buf.ctypes.data,
-                 width, model._address, data._address, step, on_error)
-    _kernel.set_out(flight.ctypes.data, buf.ctypes.data, k0)
-    _kernel.set_hooks(flight.ctypes.data, on_warning, timer)
+    f = Flight(encoded, model, data, width, out)
+    address = f.address
+    _kernel.set_hooks(address, f.on_warning, f.timer)
     # advance() returns to Python, which needs the GIL back from the consumer thread, at each chunk's end, and
     # between them every 1/200 of the flight for the progress line, or every STRIDE steps to see Ctrl-C
     every = max(1, n_steps // 200) if progress is not None else STRIDE
     k, code, err, t, fatal = 0, 0, 0, 0.0, ""
     try:
         while k < n_steps:
-            k, code, err, t, fatal = _kernel.advance(flight.ctypes.data, min(k_stop, k + every))
+            k, code, err, t, fatal = _kernel.advance(address, min(f.k_stop, k + every))
             if code:
                 break
-            if k == k_stop and k < n_steps:
-                buf, k0, k_stop = out.filled(k)
-                _kernel.set_out(flight.ctypes.data, buf.ctypes.data, k0)
+            if k == f.k_stop and k < n_steps:
+                f.next_chunk(k)
             if progress is not None:
                 progress(data.time)
     except BaseException:
         out.abort()
         raise
-    del samples, table, block  # kept alive until here: the kernel reads them through raw pointers
-    if not code:
-        return out.finish(n_steps), None
-    if code == FATAL:  # as mujoco.mj_step raises it in the Python loop
-        out.abort()
-        raise mujoco.FatalError(fatal)
-    if err == UNIMPLEMENTED:  # implemented() vouched for every code of this flight: a bug, never a result
-        out.abort()
-        raise KernelError("the compiled loop met a code that _kernel.c does not implement")
-    status = ExitStatus(code)
-    n = k + 1 if status.after_step else k
-    return out.finish(n), (t, status, NumericError(err).text if status is ExitStatus.NUMERIC else "")
+    return f.end(k, code, err, t, fatal)
 
 
 if __name__ != "__main__":  # (python -m qsmc.kernel --write-header needs no compiled loop)

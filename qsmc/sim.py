@@ -21,7 +21,8 @@ from .flightlog import FlightLog
 from .flightsetup import (EFFECTS, MAX_TILT_CRASH, TAKEOFF_HEIGHT, InitialState, Setup, _build,  # noqa: F401
                           euler_to_quat, setup, vehicle_params)
 from .flying import (LOG_MEMORY, LOOPS, MEMORY_CHUNK, MEMORY_TAPER, _Columns, _decoder, _fields,  # noqa: F401
-                     _log_of, _pick, _to_log, _wrench_act, log_fits_in_memory, loop_lines, progress_printer,
+                     _log_of, _pick, _to_log, _wrench_act, log_fits_in_memory, loop_lines, loop_of, loop_text,
+                     LOOP_WORDS, progress_printer,
                      python_loop_reason, simulate)
 from .plant import VehicleParams
 from .pyloop import (_UNSTABLE, Crash, _block, _crash_reason, _mujoco_warnings, _per_rotor,  # noqa: F401

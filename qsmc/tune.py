@@ -591,9 +591,9 @@ def main_tune(args) -> int:
               f"study {storage}", file=sys.stderr)
         from . import sim  # which loop each training flight flies, and why (the kernel's reason)
 
-        why = [sim.python_loop_reason(scenario.for_controller(sc, kind)) for sc in training.flights]
-        for line in sim.loop_lines([(kind, "compiled" if w is None else "python") for w in why],
-                                   lambda k: next(w for w in why if w is not None)):
+        why = [sim.loop_of(scenario.for_controller(sc, kind)) for sc in training.flights]
+        for line in sim.loop_lines([(kind, loop) for loop, _ in why],
+                                   lambda k: next(note for _, note in why if note)):
             print(line, file=sys.stderr)
 
     def progress(n: int, v: float, best: float) -> None:

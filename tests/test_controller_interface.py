@@ -69,7 +69,7 @@ def test_per_rotor_thrusts_fly_and_see_the_attitude():
     ctrl = Thrusts()
     log = sim.run(scenario.loads(HOVER, "hover.yaml"), None, controller=ctrl).log
     assert log.crash_time is None and abs(log.pos[-1, 2] - 0.5) < 0.05
-    assert log.loop == "python" and "extended interface" in log.loop_note
+    assert log.loop == "plant" and "extended interface" in log.loop_note
     # the thrusts are sent as omega^2 = f / C_T: the logged command is their square root
     assert np.allclose(log.omega_cmd[-1] ** 2 * CT, ctrl.last, rtol=1e-12)
     # the quaternion is the true one here (no noise), and the rotation matrix is its matrix

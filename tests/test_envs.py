@@ -274,7 +274,7 @@ def test_the_env_and_the_policy_controller_fly_the_same_trajectory(tmp_path: Pat
     assert trunc and len(actions) == 300
     sc = scenario.with_overrides(env.scenario, ["controller.kind=policy", f"controller.path={p}"])
     log = sim.simulate(sim.setup(sc))
-    assert log.loop == "python" and log.crash_time is None
+    assert log.loop == "plant" and log.crash_time is None
     every = env.hold  # physics steps per policy step (control at 1 kHz, policy at 100 Hz)
     for n, a in enumerate(actions):
         assert log.telemetry[n * every].tolist() == a, n

@@ -36,9 +36,11 @@ def rebuilt(monkeypatch):
     gc.collect()  # the test's own classes leave Cascade.__subclasses__() and the header
 
 
-def _python_with_reason(s: sim.Setup, *words: str) -> None:
+def _python_with_reason(s: sim.Setup, *words: str, loop: str = "python") -> None:
+    """The part flies in Python, never in C: the flight in the Python loop, or, for a controller, the controller in
+    Python on the compiled plant (loop "plant", qsmc/plantloop.py)."""
     log = sim.simulate(s)
-    assert log.loop == "python", "the compiled loop flew a part its C does not implement"
+    assert log.loop == loop, "the compiled loop flew a part its C does not implement"
     for w in words:
         assert w in log.loop_note, log.loop_note
     with pytest.raises(kernel.Unsupported):
@@ -95,7 +97,7 @@ def test_a_law_declared_for_the_compiled_loop_but_not_written_in_c_flies_in_pyth
     ctrl.px, ctrl.py, ctrl.pz = law(), law(), law(kp=10.0)
     ctrl.telemetry = [0.0] * 3
     s.controller = ctrl
-    _python_with_reason(s, "axis law PIDAxis (px)", f"LAW_PID = {law.LAW_ID}", "position_law()")
+    _python_with_reason(s, "axis law PIDAxis (px)", f"LAW_PID = {law.LAW_ID}", "position_law()", loop="plant")
     del s, ctrl, pid, law
 
 
@@ -251,7 +253,8 @@ def test_the_template_copied_as_is_installs_with_pip_and_flies_by_its_entry_poin
     r = _qsmc(site, "run", str(CASE0), "--controller", "template", "--no-rrd", "-q", "--set", "duration=3",
               cwd=tmp_path)
     assert r.returncode in (0, 1), r.stderr  # 1: 3 s end before Case 0's assertion windows (t >= 10 s)
-    assert "case0_hexagon_nofault: template, 3.00 s flown" in r.stdout and "Python loop" in r.stdout, r.stdout
+    assert "case0_hexagon_nofault: template, 3.00 s flown" in r.stdout and "compiled plant, Python controller" in r.stdout, \
+        r.stdout
     assert "Traceback" not in r.stderr and "Error" not in r.stderr, r.stderr
 
 

@@ -174,7 +174,7 @@ def test_what_the_compiled_loop_does_not_know_flies_in_python() -> None:
     c = sc.cfg["controller"]
     s.controller = Mine(s.nominal, c["position_xy"], c["position_z"], c["attitude"], c["shaping"])
     log = sim.simulate(s)
-    assert (log.loop, log.loop_note) == ("python", "controller Mine")
+    assert (log.loop, log.loop_note) == ("plant", "controller Mine")  # its update in Python, the plant in C
     with pytest.raises(kernel.Unsupported, match="controller Mine"):
         sim.simulate(s, loop="compiled")
 
@@ -329,7 +329,8 @@ def test_a_field_the_kernel_does_not_encode_sends_the_flight_to_python() -> None
             continue
         obj.stuck_rotor = 2
         log = sim.simulate(s)
-        assert log.loop == "python" and log.loop_note.endswith("has stuck_rotor, which the compiled loop does not know")
+        assert log.loop == ("plant" if part == "controller" else "python")  # a controller: Python's, on the C plant
+        assert log.loop_note.endswith("has stuck_rotor, which the compiled loop does not know")
 
 
 def _instances(s) -> list[object]:

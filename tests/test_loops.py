@@ -28,7 +28,8 @@ def test_the_reason_before_flying_is_the_note_of_the_flight(monkeypatch) -> None
     for kind in ("proposed", "ftc", "relaxed_hover"):
         fsc = scenario.for_controller(sc, kind)
         log = sim.simulate(sim.setup(fsc))
-        assert (log.loop == "python") == (kind != "proposed")
+        assert (log.loop != "compiled") == (kind != "proposed")
+        assert sim.loop_of(fsc) == (log.loop, log.loop_note)
         assert sim.python_loop_reason(fsc) == (log.loop_note or None)
     monkeypatch.setenv("QSMC_LOOP", "python")
     assert sim.python_loop_reason(sc) == sim.simulate(sim.setup(sc)).loop_note == "QSMC_LOOP=python"
@@ -36,15 +37,20 @@ def test_the_reason_before_flying_is_the_note_of_the_flight(monkeypatch) -> None
 
 def test_loop_lines_count_each_controllers_flights() -> None:
     flown = [("a", "compiled"), ("b", "python"), ("b", "python"), ("c", "python"), ("c", "compiled"), ("d", None)]
-    lines = sim.loop_lines(flown, {"b": "controller B", "c": "wind"}.get)
-    assert len(lines) == 3
+    lines = sim.loop_lines(flown + [("e", "plant"), ("e", "python")], {"b": "controller B", "c": "wind", "e": "E"}.get)
+    assert len(lines) == 5 and lines[2].startswith("e: Python loop in 1 of its 2 flights, ")
+    assert lines[3].startswith("e: compiled plant in 1 of its 2 flights, Python controller") and lines[3].endswith(
+        ": E (docs/loop.md)")
+    lines = lines[:2] + lines[4:]
     assert lines[0].startswith("b: Python loop, ") and lines[0].endswith(": controller B (docs/loop.md)")
     assert lines[1].startswith("c: Python loop in 1 of its 2 flights, ") and lines[1].endswith(": wind (docs/loop.md)")
     assert lines[2] == "compiled loop: a, c"
 
 
-def _line_of(out: str, kind: str) -> str:
-    lines = [ln for ln in out.splitlines() if ln.startswith(f"{kind}: Python loop")]
+def _line_of(out: str, kind: str, loop: str = "") -> str:
+    """The one line saying that `kind` flew the Python loop or the compiled plant with its Python controller."""
+    starts = (f"{kind}: Python loop", f"{kind}: compiled plant") if not loop else (f"{kind}: {loop}",)
+    lines = [ln for ln in out.splitlines() if ln.startswith(starts)]
     assert len(lines) == 1, out
     return lines[0]
 
@@ -64,7 +70,8 @@ def test_compare_says_which_loop_each_controller_flies(plugin: str, tmp_path: Pa
               "--no-figures", "--out", str(tmp_path / "c")])
     out = capsys.readouterr().out
     assert f": {_reason('ftc')} (docs/loop.md)" in _line_of(out, "ftc")
-    assert _line_of(out, plugin).endswith(": controller TemplateController (docs/loop.md)")
+    assert _line_of(out, plugin, "compiled plant, Python controller").endswith(
+        ": controller TemplateController (docs/loop.md)")  # the kernel flies its plant (qsmc/plantloop.py)
     assert "compiled loop: proposed" in out.splitlines() and "proposed: Python loop" not in out
 
 

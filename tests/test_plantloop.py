@@ -1,0 +1,214 @@
+"""The compiled plant with a Python controller (qsmc/plantloop.py, issue #22.6): the kernel flies the plant and
+pauses for the controller's update at each control step. Every logged bit is the Python loop's, for built-in
+controllers flown as Python, a plug-in, a subclass of a built-in, per-rotor outputs, an own allocator, extra inputs,
+commands of numpy floats, and every way a flight ends; the reason line says which loop flew."""
+
+import math
+
+import numpy as np
+import pytest
+
+from qsmc import kernel, plantloop, scenario, sim
+from qsmc.controllers import controller_template, registry
+from tests import test_controller_interface as ci
+from tests.test_kernel import CASES, SCEN, FlightLog, Mine
+
+needs_kernel = pytest.mark.skipif(kernel.unavailable() is not None, reason=str(kernel.unavailable()))
+pytestmark = needs_kernel
+
+
+def assert_identical(a: FlightLog, b: FlightLog) -> None:
+    assert (a.loop, b.loop) == ("plant", "python"), (a.loop, a.loop_note, b.loop_note)
+    assert (a.n, a.crash_time, a.crash_reason) == (b.n, b.crash_time, b.crash_reason)
+    assert a.telemetry_names == b.telemetry_names
+    for name in FlightLog.SERIES + FlightLog.OPTIONAL_SERIES:
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None) == (y is None), name
+        if x is not None:
+            x, y = np.ascontiguousarray(x[: a.n]), np.ascontiguousarray(y[: b.n])
+            assert x.shape == y.shape and x.tobytes() == y.tobytes(), name
+
+
+def both(sc, make=None, loop="plant") -> tuple[FlightLog, FlightLog]:
+    """The same flight on the compiled plant (the controller in Python) and in the Python loop."""
+    fly = lambda lp: sim.simulate(sim.setup(sc, make() if make else None), loop=lp)  # noqa: E731
+    return fly(loop), fly("python")
+
+
+# test_kernel's parity cases, shortened, with the built-in controller flown as a Python controller (loop="plant")
+PLANT_CASES = {
+    "hexagon_fault_proposed": ("hexagon_fault", ["duration=6", "faults.onset=3"], "proposed"),
+    "noise_aibs_250hz": ("hexagon_noise", ["duration=5", "sim.control_rate_hz=250"], "aibs"),
+    "spiral_btsmc_rk4": ("spiral_fault", ["duration=4", "sim.integrator=rk4", "faults.onset=2"], "btsmc"),
+    "waypoints_tsmc": (*CASES["waypoints_tsmc"][:1], CASES["waypoints_tsmc"][1][:1] + ["duration=5"], "tsmc"),
+    "nested_profiles": CASES["nested_profiles"][:1] + (CASES["nested_profiles"][1][1:] + ["duration=6"], "proposed"),
+    "motor_lag": ("hexagon_fault", ["duration=5", "faults.onset=2", "vehicle.motor_tau=0.0333333333333333"],
+                  "proposed"),
+    "fault_library": CASES["fault_library"],
+    "total_loss_crash": CASES["total_loss_crash"],
+    "wind_turbulence": ("hexagon_fault", ["duration=5", "wind.mean=[2, 2, 0]", "wind.turbulence.intensity=severe",
+                                          "sim.control_rate_hz=250"], "proposed"),
+    "sensors_noise": ("hexagon_noise", CASES["sensors_noise"][1][1:] + ["duration=4"], "aibs"),
+    "sensors_delay_250hz": CASES["sensors_delay_250hz"],
+    "all_effects": ("rotor_loss_lag_wind", ["duration=10", "faults.onset=6"], "proposed"),
+    "crash_tilt": CASES["crash_tilt"],
+    "crash_mujoco": CASES["crash_mujoco"],
+    "crash_floor": CASES["crash_floor"],
+    "crash_pow_overflow": CASES["crash_pow_overflow"],  # raised in the Python controller's update
+    "crash_sine_domain": CASES["crash_sine_domain"],  # raised in the plant (the C side)
+    "crash_round_inf": CASES["crash_round_inf"],
+}
+
+
+@pytest.mark.parametrize("case", sorted(PLANT_CASES))
+def test_a_python_controller_on_the_compiled_plant_flies_the_python_loops_bits(case: str) -> None:
+    name, overrides, kind = PLANT_CASES[case]
+    sc = scenario.for_controller(scenario.load(SCEN[name], overrides), kind)
+    a, b = both(sc)
+    assert_identical(a, b)
+    if case.startswith("crash_"):
+        assert a.crash_time is not None
+    assert a.loop_note == 'a Python controller on the compiled plant (loop="plant")'
+
+
+@pytest.fixture
+def template():
+    registry.register(controller_template.ENTRY)
+    yield "template"
+    registry.unregister("template")
+
+
+def test_a_plugin_flies_the_compiled_plant_by_default_and_says_so(template: str) -> None:
+    sc = scenario.for_controller(scenario.load(SCEN["rotor_loss_lag_wind"], ["duration=6", "faults.onset=3"]),
+                                 template)
+    a = sim.simulate(sim.setup(sc))  # loop="auto"
+    b = sim.simulate(sim.setup(sc), loop="python")
+    assert_identical(a, b)
+    assert a.loop_note == "controller TemplateController"
+    assert sim.loop_of(sc) == ("plant", "controller TemplateController") and sim.python_loop_reason(sc) == a.loop_note
+    assert sim.loop_text(a.loop, a.loop_note) == "compiled plant, Python controller (controller TemplateController)"
+    with pytest.raises(kernel.Unsupported, match="controller TemplateController"):
+        sim.simulate(sim.setup(sc), loop="compiled")
+
+
+def test_a_subclass_of_a_builtin_flies_the_compiled_plant() -> None:
+    sc = scenario.load(SCEN["hexagon_fault"], ["duration=3", "faults.onset=1"])
+    c = sc.cfg["controller"]
+
+    def make():
+        nominal = sim.vehicle_params(sc.cfg)[0]
+        return Mine(nominal, c["position_xy"], c["position_z"], c["attitude"], c["shaping"])
+
+    a, b = both(sc, make, loop="auto")
+    assert_identical(a, b)
+    assert a.loop_note == "controller Mine"
+
+
+@pytest.mark.parametrize("make", [ci.Thrusts, ci.Speeds], ids=["thrusts_with_inputs", "speeds"])
+def test_per_rotor_controllers_fly_the_compiled_plant(make) -> None:
+    sc = scenario.loads(ci.HOVER + "vehicle: {motor_tau: 0.03}\nsensors: {attitude: {std: 0.002}}\n", "hover.yaml")
+    a, b = both(sc, make, loop="auto")
+    assert_identical(a, b)
+    assert "extended interface" in a.loop_note
+
+
+def test_an_own_allocator_and_numpy_commands_fly_the_compiled_plant() -> None:
+    calls = []
+
+    class Own(ci.Speeds):
+        OUTPUT = "wrench"
+
+        def update(self, t, meas, ref, dt):
+            return tuple(np.float64(v) for v in ci._wrench(meas, ref))  # not floats: Python allocates them
+
+        def make_allocator(self, default):
+            class Wrapped:
+                def allocate(self, *w):
+                    calls.append(w)
+                    return default.allocate(*w)
+
+                def wrench(self, u):
+                    return default.wrench(u)
+            return Wrapped()
+
+    sc = scenario.loads(ci.HOVER, "hover.yaml")
+    a, b = both(sc, Own, loop="auto")
+    assert_identical(a, b)
+    assert len(calls) == 2 * a.n  # both flights allocated through it, once per control step
+
+
+def test_a_numpy_command_is_allocated_in_python_with_the_same_bits(template: str) -> None:
+    class NumpyTemplate(controller_template.TemplateController):
+        def update(self, t, meas, ref, dt):
+            return [np.float64(v) for v in super().update(t, meas, ref, dt)]
+
+    sc = scenario.for_controller(scenario.load(SCEN["hexagon_fault"], ["duration=2"]), template)
+    nominal = sim.vehicle_params(sc.cfg)[0]
+    c = sc.cfg["controller"]
+    a, b = both(sc, lambda: NumpyTemplate(nominal, c["position"], c["attitude"]), loop="auto")
+    assert_identical(a, b)
+
+
+def test_an_exception_of_the_controller_ends_the_flight_as_in_the_python_loop() -> None:
+    class Fails(ci.Speeds):
+        def update(self, t, meas, ref, dt):
+            if t >= 0.5:
+                return (math.sqrt(-1.0),) * 4  # a math domain error inside the controller
+            return super().update(t, meas, ref, dt)
+
+    a, b = both(scenario.loads(ci.HOVER, "hover.yaml"), Fails, loop="auto")
+    assert_identical(a, b)
+    assert a.crash_reason == "numerical failure in the control loop: domain error" and abs(a.crash_time - 0.5) < 1e-9
+
+    class Raises(ci.Speeds):
+        def update(self, t, meas, ref, dt):
+            if t >= 0.2:
+                raise KeyError("a bug of the controller")
+            return super().update(t, meas, ref, dt)
+
+    with pytest.raises(KeyError):
+        sim.simulate(sim.setup(scenario.loads(ci.HOVER, "hover.yaml"), Raises()))
+
+
+def test_a_flight_whose_plant_c_does_not_know_flies_the_python_loop_and_says_why(template: str) -> None:
+    sc = scenario.for_controller(scenario.load(SCEN["total_rotor_loss"], ["duration=0.5"]), template)
+    log = sim.simulate(sim.setup(sc))
+    assert log.loop == "python" and "not in the compiled loop yet" in log.loop_note
+    assert sim.loop_of(sc) == ("python", log.loop_note)
+    with pytest.raises(kernel.Unsupported):
+        sim.simulate(sim.setup(sc), loop="plant")
+
+
+def test_the_progress_line_and_chunks_on_the_compiled_plant(template: str) -> None:
+    sc = scenario.for_controller(scenario.load(SCEN["hexagon_fault"], ["duration=2"]), template)
+    seen, chunks = [], []
+    a = sim.simulate(sim.setup(sc), progress=seen.append, on_chunk=lambda c: chunks.append(c.n), chunk=700)
+    b = sim.simulate(sim.setup(sc), loop="python")
+    assert_identical(a, b)
+    assert len(seen) >= 100 and seen == sorted(seen) and sum(chunks) == a.n and max(chunks) == 700
+
+
+def test_plant_steps_pause_before_each_update_with_the_controllers_inputs(template: str) -> None:
+    """With pauses, plantloop.plant_steps yields what pyloop.flight_steps yields: (t, meas, ref) per control step."""
+    import mujoco
+
+    from qsmc.flightlog import ROW_WIDTH
+    from qsmc.logstore import Rows
+    from qsmc.plant import BODY
+
+    sc = scenario.for_controller(scenario.load(SCEN["hexagon_noise"], ["duration=0.5", "sim.control_rate_hz=250"]),
+                                 template)
+    got = []
+    for steps in (plantloop.plant_steps, None):
+        s = sim.setup(sc)
+        data = mujoco.MjData(s.model)
+        body = mujoco.mj_name2id(s.model, mujoco.mjtObj.mjOBJ_BODY, BODY)
+        n = int(round(s.duration / s.model.opt.timestep))
+        width = ROW_WIDTH + len(s.telemetry_names)
+        out = Rows(n, width, keep="none")
+        if steps is None:
+            gen = sim.flight_steps(s, data, body, None, sim.TAKEOFF_HEIGHT, out, pauses=True)
+        else:
+            gen = steps(s, data, body, width, sim.TAKEOFF_HEIGHT, math.cos(sim.MAX_TILT_CRASH), None, out, pauses=True)
+        got.append([(t, m, r, data.time, tuple(data.qpos)) for t, m, r in gen])
+    assert len(got[0]) == 125 and got[0] == got[1]
