@@ -62,13 +62,14 @@ def plant_steps(s: Setup, data: mujoco.MjData, body: int, width: int, takeoff: f
     progress_every = max(1, n_steps // 200) if progress is not None else n_steps
     mark = progress_every  # the next step at which the progress line is shown
     k, code, err, t, fatal = 0, 0, 0, 0.0, ""
-    euler_ref = telemetry = None
+    euler_ref = telemetry = None  # the controller's, after its last update: handed to the next step() for the rows
     crash: Crash | None = None
+    PAUSE = kernel.PAUSE
+    target = min(f.k_stop, mark)  # where step() returns at the latest: the chunk's end or the progress line
     try:
-        while k < n_steps:
-            k, code, err, t, fatal, m, ref = step(address, min(f.k_stop, mark), euler_ref, telemetry)
-            euler_ref = telemetry = None
-            if code == kernel.PAUSE:  # the controller's turn: sim's loop from `update` to `applied`
+        while True:
+            k, code, err, t, fatal, m, ref = step(address, target, euler_ref, telemetry)
+            if code == PAUSE:  # the controller's turn: sim's loop from `update` to `applied`
                 if pauses:
                     yield t, m, ref
                 try:
@@ -84,7 +85,7 @@ def plant_steps(s: Setup, data: mujoco.MjData, body: int, width: int, takeoff: f
                         cmd = update(t, m, ref, dt_ctrl, inputs)
                     done = command(address, cmd) if c_alloc else None
                     if done is not None:
-                        applied(*done)
+                        applied(done[0], done[1])
                     else:
                         if per_rotor is None:
                             u, sat = alloc.allocate(*cmd)
@@ -101,14 +102,16 @@ def plant_steps(s: Setup, data: mujoco.MjData, body: int, width: int, takeoff: f
                     break
                 euler_ref, telemetry = ctrl.euler_ref, ctrl.telemetry
                 continue
-            if code:
+            euler_ref = telemetry = None
+            if code or k >= n_steps:
                 break
-            if k == f.k_stop and k < n_steps:
+            if k == f.k_stop:
                 f.next_chunk(k)
             if k == mark:
                 if progress is not None:
                     progress(data.time)
                 mark += progress_every
+            target = min(f.k_stop, mark)
     except BaseException:
         out.abort()
         raise
