@@ -276,6 +276,10 @@ typedef struct {
   double psat; /* the saturation flag as Python's loop logs it (float(sat)) */
   double pmeas[12];
   double *ptel;
+  /* the action controller in C (act_kind: policy.ActionController's update; Python sets the action at a pause,
+   * every act_hold control steps): its action and the rate errors' integrals */
+  double act[4], act_i[3];
+  long ctrl_k; /* control steps begun */
 } Flight;
 
 /* command_filter.CommandFilter.step */
@@ -516,6 +520,55 @@ static int fault_set_apply(Flight *F, double t, const double *omega_m, double *o
   return *err != 0;
 }
 
+/* plant.Allocator.wrench: M_c @ u, row by row, left to right */
+static void wrench_of(const Flight *F, const double *u, double *w) {
+  const double *mc = F->tab + (long)F->P.mc_off;
+  for (int r = 0; r < 4; r++) w[r] = mc[4 * r] * u[0] + mc[4 * r + 1] * u[1] + mc[4 * r + 2] * u[2] + mc[4 * r + 3] * u[3];
+}
+
+/* policy._windup */
+static inline double windup(double i, double lim) { return i > lim ? lim : i < -lim ? -lim : i; }
+
+/* policy.ActionController.update (its action clipped by policy.clip_action; telemetry, euler_ref), then what sim's
+ * loop does with the command: the allocator for a wrench (action "rates"), base's per-rotor speeds ("rotors"). */
+static void action_control(Flight *F, const double *ms) {
+  const Params *P = &F->P;
+  double a[4], u[4];
+  for (int i = 0; i < 4; i++) {
+    double v = F->act[i];
+    a[i] = v != v ? 0.0 : v > 1.0 ? 1.0 : v < -1.0 ? -1.0 : v;
+    F->ptel[i] = a[i];
+  }
+  F->euler_ref[0] = 0.0; F->euler_ref[1] = 0.0; F->euler_ref[2] = F->ref[9];
+  if (P->act_kind == ACTION_ROTORS) { /* sim._per_rotor(ROTOR_SPEEDS) of h (a + 1); the log holds their wrench */
+    double h = P->act_half_omega, hi = P->act_w_hi;
+    int sat = 0;
+    for (int i = 0; i < 4; i++) {
+      double c = h * (a[i] + 1.0);
+      double w = c < 0.0 ? 0.0 : c > hi ? hi : c;
+      if (w != w) w = 0.0;
+      if (w != c) sat = 1;
+      u[i] = w * w;
+    }
+    wrench_of(F, u, F->cmd);
+    F->psat = (double)sat;
+  } else { /* action "rates": the PI rate loop with gyroscopic feed-forward */
+    double dt = P->dt_ctrl, lim = P->act_i_lim, kp = P->act_kp, ki = P->act_ki, rm = P->act_rate_max;
+    double p = ms[9], q = ms[10], r = ms[11];
+    double ex = rm * a[1] - p, ey = rm * a[2] - q, ez = rm * a[3] - r;
+    double ix = windup(F->act_i[0] + ex * dt, lim), iy = windup(F->act_i[1] + ey * dt, lim),
+           iz = windup(F->act_i[2] + ez * dt, lim);
+    F->act_i[0] = ix; F->act_i[1] = iy; F->act_i[2] = iz;
+    double jx = P->jx, jy = P->jy, jz = P->jz;
+    double c[4] = {P->act_t_hover * (1.0 + a[0]), jx * (kp * ex + ki * ix) + (jz - jy) * q * r,
+                   jy * (kp * ey + ki * iy) + (jx - jz) * p * r, jz * (kp * ez + ki * iz) + (jy - jx) * p * q};
+    F->sat = allocate(F, c, u);
+    F->psat = (double)F->sat;
+    for (int i = 0; i < 4; i++) F->cmd[i] = c[i];
+  }
+  for (int i = 0; i < 4; i++) F->omega_cmd[i] = sqrt(u[i]);
+}
+
 /* One step of sim.simulate's loop. Returns an exit code (EXIT_*); *err says which failure for EXIT_NUMERIC. */
 static int one_step(Flight *F, int *err) {
   const Params *P = &F->P;
@@ -537,6 +590,8 @@ static int one_step(Flight *F, int *err) {
 
   if (k % every == 0 && F->resume) {
     F->resume = 0; /* the command of this control step came from Python (command(), rotors()) */
+    if (P->act_kind != 0.0) action_control(F, F->pmeas); /* or the action Python set (set_action()) */
+    F->ctrl_k++;
   } else if (k % every == 0) {
     trajectory(F, t, F->ref, err);
     if (P->noisy != 0.0) {
@@ -568,16 +623,22 @@ static int one_step(Flight *F, int *err) {
     }
     if (P->py_ctrl != 0.0) { /* the controller is Python's: pause here, before its update */
       if (*err) return EXIT_NUMERIC;
-      memcpy(F->pmeas, ms, sizeof ms);
-      F->resume = 1;
-      return KERNEL_PAUSE;
+      if (P->act_kind != 0.0 && F->ctrl_k % (long)P->act_hold != 0) { /* the action held: its controller in C */
+        action_control(F, ms);
+        F->ctrl_k++;
+      } else {
+        memcpy(F->pmeas, ms, sizeof ms);
+        F->resume = 1;
+        return KERNEL_PAUSE;
+      }
+    } else {
+      control(F, ms, P->dt_ctrl, err);
+      if (*err) return EXIT_NUMERIC;
+      double u[4];
+      F->sat = allocate(F, F->cmd, u);
+      F->hold_att = F->sat; /* Cascade.applied */
+      for (int i = 0; i < 4; i++) F->omega_cmd[i] = sqrt(u[i]);
     }
-    control(F, ms, P->dt_ctrl, err);
-    if (*err) return EXIT_NUMERIC;
-    double u[4];
-    F->sat = allocate(F, F->cmd, u);
-    F->hold_att = F->sat; /* Cascade.applied */
-    for (int i = 0; i < 4; i++) F->omega_cmd[i] = sqrt(u[i]);
   }
 
   /* motor.MotorLag.step: the speeds now, then the state one step on */
@@ -725,6 +786,11 @@ static PyObject *py_init(PyObject *self, PyObject *args) {
   F->z0 = F->d->qpos[2];
   if (F->P.motor_on != 0.0) memcpy(F->motor, F->tab + (long)F->P.motor_off, sizeof F->motor);
   for (int i = 0; i < 4; i++) F->effectiveness[i] = 1.0;
+  if (F->P.act_kind != 0.0) { /* the action controller's action and integrals as constructed */
+    const double *a = F->tab + (long)F->P.act_off;
+    memcpy(F->act, a, sizeof F->act);
+    memcpy(F->act_i, a + 4, sizeof F->act_i);
+  }
   Py_RETURN_NONE;
 }
 
@@ -912,8 +978,7 @@ static PyObject *py_command(PyObject *self, PyObject *args) {
   F->sat = allocate(F, c, u);
   F->psat = (double)F->sat;
   for (int i = 0; i < 4; i++) { F->cmd[i] = c[i]; F->omega_cmd[i] = sqrt(u[i]); }
-  const double *mc = F->tab + (long)F->P.mc_off; /* plant.Allocator.wrench: M_c @ u, row by row, left to right */
-  for (int r = 0; r < 4; r++) w[r] = mc[4 * r] * u[0] + mc[4 * r + 1] * u[1] + mc[4 * r + 2] * u[2] + mc[4 * r + 3] * u[3];
+  wrench_of(F, u, w);
   return Py_BuildValue("(dddd)O", w[0], w[1], w[2], w[3], F->sat ? Py_True : Py_False);
 }
 
@@ -928,6 +993,15 @@ static PyObject *py_rotors(PyObject *self, PyObject *args) {
   if (copy_values(omega, F->omega_cmd, 4, "rotor speeds") < 0 || copy_values(cmd, F->cmd, 4, "the command") < 0)
     return NULL;
   F->psat = sat;
+  Py_RETURN_NONE;
+}
+
+/* set_action(flight, action): the action controller's action from this control step on (4 values) */
+static PyObject *py_set_action(PyObject *self, PyObject *args) {
+  unsigned long long flight;
+  PyObject *action;
+  if (!PyArg_ParseTuple(args, "KO", &flight, &action)) return NULL;
+  if (copy_values(action, ((Flight *)(uintptr_t)flight)->act, 4, "the action") < 0) return NULL;
   Py_RETURN_NONE;
 }
 
@@ -1018,6 +1092,7 @@ static PyMethodDef methods[] = {
     {"command", py_command, METH_VARARGS, "command(flight, cmd) -> (wrench, saturated) or None"},
     {"rotors", py_rotors, METH_VARARGS, "rotors(flight, omega_cmd, cmd, saturated)"},
     {"set_python", py_set_python, METH_VARARGS, "set_python(flight, telemetry buffer)"},
+    {"set_action", py_set_action, METH_VARARGS, "set_action(flight, action): the action controller's action"},
     {"set_out", py_set_out, METH_VARARGS, "set_out(flight, out, k0): rows from step k0 on go to out"},
     {"set_hooks", py_set_hooks, METH_VARARGS,
      "set_hooks(flight, &mju_user_warning, &mjcb_time): advance() releases the GIL, buffering MuJoCo's warnings, "

@@ -12,7 +12,9 @@
   X(fault1) X(fault2) X(fault3) X(force0) X(force1) X(force2) X(torque0) X(torque1) \
   X(torque2) X(noisy) X(noise_start) X(noise0) X(noise1) X(noise2) X(axes_off) X(tel_n) \
   X(tel_off) X(extra) X(motor_on) X(motor_decay) X(motor_max_step) X(motor_off) X(fs_on) X(fs_n) \
-  X(fs_off) X(wind_on) X(wind_off) X(sens_on) X(sens_off) X(sens_delay) X(py_ctrl) X(mc_off)
+  X(fs_off) X(wind_on) X(wind_off) X(sens_on) X(sens_off) X(sens_delay) X(py_ctrl) X(mc_off) \
+  X(act_kind) X(act_hold) X(act_t_hover) X(act_half_omega) X(act_rate_max) X(act_kp) X(act_ki) X(act_i_lim) \
+  X(act_w_hi) X(act_off)
 
 /* the columns of a log row (flightlog.ROW_LAYOUT); the controller's telemetry follows */
 #define COL_T 0
@@ -68,6 +70,10 @@
 #define EXIT_TILT 5
 #define KERNEL_FATAL 100
 #define KERNEL_PAUSE 101 /* step(): a Python controller's turn (qsmc/plantloop.py) */
+
+/* the action controller's action spaces (policy.ACTIONS, from 1; 0: none) */
+#define ACTION_RATES 1
+#define ACTION_ROTORS 2
 
 /* numerical failures in the control loop, by kind (flightlog.NumericError) */
 #define ERR_NONE 0
@@ -184,6 +190,6 @@
 #define ABFNITSM_S_s 2
 
 /* checked at import against the declarations (kernel.unavailable) */
-#define QSMC_LAYOUT "3a6ae10c8d8fe063"
+#define QSMC_LAYOUT "9139e16e44aef388"
 
 #endif

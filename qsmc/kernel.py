@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 
 from . import _build, controllers, logstore, profiles, trajectories
+from .controllers import policy
 from .controllers.cascade import Cascade
 from .controllers.command_filter import CommandFilter
 from .controllers.shaping import AttitudeReference
@@ -88,6 +89,9 @@ PARAMS = (  # the scalar parameter block, by name (offsets point into the table 
     "extra", "motor_on", "motor_decay", "motor_max_step", "motor_off", "fs_on", "fs_n", "fs_off",
     "wind_on", "wind_off", "sens_on", "sens_off", "sens_delay",
     "py_ctrl", "mc_off",  # a Python controller on the compiled plant (qsmc/plantloop.py); M_c for its applied()
+    # policy.ActionController's update in C (the policy in Python at a pause, every act_hold control steps)
+    "act_kind", "act_hold", "act_t_hover", "act_half_omega", "act_rate_max", "act_kp", "act_ki", "act_i_lim",
+    "act_w_hi", "act_off",
 )
 UNIMPLEMENTED = 99  # ERR_UNIMPLEMENTED: a switch of _kernel.c met a code it does not implement (its default:)
 MAX_CODE = 64  # the codes implemented() probes: LAW_ID, KERNEL_ID and FaultKind.code stay below it
@@ -228,6 +232,8 @@ def layout_header() -> str:
             "/* how a flight ends (flightlog.ExitStatus); KERNEL_FATAL: mju_error inside mj_step */"]
     out += [_define(f"EXIT_{e.name}", e.value) for e in ExitStatus] + [_define("KERNEL_FATAL", FATAL)]
     out += [_define("KERNEL_PAUSE", PAUSE) + " /* step(): a Python controller's turn (qsmc/plantloop.py) */", ""]
+    out += ["/* the action controller's action spaces (policy.ACTIONS, from 1; 0: none) */"]
+    out += [_define(f"ACTION_{a.upper()}", i + 1) for i, a in enumerate(policy.ACTIONS)] + [""]
     out += ["/* numerical failures in the control loop, by kind (flightlog.NumericError) */", _define("ERR_NONE", 0)]
     out += [_define(f"ERR_{e.name}", e.value) for e in NumericError] + [""]
     out += ["/* profile terms (qsmc.profiles): PROFILE_X is the term's KERNEL_ID; X_P_name indexes its KERNEL_PARAMS "
@@ -445,12 +451,48 @@ def _controller(s, p: dict[str, float], tab: "_Table") -> None:
     p.update(tel_n=float(len(picks)), tel_off=tab.add([v for pick in picks for v in pick]))
 
 
-def _python_controller(s, p: dict[str, float], tab: "_Table") -> None:
-    """A Python controller on the compiled plant (plantloop): no gains in C; its telemetry comes from Python."""
+# policy.ActionController's and PolicyController's fields (what the C side reads, or knows it may ignore)
+ACTION_FIELDS = ("space", "OUTPUT", "half_omega", "jx", "jy", "jz", "t_hover", "action", "ix", "iy", "iz", "telemetry",
+                 "euler_ref")
+POLICY_FIELDS = ACTION_FIELDS + ("_np", "_session", "_run", "_names", "_input", "path", "rate_hz", "hold", "_k")
+
+
+def action_hold(s, hold: int | None = None) -> int | None:
+    """Control steps per action when `s`'s controller is qsmc's action controller (policy.ActionController: the
+    environments' and `policy`'s) and the kernel runs its update: Python sets the action every that many control
+    steps (`hold`, the environment's; a PolicyController's from its rate; 1 otherwise). None: not one."""
+    ctrl, kind = s.controller, type(s.controller)
+    if kind not in (policy.ActionController, policy.PolicyController) or ctrl.space not in policy.ACTIONS \
+            or type(s.allocator) is not Allocator:
+        return None
+    try:
+        _check(ctrl, "controller", ACTION_FIELDS if kind is policy.ActionController else POLICY_FIELDS)
+        _check(s.allocator, "allocator")
+        if kind is policy.PolicyController:
+            if ctrl._k or ctrl.hold:
+                return None  # it has flown already
+            hold = policy.hold_steps(ctrl.rate_hz, s.model.opt.timestep * s.control_every)
+    except (Unsupported, policy.PolicyError):
+        return None
+    return hold or 1
+
+
+def _python_controller(s, p: dict[str, float], tab: "_Table", hold: int | None = None) -> None:
+    """A Python controller on the compiled plant (plantloop): no gains in C; its telemetry comes from Python, or, for
+    qsmc's action controller (`action_hold`), its update runs in C and Python sets the action every `hold` steps."""
     p.update({name: 0.0 for name in ("mass", "gravity", "tan_tilt", "min_lift", "wn2", "two_zeta_wn", "yaw0",
-                                     "jx", "jy", "jz", "gx", "gy", "gz", "tel_off")})
+                                     "jx", "jy", "jz", "gx", "gy", "gz", "tel_off", "act_kind", "act_hold",
+                                     "act_t_hover", "act_half_omega", "act_rate_max", "act_kp", "act_ki", "act_i_lim",
+                                     "act_w_hi", "act_off")})
     p.update(py_ctrl=1.0, tel_n=float(len(s.controller.telemetry_names)),
              axes_off=tab.add([0.0] * (len(_SLOTS) * (1 + _kernel.AXIS_P + _kernel.AXIS_S))))
+    hold = action_hold(s, hold)
+    if hold is not None:
+        c = s.controller
+        p.update(act_kind=float(policy.ACTIONS.index(c.space) + 1), act_hold=float(hold), act_t_hover=c.t_hover,
+                 act_half_omega=c.half_omega, act_rate_max=policy.RATE_MAX, act_kp=policy.K_P, act_ki=policy.K_I,
+                 act_i_lim=policy._I_LIM, act_w_hi=s.nominal.omega_max, jx=c.jx, jy=c.jy, jz=c.jz,
+                 act_off=tab.add([*c.action, c.ix, c.iy, c.iz]))
 
 
 def compiled_allocation(s) -> bool:
@@ -466,12 +508,13 @@ def compiled_allocation(s) -> bool:
 
 
 def _encode(s, model: mujoco.MjModel, body: int, takeoff: float, cos_crash: float,
-            python: bool | None = False) -> tuple[dict[str, float], _Table, np.ndarray | None, str | None]:
+            python: bool | None = False, hold: int | None = None) -> tuple[dict[str, float], _Table, np.ndarray | None, str | None]:
     """The flight `s` as the C side reads it: (parameters, table, noise samples, why the controller is Python's).
 
     ``python``: False: the controller must be compiled (else Unsupported, its reason); None: a controller the
     compiled loop cannot run flies as Python on the compiled plant, its reason the last item; True: the controller is
-    Python's whatever it is (its reason: "python controller forced"). Unsupported for any other part it does not
+    Python's whatever it is (its reason: "python controller forced"). ``hold``: the environment's control steps per
+    action, for qsmc's action controller (`action_hold`). Unsupported for any other part it does not
     know: that flight flies the Python loop."""
     unknown = [e for e in s.effects if e not in _EFFECTS]
     if unknown:
@@ -491,8 +534,8 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float, cos_crash: floa
             note = str(e)
     if note is not None:
         p.clear()
-        _python_controller(s, p, tab)
-    c_alloc = note is None or compiled_allocation(s)
+        _python_controller(s, p, tab, hold)
+    c_alloc = note is None or compiled_allocation(s) or p["act_kind"] != 0.0
 
     kind = type(traj)
     if kind in trajectory_kinds():

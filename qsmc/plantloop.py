@@ -23,6 +23,7 @@ from typing import Callable
 import mujoco
 
 from . import kernel, logstore
+from .controllers import policy
 from .controllers.base import ControlInputs, inputs_of, output_of, rotation_of
 from .flightlog import ExitStatus, NumericError
 from .flightsetup import Setup, euler_to_quat
@@ -33,12 +34,17 @@ LOOP = "plant"  # FlightLog.loop of a flight flown here
 
 def plant_steps(s: Setup, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_crash: float,
                 progress: Callable[[float], None] | None, out: logstore.Rows | None = None, encoded=None,
-                pauses: bool = False):
+                pauses: bool = False, hold: int | None = None):
     """Fly `s` on `data` with its Python controller on the compiled plant; returns (rows, crash) as the Python loop
     does (a generator: see the module docstring). `encoded`: `kernel._encode(..., python=None or True)`'s result;
-    raises kernel.Unsupported (before the first step) for a flight whose plant the kernel does not know."""
+    raises kernel.Unsupported (before the first step) for a flight whose plant the kernel does not know.
+
+    qsmc's action controller (`policy.ActionController`, `PolicyController`: `kernel.action_hold`) runs in C: the loop
+    pauses only every `hold` control steps (the environment's; a PolicyController's from its rate), where Python sets
+    the action (the environment's agent, or the policy of the observation), and yields there with `pauses`."""
     model = s.model
-    encoded = encoded if encoded is not None else kernel._encode(s, model, body, takeoff, cos_crash, python=True)
+    encoded = encoded if encoded is not None else kernel._encode(s, model, body, takeoff, cos_crash, python=True,
+                                                                 hold=hold)
     n_steps = int(encoded[0]["n_steps"])
     out = out if out is not None else logstore.Rows(n_steps, width)
     f = kernel.Flight(encoded, model, data, width, out)
@@ -57,7 +63,9 @@ def plant_steps(s: Setup, data: mujoco.MjData, body: int, width: int, takeoff: f
     true_attitude = s.noise is None and s.sensors is None  # the measured quaternion is then the true one
     higher = getattr(s.trajectory, "derivatives", None) if "reference" in wants else None
     omega_cmd = (0.0, 0.0, 0.0, 0.0)
-    step, command, rotors = ck.step, ck.command, ck.rotors
+    step, command, rotors, set_action = ck.step, ck.command, ck.rotors, ck.set_action
+    act = encoded[0]["act_kind"] != 0.0  # the action controller in C: Python only sets its action
+    learned = type(ctrl) is policy.PolicyController
     qpos = data.qpos
     progress_every = max(1, n_steps // 200) if progress is not None else n_steps
     mark = progress_every  # the next step at which the progress line is shown
@@ -69,6 +77,19 @@ def plant_steps(s: Setup, data: mujoco.MjData, body: int, width: int, takeoff: f
     try:
         while True:
             k, code, err, t, fatal, m, ref = step(address, target, euler_ref, telemetry)
+            if code == PAUSE and act:  # the action's turn; ActionController.update runs in C
+                if pauses:
+                    yield t, m, ref
+                try:
+                    if learned:  # PolicyController.update: the policy's action of the observation
+                        ctrl.action = ctrl.act(policy.observe(m, ref))
+                    a0, a1, a2, a3 = a = policy.clip_action(ctrl.action)
+                    set_action(address, a)
+                except (ArithmeticError, ValueError) as e:
+                    kind = NumericError.of(e)
+                    crash = (t, ExitStatus.NUMERIC, kind.text if kind is not None else f"{type(e).__name__}: {e}")
+                    break
+                continue
             if code == PAUSE:  # the controller's turn: sim's loop from `update` to `applied`
                 if pauses:
                     yield t, m, ref

@@ -212,3 +212,64 @@ def test_plant_steps_pause_before_each_update_with_the_controllers_inputs(templa
             gen = steps(s, data, body, width, sim.TAKEOFF_HEIGHT, math.cos(sim.MAX_TILT_CRASH), None, out, pauses=True)
         got.append([(t, m, r, data.time, tuple(data.qpos)) for t, m, r in gen])
     assert len(got[0]) == 125 and got[0] == got[1]
+
+
+# --------------------------------------------------------------------------- qsmc's action controller, in C
+@pytest.mark.parametrize("space", ["rates", "rotors"])
+def test_the_action_controller_runs_in_c_with_the_python_loops_bits(space: str) -> None:
+    """policy.ActionController (the environments' controller) with its update in C (kernel.action_hold): an action
+    that changes at each control step (set at each pause), through wind, sensors and a fault."""
+    from qsmc.controllers import policy
+
+    sc = scenario.load(SCEN["hover_loe"], ["duration=2", "faults.onset=0.5", "faults.rotors[0].k=0.3",
+                                           "wind.mean=[1, 0, 0]", "sensors.body_rates.std=0.01"])
+    actions = [[0.065 + 0.02 * math.sin(0.01 * k), 0.02 * math.sin(0.003 * k), -0.01 * math.cos(0.002 * k),
+                0.005 * (k % 7 - 3)] for k in range(2001)]
+
+    def fly(loop: str) -> FlightLog:
+        """An agent's loop: at each pause the action of this control step (the environments' way)."""
+        import mujoco
+
+        from qsmc.flightlog import EXTRA_WIDTH, ROW_WIDTH
+        from qsmc.logstore import Rows
+        from qsmc.plant import BODY
+
+        s = sim.setup(sc, policy.ActionController(sim.vehicle_params(sc.cfg)[0], space))
+        ctrl = s.controller
+        data = mujoco.MjData(s.model)
+        body = mujoco.mj_name2id(s.model, mujoco.mjtObj.mjOBJ_BODY, BODY)
+        width = ROW_WIDTH + len(s.telemetry_names) + (EXTRA_WIDTH if s.effects else 0)
+        out = Rows(2000, width)
+        if loop == "plant":
+            steps = plantloop.plant_steps(s, data, body, width, sim.TAKEOFF_HEIGHT, math.cos(sim.MAX_TILT_CRASH),
+                                          None, out, pauses=True, hold=1)
+        else:
+            steps = sim.flight_steps(s, data, body, None, sim.TAKEOFF_HEIGHT, out, pauses=True)
+        n = 0
+        try:
+            while True:
+                next(steps)
+                ctrl.action = actions[n]
+                n += 1
+        except StopIteration as end:
+            rows, crash = end.value
+        reason = None if crash is None else sim._crash_reason(crash[1], crash[2], [])
+        log = sim._to_log(rows, ctrl, s, None if crash is None else crash[0], reason, s.model)
+        log.loop = loop
+        return log
+
+    a, b = fly("plant"), fly("python")
+    assert_identical(a, b)
+    assert a.n > 1000 and a.telemetry[7].tolist() == actions[7]  # it flew, and on the actions set at the pauses
+
+
+@pytest.mark.parametrize("rate", [None, 100.0])
+def test_an_onnx_policy_flies_the_compiled_plant_its_action_controller_in_c(tmp_path, rate) -> None:
+    from tests.test_envs import linear_policy
+
+    p = linear_policy(tmp_path / "p.onnx", rate_hz=rate)  # None: it acts at every control step
+    sc = scenario.load(SCEN["hover_loe"], ["duration=2", "faults.onset=0.5", "faults.rotors[0].k=0.3",
+                                           "controller.kind=policy", f"controller.path={p}"])
+    a, b = both(sc, loop="auto")
+    assert_identical(a, b)
+    assert a.loop_note.startswith("controller PolicyController") and a.crash_time is None
