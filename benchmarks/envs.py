@@ -2,10 +2,11 @@
 
   (a) mj_step:     raw mj_step of the environment's own compiled model, `hold` steps (one policy period), with
                    hover controls: MuJoCo alone
-  (b) qsmc loop:   `sim.flight_steps` without pauses (the Python loop of `qsmc run`) flying the same scenario with
-                   the environment's controller (`policy.ActionController`, a constant action), per policy period:
-                   the physics step the environment advances, as `qsmc run` advances it
-  (c) env.step:    `QuadrotorEnv.step` with a constant action, per step (resets excluded; (r) is the reset)
+  (b) Python loop: `sim.flight_steps` without pauses (the Python loop of `qsmc run`, the environment's fallback)
+                   flying the same scenario with the environment's controller (`policy.ActionController`, a constant
+                   action), per policy period
+  (c) env.step:    `QuadrotorEnv.step` with a constant action, per step (resets excluded; (r) is the reset): the
+                   compiled plant with the action controller in C, pausing once per step (`QuadrotorEnv.loop`)
   (v) vector:      `gymnasium.vector.AsyncVectorEnv` with 1 and with 2 worker processes, total steps per second
 
 (a), (b), (c) run interleaved, one of each per round; the ratios are the medians of the per-round ratios (on a
@@ -48,8 +49,10 @@ def main() -> None:
     env = QuadrotorEnv(None, overrides=overrides, terminate_lost=False)  # a constant action drifts, slowly
     hold = env.hold
     action = np.array([0.065, 0.0, 0.0, 0.0], np.float32)  # about hover (the plant is 6.5 % heavier)
+    env.reset(seed=0)
     print(f"qsmc/Hover-v0 (scenarios/hover_loe.yaml, the fault at k = 0): physics {a.timestep * 1e3:g} ms, policy "
-          f"{env.policy_rate_hz:g} Hz: {hold} physics steps per env step; {a.steps} env steps per timing")
+          f"{env.policy_rate_hz:g} Hz: {hold} physics steps per env step; {a.steps} env steps per timing; the env "
+          f"steps the {sim.LOOP_WORDS[env.loop]}{f' ({env.loop_note})' if env.loop_note else ''}")
 
     def t_mj() -> float:
         env.reset(seed=0)
@@ -93,11 +96,12 @@ def main() -> None:
     r_loop = statistics.median(c / b for _, b, c in rows)
     r_mj = statistics.median(c / m for m, _, c in rows)
     print(f"  (a) mj_step x {hold}:        {med[0] * 1e6:8.1f} us per env step")
-    print(f"  (b) qsmc loop, {hold} steps:   {med[1] * 1e6:8.1f} us per env step")
+    print(f"  (b) Python loop, {hold} steps: {med[1] * 1e6:8.1f} us per env step")
     print(f"  (c) env.step:              {med[2] * 1e6:8.1f} us   ({1.0 / med[2]:7.0f} steps/s, "
           f"{1.0 / med[2] * env.dt:6.1f}x real time)")
-    print(f"      c/b = {r_loop:.3f}  (the env's step against the qsmc loop it advances)")
-    print(f"      c/a = {r_mj:.2f}   (against MuJoCo's stepping alone)")
+    print(f"      c/b = {r_loop:.3f}  (the env's step against the Python loop of the same physics)")
+    print(f"      c/a = {r_mj:.2f}   (against MuJoCo's stepping alone; target <= 1.5: "
+          f"{'met' if r_mj <= 1.5 else 'NOT met'})")
     print(f"  (r) reset:                 {t_reset * 1e3:8.1f} ms")
     if a.no_vector:
         return
@@ -117,7 +121,7 @@ def main() -> None:
         venv.close()
     r1, r2 = max(rates[1]), max(rates[2])
     print(f"  (v) AsyncVectorEnv: 1 worker {r1:7.0f} steps/s, 2 workers {r2:7.0f} steps/s: x{r2 / r1:.2f} "
-          f"(best of 2 each)")
+          f"(best of 2 each; target >= 1.6: {'met' if r2 / r1 >= 1.6 else 'NOT met'})")
 
 
 if __name__ == "__main__":

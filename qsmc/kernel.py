@@ -521,7 +521,7 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float, cos_crash: floa
         raise Unsupported(f"{', '.join(_EFFECT_NAMES.get(e, e) for e in unknown)}: not in the compiled loop yet")
     traj, tab = s.trajectory, _Table()
     _check(s, "setup", SETUP_FIELDS)
-    p: dict[str, float] = {}
+    p: dict[str, float] = {name: 0.0 for name in PARAMS if name.startswith("act_")}  # no action controller in C
     note = None
     if python:
         note = "a Python controller on the compiled plant (loop=\"plant\")"

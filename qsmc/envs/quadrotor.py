@@ -1,10 +1,13 @@
 """`QuadrotorEnv`: a Gymnasium environment on any qsmc scenario, stepping the same plant code as `qsmc run`.
 
-The flight is `sim.flight_steps`, the Python loop of `qsmc run` as a generator that pauses at each control step
-before the controller's update: every plant effect of the scenario (faults, motor lag, wind, disturbance,
-sensors, model error) acts as it does there, and a flight ends by qsmc's own crash rule (floor after take-off,
-tilt > 80°, divergence). The controller in that loop is `policy.ActionController`, which flies the agent's
-action; `policy.PolicyController` flies an ONNX policy the same way in `qsmc run` (docs/learning.md).
+The flight is the compiled plant of `qsmc run` (`plantloop.plant_steps`): `_kernel.c` flies the plant and
+`policy.ActionController` (the agent's action through the rate loop, or as rotor speeds) and pauses every policy
+period for the agent's next action; where the kernel cannot fly the scenario's plant (or is not built), the Python
+loop `sim.flight_steps` flies it, pausing at each control step (`QuadrotorEnv.loop` says which, `loop_note` why).
+Both give the same flight, bit for bit: every plant effect of the scenario (faults, motor lag, wind, disturbance,
+sensors, model error) acts as it does in `qsmc run`, and a flight ends by qsmc's own crash rule (floor after
+take-off, tilt > 80°, divergence). `policy.PolicyController` flies an ONNX policy the same way in `qsmc run`
+(docs/learning.md).
 
 Episodes: each `reset` draws an episode seed from the environment's generator; from it, the flight's seed
 (noise, wind, sensors) and one value per declared draw (`draws`, the sweep files' ``random.draws`` syntax, parsed
@@ -23,8 +26,8 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from .. import kernel, plantloop, sim, sweep
 from .. import scenario as scn
-from .. import sim, sweep
 from ..controllers import policy
 from ..flightlog import EXTRA_WIDTH, ROW_WIDTH
 from ..logstore import Rows
@@ -133,13 +136,32 @@ class QuadrotorEnv(gym.Env):
         body = mujoco.mj_name2id(s.model, mujoco.mjtObj.mjOBJ_BODY, BODY)
         n_steps = int(round(s.duration / s.model.opt.timestep))
         width = ROW_WIDTH + len(self.controller.telemetry_names) + (EXTRA_WIDTH if s.effects else 0)
-        self._steps = sim.flight_steps(s, data, body, None, takeoff, Rows(n_steps, width, keep="none"), pauses=True)
+        out = Rows(n_steps, width, keep="none")
+        self._steps, self.loop, self.loop_note = self._flight(s, data, body, takeoff, width, out)
+        self._per_step = 1 if self.loop == "plant" else self.hold  # pauses per env step
         self.crash, self.n = None, 0
         with sim._mujoco_warnings():
             t, meas, ref = next(self._steps)  # the first control step: t = 0
         self._obs = self._observe(meas, ref)
         self._ended = False
         return self._obs, {"t": t, "episode_seed": self.episode_seed, "overrides": self.scenario.overrides}
+
+    def _flight(self, s: sim.Setup, data: mujoco.MjData, body: int, takeoff: float, width: int, out: Rows):
+        """(the episode's flight generator, its loop, why): the compiled plant, the kernel running the controller and
+        pausing every policy period, where it can; else the Python loop, pausing at each control step."""
+        why = kernel.unavailable()
+        if why is None:
+            cos_crash = math.cos(sim.MAX_TILT_CRASH)
+            try:
+                encoded = kernel._encode(s, s.model, body, takeoff, cos_crash, python=True, hold=self.hold)
+            except kernel.Unsupported as e:
+                why = str(e)
+            else:
+                if encoded[0]["act_kind"]:
+                    return plantloop.plant_steps(s, data, body, width, takeoff, cos_crash, None, out, encoded,
+                                                 pauses=True), "plant", ""
+                why = "the action controller is not the kernel's"
+        return sim.flight_steps(s, data, body, None, takeoff, out, pauses=True), "python", why
 
     def _observe(self, meas, ref) -> np.ndarray:
         if self.observe_mode == "true":
@@ -154,11 +176,11 @@ class QuadrotorEnv(gym.Env):
         a = self.controller.action = policy.clip_action(action)
         terminated = truncated = False
         info: dict[str, Any] = {}
-        steps, hold = self._steps, self.hold
+        steps = self._steps
         with sim._mujoco_warnings() as messages:
             try:
                 t, meas, ref = next(steps)  # this action's first control step was the last pause
-                for _ in range(hold - 1):
+                for _ in range(self._per_step - 1):  # the Python loop pauses at each control step
                     t, meas, ref = next(steps)
             except StopIteration as end:
                 self.crash = crash = end.value[1]
