@@ -531,7 +531,7 @@ static inline double windup(double i, double lim) { return i > lim ? lim : i < -
 
 /* policy.ActionController.update (its action clipped by policy.clip_action; telemetry, euler_ref), then what sim's
  * loop does with the command: the allocator for a wrench (action "rates"), base's per-rotor speeds ("rotors"). */
-static void action_control(Flight *F, const double *ms) {
+static void action_control(Flight *F, const double *ms, int *err) {
   const Params *P = &F->P;
   double a[4], u[4];
   for (int i = 0; i < 4; i++) {
@@ -552,7 +552,7 @@ static void action_control(Flight *F, const double *ms) {
     }
     wrench_of(F, u, F->cmd);
     F->psat = (double)sat;
-  } else { /* action "rates": the PI rate loop with gyroscopic feed-forward */
+  } else if (P->act_kind == ACTION_RATES) { /* the PI rate loop with gyroscopic feed-forward */
     double dt = P->dt_ctrl, lim = P->act_i_lim, kp = P->act_kp, ki = P->act_ki, rm = P->act_rate_max;
     double p = ms[9], q = ms[10], r = ms[11];
     double ex = rm * a[1] - p, ey = rm * a[2] - q, ez = rm * a[3] - r;
@@ -565,6 +565,9 @@ static void action_control(Flight *F, const double *ms) {
     F->sat = allocate(F, c, u);
     F->psat = (double)F->sat;
     for (int i = 0; i < 4; i++) F->cmd[i] = c[i];
+  } else {
+    unimplemented(err);
+    return;
   }
   for (int i = 0; i < 4; i++) F->omega_cmd[i] = sqrt(u[i]);
 }
@@ -590,7 +593,8 @@ static int one_step(Flight *F, int *err) {
 
   if (k % every == 0 && F->resume) {
     F->resume = 0; /* the command of this control step came from Python (command(), rotors()) */
-    if (P->act_kind != 0.0) action_control(F, F->pmeas); /* or the action Python set (set_action()) */
+    if (P->act_kind != 0.0) action_control(F, F->pmeas, err); /* or the action Python set (set_action()) */
+    if (*err) return EXIT_NUMERIC;
     F->ctrl_k++;
   } else if (k % every == 0) {
     trajectory(F, t, F->ref, err);
@@ -624,7 +628,8 @@ static int one_step(Flight *F, int *err) {
     if (P->py_ctrl != 0.0) { /* the controller is Python's: pause here, before its update */
       if (*err) return EXIT_NUMERIC;
       if (P->act_kind != 0.0 && F->ctrl_k % (long)P->act_hold != 0) { /* the action held: its controller in C */
-        action_control(F, ms);
+        action_control(F, ms, err);
+        if (*err) return EXIT_NUMERIC;
         F->ctrl_k++;
       } else {
         memcpy(F->pmeas, ms, sizeof ms);
