@@ -55,7 +55,7 @@ def test_a_registered_controller_flies_by_name_with_validated_gains(template):
     assert "template" in controllers.KINDS
     sc = scenario.for_controller(scenario.load(CASE0, ["duration=12"]), "template")
     log = sim.simulate(sim.setup(sc))
-    assert log.controller == "template" and log.loop == "python"
+    assert log.controller == "template" and log.loop == "plant"  # its update in Python, the plant in C (plantloop)
     assert log.crash_time is None
     assert metrics.metric(log, "rmse_pos", after=8.0) < 0.01  # measured 0.0027 m on Case 0 (t >= 10 s, 30 s)
     with pytest.raises(scenario.ScenarioError, match="position.kp: must be >= 0"):
@@ -93,7 +93,7 @@ def test_an_entry_point_plugin_flies_from_the_cli(tmp_path):
                         "--set", "duration=6", "--set", "compare.gains.my_pd.position.kp=5"],
                        capture_output=True, text=True, env=env, cwd=tmp_path)
     assert r.returncode in (0, 1), r.stderr
-    assert "my_pd" in r.stdout and "Python loop" in r.stdout
+    assert "my_pd" in r.stdout and "compiled plant, Python controller" in r.stdout
     assert "Traceback" not in r.stderr
 
 
