@@ -101,3 +101,21 @@ def preset_gains_file(preset: str, kind: str) -> Path | None:
     """The tuned gains file of controller `kind` for `preset` (it may not exist), or None: the preset flies the
     registered defaults."""
     return TUNED / preset / f"{kind}.yaml" if preset in PRESET_GAINS else None
+
+
+def default_gains_problem(preset: str, kind: str, block, gains) -> str | None:
+    """Why controller `kind` cannot fly `preset` with the gain block `block` (the controller block or
+    compare.gains.<kind>, resolved: a found tuned file is its ``gains_file``), or None. A preset of PRESET_GAINS
+    is refused with the registered defaults `gains` ({block: {name: registry.Gain}}): no gains file (neither its
+    tuned one nor the scenario's) and every gain at its default. `scenario.semantics.controller_problem` asks
+    this for every controller that is to fly, so `run --controller`, `compare`, `sweep` and `report` refuse the
+    combination as the loader refuses it for ``controller.kind`` (scenario/loading.py, `_apply_preset_gains`)."""
+    gpath = preset_gains_file(preset, kind)
+    if gpath is None or block.get("gains_file") is not None:
+        return None
+    if any(block[b][k] != g.default for b, blk in gains.items() for k, g in blk.items()):
+        return None  # gains of the scenario's own (or a --set): the researcher's choice
+    where = "controller" if block.get("kind") == kind else f"compare.gains.{kind}"
+    return (f"{preset} has no tuned gains of {kind} ({gpath} does not exist) and {kind}'s default gains, made "
+            f"for the paper's vehicle, crash it: give {where}.gains_file or gains of its own, or tune them "
+            f"(qsmc tune tuned/{preset}/train.yaml --controller {kind})")

@@ -269,8 +269,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     sc = scn.load(args.scenario, args.overrides)
     kinds = None if args.controllers is None else _controller_list(args.controllers)
-    if kinds is not None:
-        _check_flyable(sc, kinds, f"--controllers {args.controllers}")
+    _check_flyable(sc, kinds or list(sc.cfg.compare.controllers),
+                   f"--controllers {args.controllers}" if kinds else f"{sc.path}: compare.controllers")
     if args.jobs is not None and args.jobs < 1:
         raise BadInput(f"--jobs {args.jobs}: must be at least 1")
     if args.seeds is not None and args.seeds < 1:

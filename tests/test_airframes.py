@@ -131,3 +131,50 @@ def test_a_preset_without_tuned_gains_for_the_controller_is_refused(tmp_path: Pa
     assert "qsmc tune tuned/crazyflie2/train.yaml --controller btsmc" in msg
     written = "vehicle: {preset: crazyflie2}\ncontroller: {kind: btsmc, attitude: {k: 3.0}}\nduration: 1\n"
     assert scenario.loads(written, "p.yaml").cfg["controller"]["gains_file"] is None  # the scenario's own gains
+
+
+def test_a_preset_refuses_default_gains_under_compare_gains_too(tmp_path: Path, monkeypatch, capsys) -> None:
+    """Issue 22.11: the combination the loader refuses for controller.kind (the preset's default gains crash it) is
+    refused for every other block that is to fly, built-in or plug-in, in run --controller, compare --controllers,
+    compare.controllers and sweep, one line and exit 2; a block with gains of its own flies."""
+    from qsmc import cli, controllers
+    from qsmc.controllers.controller_template import ENTRY
+
+    controllers.register(ENTRY, replace=True)  # a plug-in: never has tuned gains for the preset
+    try:
+        path = tmp_path / "cf.yaml"
+        path.write_text("vehicle: {preset: crazyflie2}\nduration: 1\n")
+        monkeypatch.chdir(tmp_path)
+        for argv, key in ((["run", str(path), "--controller", ENTRY.name, "--no-rrd"], f"compare.gains.{ENTRY.name}"),
+                          (["compare", str(path), "--controllers", f"proposed,{ENTRY.name}", "--no-rrd"],
+                           f"compare.gains.{ENTRY.name}")):
+            assert cli.main(argv) == cli.EXIT_BAD_INPUT, argv
+            err = capsys.readouterr().err
+            assert err.count("\n") == 1 and f"{key}: crazyflie2 has no tuned gains of {ENTRY.name}" in err, err
+            assert f"give {key}.gains_file or gains of its own" in err, err
+        listed = tmp_path / "listed.yaml"
+        listed.write_text(f"vehicle: {{preset: crazyflie2}}\nduration: 1\ncompare: {{controllers: [proposed, "
+                          f"{ENTRY.name}]}}\n")
+        assert cli.main(["compare", str(listed), "--no-rrd"]) == cli.EXIT_BAD_INPUT
+        err = capsys.readouterr().err
+        assert f"compare.controllers: compare.gains.{ENTRY.name}: crazyflie2 has no tuned gains" in err, err
+        assert scenario.load(listed)  # `qsmc run` flies controller.kind only: a scenario may list what it does not fly
+        sweep = tmp_path / "s.yaml"
+        sweep.write_text(f"scenario: cf.yaml\ncontrollers: [{ENTRY.name}]\ngrid: {{duration: [1, 2]}}\n")
+        assert cli.main(["sweep", str(sweep), "--dry-run"]) == cli.EXIT_BAD_INPUT
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"controllers: {ENTRY.name}: crazyflie2 has no tuned gains" in err, err
+        monkeypatch.setattr(airframes, "TUNED", tmp_path)  # a built-in without its tuned file (before #25: a wheel)
+        path.write_text("vehicle: {preset: crazyflie2}\nduration: 1\ncontroller: {kind: proposed, attitude: {K: 3.5}}\n")
+        assert cli.main(["run", str(path), "--controller", "tsmc", "--no-rrd"]) == cli.EXIT_BAD_INPUT
+        assert "compare.gains.tsmc: crazyflie2 has no tuned gains of tsmc" in capsys.readouterr().err
+    finally:
+        controllers.unregister(ENTRY.name)
+    own = scenario.load(path, ["compare.gains.tsmc.attitude.k=300"])  # gains of its own: the researcher's choice
+    assert default_ok(own, "tsmc")
+
+
+def default_ok(sc, kind: str) -> bool:
+    from qsmc.scenario.semantics import controller_problem
+
+    return controller_problem(sc.cfg, kind) is None

@@ -6,6 +6,7 @@ import math
 
 from yaml.nodes import MappingNode, Node, SequenceNode
 
+from ..airframes import default_gains_problem
 from ..controllers import registry
 from ..spec import (  # noqa: F401  (re-exported: scenario.ScenarioError, scenario.Num, ... as before)
     _NULL_TAG, _STD_TAGS, MAX_DEPTH, MISSING, Bool, ListOf, Loc, Map, Num, ProfileSpec, ScenarioError, Spec, Str,
@@ -30,14 +31,19 @@ def _node_at(root: Node, parts: list[str | int]) -> Node:
     return node
 
 
-def controller_problem(cfg, kind: str) -> tuple[str, str] | None:
+def controller_problem(cfg, kind: str, gains: bool = True) -> tuple[str, str] | None:
     """Why controller `kind` cannot fly on the scenario `cfg` (its block: the controller block, or compare.gains.<kind>
     for another kind), as (key in the block or "", message); None when it can. A controller's own keys (the
-    policy's path, `registry.Entry.options`) must be given, and its `validate` must pass."""
+    policy's path, `registry.Entry.options`) must be given, and its `validate` must pass; on a preset that the
+    default gains crash, its gains must not be the defaults (`airframes.default_gains_problem`; `gains=False`
+    leaves that out: the loader checks it for ``controller.kind``, the commands for what they fly)."""
     entry = registry.get(kind)
+    block = cfg["controller"] if kind == cfg["controller"]["kind"] else cfg["compare"]["gains"][kind]
+    crashes = default_gains_problem(cfg["vehicle"]["preset"], kind, block, entry.gains) if gains else None
+    if crashes is not None:  # the same refusal as the loader's for controller.kind, for every block that flies
+        return "", crashes
     if not entry.options and entry.validate is None:
         return None
-    block = cfg["controller"] if kind == cfg["controller"]["kind"] else cfg["compare"]["gains"][kind]
     for key in entry.options:
         if block.get(key) is None:
             return "", f"controller {kind} needs {key} (docs/learning.md)"
@@ -123,7 +129,7 @@ def _check_semantics(cfg: dict, root: Node, file: str) -> None:
     ctl = cfg["controller"]
     cmp = cfg["compare"]
     for kind in dict.fromkeys((ctl["kind"], *cmp["controllers"])):
-        problem = controller_problem(cfg, kind)
+        problem = controller_problem(cfg, kind, gains=False)  # a scenario that names them need not fly them all
         if problem is not None:
             where = ["controller"] if kind == ctl["kind"] else ["compare", "gains", kind]
             raise err(where + ([problem[0]] if problem[0] else []), problem[1])
