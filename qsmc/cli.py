@@ -140,7 +140,8 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--jobs", type=int, metavar="N", help="worker processes (default: min(4, CPUs))")
     rp.add_argument("--docs", metavar="DIR", help="docs directory (default: docs/ of the repository)")
     rp.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
-                    help="override a value in every scenario (for tests), e.g. --set duration=45")
+                    help="override a value in every scenario, e.g. --set compare.gains.policy.path=policies/"
+                         "hover_loe_ppo.onnx (a policy's file, as compare takes it), --set duration=45 (for tests)")
 
     t = sub.add_parser("tune", help="tune one controller's gains with Optuna on a training file",
                        description="Tune the gains a controller declares with a search range in the registry, by "
@@ -396,8 +397,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     from . import compare, scenario as scn
 
     args.jobs = args.jobs or compare.default_jobs()
-    for case in report.CASES:  # every override is checked on every scenario before anything flies
-        scn.load(report.ROOT / case.scenario, args.overrides)
+    for case in report.CASES:  # every override is checked on every scenario before anything flies, and every
+        sc = scn.load(report.ROOT / case.scenario, args.overrides)  # controller on it, as compare checks them
+        _check_flyable(sc, args.kinds, f"--controllers {args.controllers}" if args.controllers else "report")
     if args.docs is not None:
         try:
             args.docs = str(output_dir(args.docs, Path(args.docs)))

@@ -13,8 +13,10 @@ tabulated and drawn beside them. Each case is then flown again on seeds 1..N (N 
 ``seed: s`` and the start moved by `SEED_PERTURB`), with the paper gains and with the equal-budget gains,
 and every claim and verdict is restated as "in k of N seeds". A gain-sensitivity study of the baselines
 on Case 1 follows, because Case 0 (where the baselines' gains are chosen) hardly constrains their
-robustness. ``--set`` applies an override to every scenario (the tests use it to fly short flights into
-a temporary directory). Every flight flies on one `engines.LocalEngine`.
+robustness. ``--set`` applies an override to every scenario: a controller's own keys, e.g. a policy's file
+(``--set compare.gains.policy.path=policies/hover_loe_ppo.onnx``, as ``qsmc compare`` takes it; the report's
+command line records it), or short flights into a temporary directory (the tests). Every flight flies on one
+`engines.LocalEngine`.
 """
 
 from __future__ import annotations
@@ -438,7 +440,7 @@ def _build(jobs: int, docs: Path, overrides: list[str], tuned: Path, kinds: list
         sections.append(_section(case, sc, c, claims, v, figs, docs, variants.get("tuned"), trained, over))
     print("sensitivity ...", file=sys.stderr, flush=True)
     sens = _sensitivity(engine, jobs, overrides)
-    text = _document(summary, sections, sens, results, tuned, kinds, n_seeds)
+    text = _document(summary, sections, sens, results, tuned, kinds, n_seeds, overrides)
     return text, results
 
 
@@ -582,18 +584,24 @@ def _why(number: int, claims: list[Claim], c: compare.Comparison) -> str:
     return " ".join(parts)
 
 
-def command(kinds: list[str], n_seeds: int) -> str:
-    """The command that regenerates this report as it was made."""
+def command(kinds: list[str], n_seeds: int, overrides: list[str] = ()) -> str:
+    """The command that regenerates this report as it was made: with the --set items that a flown controller
+    needs to fly at all (its own keys, e.g. a policy's compare.gains.policy.path)."""
     extra = [] if list(kinds) == list(PAPER) else [f"--controllers {','.join(kinds)}"]
     extra += [] if n_seeds == MIN_SEEDS else [f"--seeds {n_seeds}"]
+    for o in overrides:
+        key = o.split("=", 1)[0].strip().split(".")
+        if len(key) == 4 and key[:2] == ["compare", "gains"] and key[2] in kinds \
+                and key[3] in registry.get(key[2]).options:
+            extra.append(f"--set {o}")
     return " ".join(["qsmc report", *extra])
 
 
 def _document(summary, sections, sens, results, tuned: Path = TUNED, kinds: list[str] = PAPER,
-              n_seeds: int = MIN_SEEDS) -> str:
+              n_seeds: int = MIN_SEEDS, overrides: list[str] = ()) -> str:
     import mujoco
 
-    cmd = command(kinds, n_seeds)
+    cmd = command(kinds, n_seeds, overrides)
     others = [k for k in kinds if k not in PAPER]
     head = [
         "# Reproduction of Zhang et al., Drones 2025, 9, 82, Section 4 (Cases 0–3)",
