@@ -16,17 +16,31 @@ from setuptools import Extension, setup
 from setuptools.command.build_py import build_py
 
 
+def _module(name: str):
+    """qsmc/<name>.py, read without importing qsmc (which needs MuJoCo and NumPy)."""
+    spec = importlib.util.spec_from_file_location(f"qsmc_{name}", Path(__file__).with_name("qsmc") / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 class BuildPy(build_py):
-    """Ship the one MJCF source, models/*.xml, inside the package as qsmc/models/ (no second copy in git)."""
+    """Ship the top-level folders qsmc reads (qsmc/resources.py's SHIPPED: the MJCF models/, scenarios/, tuned/,
+    policies/) inside the package as qsmc/<folder>/, in the same layout (no second copy in git)."""
 
     def run(self) -> None:
         super().run()
         here = os.path.dirname(os.path.abspath(__file__))
-        dest = os.path.join(self.build_lib, "qsmc", "models")
-        os.makedirs(dest, exist_ok=True)
-        for name in sorted(os.listdir(os.path.join(here, "models"))):
-            if name.endswith(".xml"):
-                self.copy_file(os.path.join(here, "models", name), os.path.join(dest, name))
+        for folder, suffixes in _module("resources").SHIPPED.items():
+            top = os.path.join(here, folder)
+            for base, dirs, files in os.walk(top):
+                dirs.sort()
+                for name in sorted(files):
+                    if name.endswith(suffixes):
+                        rel = os.path.relpath(os.path.join(base, name), here)
+                        dest = os.path.join(self.build_lib, "qsmc", rel)
+                        os.makedirs(os.path.dirname(dest), exist_ok=True)
+                        self.copy_file(os.path.join(here, rel), dest)
 
 
 def mujoco_include() -> list[str]:
@@ -38,11 +52,8 @@ def mujoco_include() -> list[str]:
 
 
 def build_flags() -> list[str]:
-    """qsmc/_build.py's FLAGS, read without importing qsmc (the run-time build compiles with the same ones)."""
-    spec = importlib.util.spec_from_file_location("qsmc_build", Path(__file__).with_name("qsmc") / "_build.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return list(module.FLAGS)
+    """qsmc/_build.py's FLAGS (the run-time build compiles with the same ones)."""
+    return list(_module("_build").FLAGS)
 
 
 include = mujoco_include()

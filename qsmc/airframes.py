@@ -16,13 +16,16 @@ Sources:
          "k_thrust is inferred from 14.5 g thrust at 2500 rad/s" and "k_drag is mostly made up".
   [BC]   Bitcraze, Crazyflie 2.0 specifications: take-off weight 27 g.
 
-This module imports nothing from qsmc: the schema (scenario.py) and the plant (plant.py) both read it.
+This module imports nothing from qsmc but `qsmc.resources` (a leaf, where tuned/ is): the schema (scenario.py)
+and the plant (plant.py) both read it.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+
+from . import resources
 
 _S = math.sqrt(0.5)
 # Unit arm directions in the body frame (x forward, y left), rotor 1 first. The spin pattern
@@ -94,7 +97,7 @@ PRESET_NAMES = tuple(PRESETS)
 # The scenario loader fills a gain block from them wherever the scenario gives no gains_file and no value of its
 # own (docs/model.md, "Airframes"); bebop2 flies the default gains (tests/test_airframes.py).
 PRESET_GAINS = ("crazyflie2",)
-TUNED = Path(__file__).resolve().parent.parent / "tuned"  # in qsmc's repository (an editable install)
+TUNED = resources.TUNED  # tuned/ of a checkout, or its copy in an installed wheel
 
 
 def preset_gains_file(preset: str, kind: str) -> Path | None:

@@ -12,7 +12,7 @@ import sys
 import threading
 from pathlib import Path
 
-from . import output
+from . import output, resources
 
 from .exitcodes import BadInput, Exit, output_dir
 
@@ -47,7 +47,8 @@ def _parser() -> argparse.ArgumentParser:
                        description="Fly one scenario headless, print metrics, check its assertions and write "
                                    "a Rerun .rrd. Exit 0 if every assertion holds, 1 if one fails, 2 on bad input, "
                                    "3 if the .rrd cannot be written, 5 if no assertion applied to the flight.")
-    r.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml")
+    r.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml, or the name of a shipped "
+                   "scenario, e.g. hexagon_fault (python -m qsmc.resources lists them)")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override a scenario value, e.g. --set controller.attitude.K=6 (repeatable)")
     r.add_argument("--out", help="output .rrd path (default: output.rrd of the scenario, else runs/<name>.rrd)")
@@ -67,7 +68,8 @@ def _parser() -> argparse.ArgumentParser:
                     "scenario's compare.assertions), 1 if one fails, 2 on bad input, 3 if an output file "
                     "cannot be written, 5 if none applied.",
         epilog=epilog + "Gains of the other kinds: compare.gains.<kind> in the scenario, else the registered defaults.")
-    c.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml")
+    c.add_argument("scenario", help="scenario YAML file, e.g. scenarios/hexagon_fault.yaml, or the name of a shipped "
+                   "scenario, e.g. hexagon_fault (python -m qsmc.resources lists them)")
     c.add_argument("--controllers", metavar="LIST",
                    help="comma-separated kinds (default: compare.controllers of the scenario, "
                         f"else the paper's four, {','.join(registry.paper_names())})")
@@ -94,7 +96,8 @@ def _parser() -> argparse.ArgumentParser:
                     "an .rrd: read back the plotted series of one flight; above 10000 samples a series is stored "
                     "as its min/max envelope, so rows are not evenly spaced and NaN marks a series without a "
                     "sample at that time (docs/api.md). Exit 0, or 2 on bad input.")
-    e.add_argument("source", help="scenario YAML file (fly it) or qsmc .rrd file (read it back)")
+    e.add_argument("source", help="scenario YAML file (fly it), or a shipped scenario's name, or qsmc .rrd file "
+                                  "(read it back)")
     e.add_argument("--out", help="output file, .parquet or .csv (default: runs/<scenario>.parquet for a scenario; "
                                  "beside an .rrd, its name with .plotted.parquet, or .<flight>.plotted.parquet "
                                  "with --flight)")
@@ -138,7 +141,8 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--seeds", type=int, default=10, metavar="N", help="seeds 1..N for the verdicts over seeds "
                                                                         "(default 10, at least 10)")
     rp.add_argument("--jobs", type=int, metavar="N", help="worker processes (default: min(4, CPUs))")
-    rp.add_argument("--docs", metavar="DIR", help="docs directory (default: docs/ of the repository)")
+    rp.add_argument("--docs", metavar="DIR", help="docs directory (default: docs/ of the repository; runs/report/ "
+                                                   "when qsmc is an installed wheel)")
     rp.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                     help="override a value in every scenario, e.g. --set compare.gains.policy.path=policies/"
                          "hover_loe_ppo.onnx (a policy's file, as compare takes it), --set duration=45 (for tests)")
@@ -213,7 +217,7 @@ def cmd_export(args: argparse.Namespace) -> int:
             raise BadInput(f"--flight: only for an .rrd; {src} is a scenario")
         from . import scenario as scn
 
-        sc = scn.load(args.source, args.overrides)
+        sc = scn.load(resources.scenario_path(args.source), args.overrides)
         if args.controller is not None:
             try:
                 _check_flyable(sc, [args.controller], f"--controller {args.controller}")
@@ -268,7 +272,7 @@ def _check_flyable(sc, kinds: list[str], label: str) -> None:
 def cmd_compare(args: argparse.Namespace) -> int:
     from . import scenario as scn
 
-    sc = scn.load(args.scenario, args.overrides)
+    sc = scn.load(resources.scenario_path(args.scenario), args.overrides)
     kinds = None if args.controllers is None else _controller_list(args.controllers)
     _check_flyable(sc, kinds or list(sc.cfg.compare.controllers),
                    f"--controllers {args.controllers}" if kinds else f"{sc.path}: compare.controllers")
@@ -488,7 +492,7 @@ def _print_summary(result, out=None) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from . import scenario as scn
 
-    sc = scn.load(args.scenario, args.overrides)
+    sc = scn.load(resources.scenario_path(args.scenario), args.overrides)
     if args.controller is not None:
         try:
             _check_flyable(sc, [args.controller], f"--controller {args.controller}")

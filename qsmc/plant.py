@@ -12,12 +12,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from . import resources
 from .airframes import LAYOUTS
 from .vehicle import VehicleParams
 
-MODELS = Path(__file__).resolve().parent.parent / "models"  # a checkout (or an editable install)
-if not (MODELS / "scene.xml").exists():  # an installed wheel: setup.py copies models/ into the package
-    MODELS = Path(__file__).resolve().parent / "models"
+MODELS = resources.MODELS  # models/ of a checkout, or its copy in an installed wheel
 SCENE_XML = MODELS / "scene.xml"  # the floor and light; includes the vehicle, quadrotor.xml
 MODEL_XML = SCENE_XML  # what qsmc flies
 HOVER_KEY = "hover"

@@ -27,11 +27,11 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import compare, engines, output, scenario, seeds
+from . import compare, engines, output, resources, scenario, seeds
 from .controllers import registry
 
-ROOT = Path(__file__).resolve().parent.parent
-TUNED = ROOT / "tuned"  # the equal-budget protocol's gains (scripts/equal_budget.py, qsmc tune)
+ROOT = resources.ROOT  # the shipped scenarios' folder's parent: a checkout, or the package of an installed wheel
+TUNED = resources.TUNED  # the equal-budget protocol's gains (scripts/equal_budget.py, qsmc tune)
 TRACK_RMSE = 0.02  # m: "tracks" in a noise-free case means RMSE |e_p| after the take-off below 2 cm
 CHATTER_RATIO = 10.0  # "chatters" means a chattering index at least 10 times the smooth controllers'
 RIPPLE_RATIO = 3.0  # ... and visible in the angles: a ripple at least 3 times the proposed controller's
@@ -851,11 +851,17 @@ def readme_with(readme: str, reproduction: str) -> str:
     return f"{head}{README_BEGIN}\n{summary_table(reproduction)}\n{README_END}{tail}"
 
 
+def default_docs() -> Path:
+    """Where `qsmc report` writes without --docs: the repository's docs/ in a checkout; runs/report/ (below the
+    current directory, as every command's default output) in an installed wheel, never into the package."""
+    return resources.CHECKOUT / "docs" if resources.CHECKOUT else Path("runs") / "report"
+
+
 def cmd_report(args) -> int:
     """``qsmc report`` (cli.py parses and checks the arguments): write docs/reproduction.md and its figures."""
     import time
 
-    docs = Path(args.docs) if args.docs else ROOT / "docs"
+    docs = Path(args.docs) if args.docs else default_docs()
     out = docs / "reproduction.md"
     t0 = time.perf_counter()
     text, _ = build(args.jobs, docs, args.overrides, kinds=args.kinds, n_seeds=args.seeds)  # writes the figures
@@ -863,7 +869,7 @@ def cmd_report(args) -> int:
     args.written = out
     print(f"wrote {out} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
     readme = ROOT / "README.md"
-    if docs.resolve() == (ROOT / "docs").resolve() and readme.is_file():  # the repository's own report
+    if resources.CHECKOUT and docs.resolve() == (ROOT / "docs").resolve() and readme.is_file():  # the repository's
         old = readme.read_text(encoding="utf-8")
         new = readme_with(old, text)
         if new != old:

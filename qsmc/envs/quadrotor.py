@@ -24,14 +24,14 @@ import numpy as np
 from gymnasium import spaces
 
 from .. import scenario as scn
-from .. import sim, sweep
+from .. import resources, sim, sweep
 from ..controllers import policy
 from ..flightlog import EXTRA_WIDTH, ROW_WIDTH
 from ..logstore import Rows
 from ..plant import BODY
 from ..spec import _Ctx
 
-SCENARIOS = Path(__file__).resolve().parent.parent.parent / "scenarios"
+SCENARIOS = resources.SCENARIOS  # scenarios/ of a checkout, or its copy in an installed wheel
 
 # The reward, per policy step (weights configurable through `reward=`), from the true state at the end of the step:
 #   r = alive - pos tanh|e_p| - vel tanh|e_v| - tilt tanh((roll² + pitch²)^½) - rate tanh|ω| - action |a|²/4

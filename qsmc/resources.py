@@ -1,0 +1,54 @@
+"""Where qsmc's shipped files are: the MJCF models, the scenarios, the tuned gains and the trained policy.
+
+In a checkout (or an editable install) they are the repository's top-level folders, ``models/``,
+``scenarios/``, ``tuned/`` and ``policies/``: the one source of truth, in git once. A wheel carries a copy of
+each inside the package (``qsmc/models/``, ``qsmc/scenarios/``, ...; setup.py's build_py copies the files
+`SHIPPED` names when the wheel is built), in the same layout, so that a path relative to one of them (a
+training file's ``../scenarios/...``) resolves alike in both. `ROOT` is the folder holding them;
+`CHECKOUT` is the repository when qsmc runs from one (the report writes its docs/ there), else None.
+
+    python -m qsmc.resources          # prints where they are (e.g. the shipped policy's path, for --set)
+
+This module imports nothing from qsmc (a leaf): plant, airframes, envs, report and cli read it, and
+setup.py reads `SHIPPED` without importing qsmc.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+# folder -> the suffixes of its files that a wheel carries (recursively): the MJCF, scenarios, tuned gains and
+# their study summaries (the report quotes them), the trained policy
+SHIPPED = {"models": (".xml",), "scenarios": (".yaml",), "tuned": (".yaml", ".json"), "policies": (".onnx",)}
+
+PACKAGE = Path(__file__).resolve().parent
+_WHEEL = (PACKAGE / "scenarios").is_dir()  # an installed wheel: setup.py put the copies into the package
+ROOT = PACKAGE if _WHEEL else PACKAGE.parent
+CHECKOUT: Path | None = None if _WHEEL else PACKAGE.parent
+MODELS = ROOT / "models"  # scene.xml (what qsmc flies) includes quadrotor.xml
+SCENARIOS = ROOT / "scenarios"
+TUNED = ROOT / "tuned"  # the equal-budget gains (tuned/*.yaml) and each preset's (tuned/<preset>/)
+POLICIES = ROOT / "policies"  # the trained policy of docs/learning.md, hover_loe_ppo.onnx
+
+
+def scenario_path(arg: str) -> str:
+    """A scenario argument of the commands: the file it names, or, when no such file exists and it is a bare name
+    (no folder, no suffix), the shipped scenario of that name (``qsmc run hexagon_fault`` from any directory);
+    else `arg` unchanged (the loader then says "no such file")."""
+    p = Path(arg)
+    if p.exists() or p.name != arg or p.suffix:
+        return arg
+    shipped = SCENARIOS / f"{arg}.yaml"
+    return str(shipped) if shipped.is_file() else arg
+
+
+def shipped_scenarios() -> list[str]:
+    """The names of the shipped scenarios (`scenario_path` takes each)."""
+    return sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
+
+
+if __name__ == "__main__":
+    print(f"qsmc's shipped files ({'a checkout' if CHECKOUT else 'an installed wheel'}):")
+    for name, where in (("models", MODELS), ("scenarios", SCENARIOS), ("tuned", TUNED), ("policies", POLICIES)):
+        print(f"  {name + ':':<11} {where}")
+    print(f"  scenarios by name: {', '.join(shipped_scenarios())}")
