@@ -370,6 +370,21 @@ class LocalEngine(Engine):
                         proc.terminate()
             self._end(list(workers.items()))
 
+    def results(self, items: list, task) -> list:
+        """``task(item)`` for every item of `items` on the workers (`run` with `task`), in the order of `items`: a
+        task's exception is raised here, a worker that died twice on an item raises RuntimeError."""
+        import contextlib
+
+        out: dict[int, object] = {}
+        with contextlib.closing(self.run(items, task=task)) as done:
+            for item, result in done:
+                if isinstance(result, BaseException):
+                    raise result
+                if isinstance(result, dict) and "error" in result:  # error_row: the worker died twice
+                    raise RuntimeError(result["error"])
+                out[id(item)] = result
+        return [out[id(item)] for item in items]
+
     def close(self) -> None:
         """End the workers kept between runs."""
         idle, self._idle = self._idle, []
