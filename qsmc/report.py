@@ -13,7 +13,8 @@ tabulated and drawn beside them. Each case is then flown again on seeds 1..N (N 
 ``seed: s`` and the start moved by `SEED_PERTURB`), with the paper gains and with the equal-budget gains,
 and every claim and verdict is restated as "in k of N seeds". A gain-sensitivity study of the baselines
 on Case 1 follows, because Case 0 (where the baselines' gains are chosen) hardly constrains their
-robustness. ``--set`` applies an override to every scenario: a controller's own keys, e.g. a policy's file
+robustness. The cases and their claims are in `report_claims`, the document's sections in `report_text`; this
+module flies them (`build`) and writes the files (`cmd_report`). ``--set`` applies an override to every scenario: a controller's own keys, e.g. a policy's file
 (``--set compare.gains.policy.path=policies/hover_loe_ppo.onnx``, as ``qsmc compare`` takes it; the report's
 command line records it), or short flights into a temporary directory (the tests). Every flight flies on one
 `engines.LocalEngine`.
@@ -21,74 +22,24 @@ command line records it), or short flights into a temporary directory (the tests
 
 from __future__ import annotations
 
-import math
-import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from . import compare, engines, output, resources, scenario, seeds
-from .controllers import registry
+from .report_claims import (  # noqa: F401  (report.CASES, report.verdict, report._case1, ... as before the split)
+    CASES, CHATTER_RATIO, MIN_SEEDS, PAPER, RIPPLE_RATIO, SEED_PERTURB, TRACK_RMSE, VERDICTS, VISIBLE, WORSE_RATIO,
+    Case, Claim, OverSeeds, Variant, _band, _case0, _case1, _case2, _case3, _f, _faster, _mrad, _rec, _when, claims_of, paper_view, verdict,
+)
+from .report_text import (  # noqa: F401  (report.command, report.readme_with, ... as before the split)
+    README_BEGIN, README_END, _acceleration_section, _document, _equal_budget_section, _rel, _section, _seeds_block,
+    _seeds_section, _sens_summary, _success, _why, command, readme_with, seeds_verdict, summary_table,
+)
 
 ROOT = resources.ROOT  # the shipped scenarios' folder's parent: a checkout, or the package of an installed wheel
 TUNED = resources.TUNED  # the equal-budget protocol's gains (scripts/equal_budget.py, qsmc tune)
-TRACK_RMSE = 0.02  # m: "tracks" in a noise-free case means RMSE |e_p| after the take-off below 2 cm
-CHATTER_RATIO = 10.0  # "chatters" means a chattering index at least 10 times the smooth controllers'
-RIPPLE_RATIO = 3.0  # ... and visible in the angles: a ripple at least 3 times the proposed controller's
-WORSE_RATIO = 2.0  # "does not converge" / "oscillates": at least twice the proposed controller's value
-VISIBLE = 0.01  # rad (0.6 deg): ... and at least this large, or no figure would show it
-MIN_SEEDS = 10  # a verdict over seeds needs at least this many (issue 20)
-SEED_PERTURB = 1e-9  # m: each seed also moves the start by this much (Cases 0-2 draw nothing from the seed)
 KEEP = seeds.KEEP_EVERY  # flights whose rows are all that is needed travel back without their log
-PAPER = registry.paper_names()  # the controllers the paper's claims are about (their Entry.paper flag)
 
-
-@dataclass
-class Claim:
-    text: str  # what is checked, in plain words
-    holds: bool
-    evidence: str  # the numbers
-
-
-@dataclass
-class Case:
-    number: int
-    scenario: str
-    section: str
-    quotes: tuple[str, ...]
-    figures: str  # the paper's figures for this case
-
-
-CASES = (
-    Case(0, "scenarios/case0_hexagon_nofault.yaml", "4.1", (
-        "All these control methods can achieve effective fault-free control of the quadrotor and accurate "
-        "tracking of the desired trajectory.",
-        "However, we find that the attitude angle responses of TSMC and BTSMC exist chattering vibration.",
-    ), "Figs. 5-7"),
-    Case(1, "scenarios/hexagon_fault.yaml", "4.2", (
-        "But BTSMC and TSMC cannot process the sudden actuator faults. When the rotor fails, the quadrotor "
-        "will crash.",
-        "Notably, both TSMC and BTSMC lose control when t > 40 s, failing to track the desired trajectory.",
-        "Compared to AIBS-ABFNITSMC, the proposed controller demonstrates superior performance in handling rotor "
-        "failures and rapidly restores accurate tracking of the preset trajectory. As illustrated in Figures 11 "
-        "and 12, the pitch and roll angles of AIBS-ABFNITSMC fail to converge to 0. The attitude angles, "
-        "particularly the yaw angle, exhibit significant oscillation after t > 40 s.",
-        "In contrast, the designed controller, when faced with failures and disturbances, avoids such issues. "
-        "Attitude angles remain stable, with no buffeting, exhibiting superior performance.",
-    ), "Figs. 8-12"),
-    Case(2, "scenarios/spiral_fault.yaml", "4.3", (
-        "As shown in Figures 13 and 14, the tracking performance of AIBS-ABFNITSMC is inferior to that of the "
-        "proposed controller, requiring a longer recovery time in response to actuator failures.",
-        "In contrast, the proposed controller tracks the desired trajectory and attitude more rapidly and "
-        "accurately, proving its robustness and superiority.",
-    ), "Figs. 13-17"),
-    Case(3, "scenarios/hexagon_noise.yaml", "4.4", (
-        "As shown in Figures 18 and 19, the proposed controller can accurately track trajectories in an "
-        "environment with measurement noise.",
-        "The yaw channel exhibits larger fluctuations; however, in Figure 21, the tracking error of the yaw "
-        "angle can converge to 0.",
-    ), "Figs. 18-21"),
-)
 
 # gain variants flown on Cases 0 and 1 for the sensitivity study: (kind, gain label, ((value label, sets), ...))
 SENSITIVITY = (
@@ -107,159 +58,6 @@ SENSITIVITY = (
 )
 
 
-def _f(v: float, digits: int = 4) -> str:
-    if math.isnan(v):
-        return "–"
-    return "∞" if math.isinf(v) else f"{v:.{digits}f}"
-
-
-def _mrad(v: float) -> str:
-    return "– (crashed before)" if math.isnan(v) else f"{v * 1e3:.3g} mrad"
-
-
-def _when(f: compare.Flight) -> str:
-    if f.crashed:
-        return f"crashed at t = {f.log.crash_time:.2f} s ({f.log.crash_reason})"
-    if not math.isinf(f.row["lost_time"]):
-        return f"lost control at t = {f.row['lost_time']:.2f} s (never crashed)"
-    return "neither crashed nor lost control"
-
-
-def _case0(c: compare.Comparison) -> list[Claim]:
-    fl = c.flights
-    out = []
-    rows = []
-    ok_all = True
-    for k, f in fl.items():
-        worst = max(f.row["rmse_pre"], f.row["rmse_post"])
-        ok = not f.crashed and math.isinf(f.row["lost_time"]) and worst < TRACK_RMSE
-        ok_all &= ok
-        rows.append(f"{k} {_f(worst)} m")
-    out.append(Claim(f"all four controllers track (no crash, RMSE ‖e_p‖ after 10 s below {TRACK_RMSE * 100:g} cm)",
-                     ok_all, "worst RMSE of the two windows: " + ", ".join(rows)))
-    smooth = max(fl["proposed"].row["chattering_index"], fl["aibs"].row["chattering_index"])
-    for k in ("tsmc", "btsmc"):
-        ci, rip, rip0 = fl[k].row["chattering_index"], fl[k].row["att_ripple"], fl["proposed"].row["att_ripple"]
-        holds = ci >= CHATTER_RATIO * smooth
-        visible = rip >= RIPPLE_RATIO * rip0
-        out.append(Claim(
-            f"{k.upper()} chatters: its commanded moments switch (chattering index ≥ {CHATTER_RATIO:g}× that of "
-            "the proposed and AIBS controllers)", holds,
-            f"chattering index {ci:.3g} N m/s vs {smooth:.3g} N m/s; in the angles themselves the roll/pitch "
-            f"ripple above ~5 Hz is {rip * 1e3:.3g} mrad RMS vs {rip0 * 1e3:.3g} mrad for the proposed controller "
-            f"({rip / rip0:.3g}×: {'the chattering shows in the attitude itself' if visible else 'it hardly shows in the angles'})"))
-    return out
-
-
-def _case1(c: compare.Comparison) -> list[Claim]:
-    fl = c.flights
-    p, a = fl["proposed"], fl["aibs"]
-    out = []
-    for k in ("tsmc", "btsmc"):
-        f = fl[k]
-        crashed = f.crashed and f.log.crash_time > c.onset
-        lost = not math.isinf(f.row["lost_time"]) and f.row["lost_time"] > c.onset
-        out.append(Claim(f"{k.upper()} crashes after the fault", crashed, f"{k}: {_when(f)}"))
-        out.append(Claim(f"{k.upper()} loses control after the fault (‖e_p‖ > {c.settings.lost_band:g} m "
-                         "or a crash)", lost or crashed,
-                         f"{k}: {_when(f)}; max ‖e_p‖ after the fault {_f(f.row['max_post'])} m, RMSE "
-                         f"{_f(f.row['rmse_post'])} m"))
-    out.append(Claim("AIBS-ABFNITSMC keeps tracking after the fault", not a.crashed and math.isinf(a.row["lost_time"]),
-                     f"aibs: {_when(a)}; RMSE ‖e_p‖ after the fault {_f(a.row['rmse_post'])} m"))
-    rp_a = max(a.row["rmse_roll_end"], a.row["rmse_pitch_end"])
-    rp_p = max(p.row["rmse_roll_end"], p.row["rmse_pitch_end"])
-    out.append(Claim(f"AIBS-ABFNITSMC's roll and pitch do not converge (RMS error in the last 10 s ≥ {WORSE_RATIO:g}× "
-                     f"the proposed controller's and ≥ {VISIBLE:g} rad)", rp_a >= WORSE_RATIO * rp_p and rp_a >= VISIBLE,
-                     f"worst of roll/pitch RMSE error, last 10 s: aibs {_mrad(rp_a)}, proposed {_mrad(rp_p)}"))
-    out.append(Claim(f"AIBS-ABFNITSMC's yaw oscillates after the fault (std ≥ {WORSE_RATIO:g}× the proposed "
-                     f"controller's and ≥ {VISIBLE:g} rad)",
-                     a.row["std_yaw_post"] >= WORSE_RATIO * p.row["std_yaw_post"] and a.row["std_yaw_post"] >= VISIBLE,
-                     f"std of the yaw error from 45 s: aibs {_mrad(a.row['std_yaw_post'])}, proposed "
-                     f"{_mrad(p.row['std_yaw_post'])}"))
-    better = [k for k in fl if k != "proposed" and p.row["rmse_post"] < fl[k].row["rmse_post"]]
-    worse = [k for k in fl if k != "proposed" and k not in better]
-    out.append(Claim("the proposed controller tracks best after the fault (lowest RMSE ‖e_p‖ for t ≥ 40 s)",
-                     not worse, "RMSE ‖e_p‖ after the fault: " + ", ".join(f"{k} {_f(f.row['rmse_post'])} m"
-                                                                         for k, f in fl.items())
-                     + (f"; lower than the proposed: {', '.join(worse)}" if worse else "")))
-    out.append(Claim("the proposed controller recovers faster than AIBS-ABFNITSMC", _faster(p, a),
-                     f"recovery ({_band(c)}): proposed "
-                     f"{_rec(p)}, aibs {_rec(a)}"))
-    ci = ", ".join(f"{k} {f.row['chattering_index']:.3g}" for k, f in fl.items()) + " N m/s"
-    switching = min(fl["tsmc"].row["chattering_index"], fl["btsmc"].row["chattering_index"])
-    out.append(Claim(f"the proposed controller does not chatter (chattering index ≤ 1/{CHATTER_RATIO:g} of TSMC's and "
-                     "BTSMC's, the Case 0 criterion)", p.row["chattering_index"] * CHATTER_RATIO <= switching,
-                     "chattering index: " + ci))
-    lowest = min(fl, key=lambda k: fl[k].row["chattering_index"])
-    out.append(Claim("it chatters least of the four (\"Compared with other controllers, STATSMC-STABATSMC can "
-                     "suppress buffeting effectively\")", lowest == "proposed",
-                     f"lowest chattering index: {lowest}; " + ci))
-    return out
-
-
-def _band(c: compare.Comparison) -> str:
-    st = c.settings
-    return f"‖e_p‖ stays below {st.recovery_band:g} m to the end, for at least {st.recovery_hold:g} s"
-
-
-def _rec(f: compare.Flight) -> str:
-    v = f.row["recovery_time"]
-    return ("crashed" if f.crashed else "not recovered") if math.isinf(v) else f"{v:.2f} s"
-
-
-def _faster(p: compare.Flight, a: compare.Flight) -> bool:
-    return p.row["recovery_time"] < a.row["recovery_time"]
-
-
-def _case2(c: compare.Comparison) -> list[Claim]:
-    p, a = c.flights["proposed"], c.flights["aibs"]
-    return [
-        Claim("AIBS-ABFNITSMC needs a longer recovery than the proposed controller", _faster(p, a),
-              f"recovery ({_band(c)}): proposed {_rec(p)}, "
-              f"aibs {_rec(a)}"),
-        Claim("the proposed controller tracks the position better after the fault", p.row["rmse_post"] < a.row["rmse_post"],
-              f"RMSE ‖e_p‖ after the fault: proposed {_f(p.row['rmse_post'])} m, aibs {_f(a.row['rmse_post'])} m; "
-              f"max: proposed {_f(p.row['max_post'])} m, aibs {_f(a.row['max_post'])} m"),
-        Claim("the proposed controller tracks the attitude better", p.row["rmse_att"] < a.row["rmse_att"],
-              f"RMSE attitude error t ≥ 10 s: proposed {_f(p.row['rmse_att'])} rad, aibs {_f(a.row['rmse_att'])} rad"),
-    ]
-
-
-def _case3(c: compare.Comparison) -> list[Claim]:
-    p = c.flights["proposed"]
-    worst = max(p.row["rmse_pre"], p.row["rmse_post"])
-    ok = not p.crashed and math.isinf(p.row["lost_time"])
-    claims = [
-        Claim("the proposed controller keeps tracking under attitude measurement noise (no crash, never "
-              f"‖e_p‖ > {c.settings.lost_band:g} m)", ok,
-              f"proposed: {_when(p)}; RMSE ‖e_p‖ after 10 s {_f(worst)} m (the noise-free Case 0 gives about "
-              "2 mm; the noise's 0.1 rad mean on roll and pitch is a bias the position loop must integrate away)"),
-        Claim("its yaw error converges (the yaw error the controller sees, last 10 s, below 0.02 rad RMS)",
-              p.row["rmse_yaw_meas_end"] < 0.02,
-              f"yaw error seen by the controller (measured − reference), last 10 s: "
-              f"{p.row['rmse_yaw_meas_end'] * 1e3:.3g} mrad RMS; the true yaw error over the same time: "
-              f"{p.row['rmse_yaw_end'] * 1e3:.3g} mrad RMS (the controller tracks the noisy measurement, so the "
-              "true yaw carries the injected 0.1 rad sine)"),
-        Claim("its true yaw error converges too (true − reference, last 10 s, below 0.02 rad RMS)",
-              p.row["rmse_yaw_end"] < 0.02,
-              f"true yaw error, last 10 s: {p.row['rmse_yaw_end'] * 1e3:.3g} mrad RMS"),
-    ]
-    return claims
-
-
-VERDICTS = {0: _case0, 1: _case1, 2: _case2, 3: _case3}
-
-
-def verdict(claims: list[Claim]) -> str:
-    """reproduced: every claim holds; partly: at least half do; not reproduced: fewer than half."""
-    n = sum(c.holds for c in claims)
-    return "reproduced" if n == len(claims) else "partly reproduced" if 2 * n >= len(claims) else "not reproduced"
-
-
-def _rel(path: Path, start: Path) -> str:
-    return os.path.relpath(path, start).replace(os.sep, "/")
-
-
 def _sensitivity(engine: engines.LocalEngine | None, jobs: int, overrides: list[str]):
     """Fly the variants of SENSITIVITY on Cases 0 and 1: [(kind, gain, value label, flight 0, flight 1)]."""
     work = []
@@ -276,15 +74,6 @@ def _sensitivity(engine: engines.LocalEngine | None, jobs: int, overrides: list[
             out.append((kind, gain, label, flights[i], flights[i + 1]))
             i += 2
     return out
-
-
-@dataclass
-class Variant:
-    """One way of flying a case, beside the paper-gains comparison: its comparison and claims."""
-
-    label: str
-    comparison: compare.Comparison
-    claims: list[Claim]
 
 
 def training_files(tuned: Path = TUNED) -> set[Path]:
@@ -331,17 +120,6 @@ def acceleration_sets(sc: scenario.Scenario) -> list[str]:
             for x in _scaled(prof, f"disturbance.force.{ax}", mass)]
 
 
-
-
-def paper_view(c: compare.Comparison) -> compare.Comparison:
-    """`c` with the paper's four controllers only: the claims ("best of the four") are checked among them."""
-    return compare.Comparison(c.scenario, {k: c.flights[k] for k in PAPER if k in c.flights})
-
-
-def claims_of(number: int, c: compare.Comparison) -> list[Claim]:
-    return VERDICTS[number](paper_view(c))
-
-
 def _variant(case: Case, label: str, sets: list[str], kinds: list[str], jobs: int,
              engine: engines.LocalEngine | None) -> Variant:
     sc = scenario.load(ROOT / case.scenario, sets)
@@ -350,47 +128,11 @@ def _variant(case: Case, label: str, sets: list[str], kinds: list[str], jobs: in
     return Variant(label, c, claims_of(case.number, c))
 
 
-@dataclass
-class OverSeeds:
-    """One way of flying a case on seeds 1..N: each seed's comparison (rows only) and claims."""
-
-    label: str
-    by_seed: dict[int, compare.Comparison]
-    claims: dict[int, list[Claim]]
-
-    @property
-    def seeds(self) -> list[int]:
-        return list(self.by_seed)
-
-    @property
-    def n(self) -> int:
-        return len(self.by_seed)
-
-    def count(self, v: str) -> int:
-        """Seeds whose case verdict is `v`."""
-        return sum(verdict(cl) == v for cl in self.claims.values())
-
-    def held(self, i: int) -> int:
-        """Seeds on which claim `i` holds."""
-        return sum(cl[i].holds for cl in self.claims.values())
-
-    def summary(self) -> list[dict]:
-        sc = next(iter(self.by_seed.values())).scenario
-        return seeds.summary_rows(seeds.SeedComparison(sc, self.seeds, SEED_PERTURB, self.by_seed))
-
-
 def _over_seeds(case: Case, label: str, sets: list[str], kinds: list[str], n_seeds: int, jobs: int,
                 engine: engines.LocalEngine | None) -> OverSeeds:
     sc = scenario.load(ROOT / case.scenario, sets)
     by_seed = seeds.fly_seeds(sc, kinds, list(range(1, n_seeds + 1)), jobs, SEED_PERTURB, engine)
     return OverSeeds(label, by_seed, {s: claims_of(case.number, c) for s, c in by_seed.items()})
-
-
-def seeds_verdict(o: OverSeeds) -> str:
-    """ "reproduced in k of N seeds", with how the other seeds went."""
-    k = o.count("reproduced")
-    rest = [f"{v} in {o.count(v)}" for v in ("partly reproduced", "not reproduced") if o.count(v)]
-    return f"reproduced in {k} of {o.n} seeds" + (f" ({', '.join(rest)})" if rest else "")
 
 
 def build(jobs: int, docs: Path, overrides: list[str] = (), tuned: Path = TUNED, kinds: list[str] | None = None,
@@ -411,6 +153,7 @@ def _build(jobs: int, docs: Path, overrides: list[str], tuned: Path, kinds: list
     figdir.mkdir(parents=True, exist_ok=True)
     results: dict[int, compare.Comparison] = {}
     sections, summary = [], []
+    trained_on = training_files(tuned)  # the scenario files the equal-budget gains were tuned on
     for case in CASES:
         sc = scenario.load(ROOT / case.scenario, overrides)
         print(f"case {case.number}: {sc.name} ...", file=sys.stderr, flush=True)
@@ -436,419 +179,12 @@ def _build(jobs: int, docs: Path, overrides: list[str], tuned: Path, kinds: list
         if tsets:
             over["tuned"] = _over_seeds(case, "equal tuning budget", overrides + tsets, kinds, n_seeds, jobs, engine)
         summary.append((case, sc, v, claims, variants, over))
-        trained = (ROOT / case.scenario).resolve() in training_files(tuned)
+        trained = (ROOT / case.scenario).resolve() in trained_on
         sections.append(_section(case, sc, c, claims, v, figs, docs, variants.get("tuned"), trained, over))
     print("sensitivity ...", file=sys.stderr, flush=True)
     sens = _sensitivity(engine, jobs, overrides)
-    text = _document(summary, sections, sens, results, tuned, kinds, n_seeds, overrides)
+    text = _document(summary, sections, sens, results, tuned, kinds, n_seeds, overrides, trained_on)
     return text, results
-
-
-def _seeds_block(claims: list[Claim], over: dict[str, OverSeeds]) -> list[str]:
-    """The case over seeds 1..N: each claim in k of N seeds, the verdict in k of N, success rates."""
-    p, t = over["paper"], over.get("tuned")
-    n = p.n
-    lines = [f"Over seeds 1–{n} (seed s: `seed: s` and the start moved by {SEED_PERTURB:g} m in a direction drawn "
-             "from s, [Seeds](#seeds)), the same seeds for every controller:", ""]
-    head = "| claim | paper gains: holds in |" + (" equal tuning budget: holds in |" if t else "")
-    lines += [head, "|---|---:|" + ("---:|" if t else "")]
-    for i, cl in enumerate(claims):
-        lines.append(f"| {cl.text} | {p.held(i)} of {n} |" + (f" {t.held(i)} of {n} |" if t else ""))
-    lines += ["", "| controller | success, paper gains (95 % Wilson) | RMSE ‖e_p‖ after the onset, paper gains, "
-              "median [quartiles] [m] |" + (" success, equal tuning budget | RMSE after the onset, equal tuning "
-                                              "budget [m] |" if t else ""),
-              "|---|---|---|" + ("---|---|" if t else "")]
-    rows_t = {x["controller"]: x for x in t.summary()} if t else {}
-    for x in p.summary():
-        cells = [_success(x), seeds._cell(x["rmse_post"])]
-        if t:
-            y = rows_t[x["controller"]]
-            cells += [_success(y), seeds._cell(y["rmse_post"])]
-        lines.append(f"| {x['controller']} | " + " | ".join(cells) + " |")
-    lines += ["", f"**Over seeds, paper gains: {seeds_verdict(p)}.**"
-              + (f" **Equal tuning budget: {seeds_verdict(t)}.**" if t else ""), ""]
-    return lines
-
-
-def _success(x: dict) -> str:
-    lo, hi = x["wilson"]
-    return f"{x['success']}/{x['n']} [{lo:.2f}, {hi:.2f}]"
-
-
-def _section(case: Case, sc: scenario.Scenario, c: compare.Comparison, claims: list[Claim], v: str,
-             figs: list[Path], docs: Path, tuned: Variant | None = None, trained: bool = False,
-             over: dict[str, OverSeeds] | None = None) -> str:
-    desc = sc.cfg["description"] or sc.name
-    lines = [f"## {desc if desc.startswith(f'Case {case.number}') else f'Case {case.number}: {desc}'}", ""]
-    lines.append(f"The paper, Section {case.section} ({case.figures}):")
-    lines.append("")
-    for q in case.quotes:
-        lines.append(f"> {q}")
-        lines.append(">")
-    lines[-1] = ""
-    n = over["paper"].n if over else MIN_SEEDS
-    lines += ["Check it (seed 1, then over the seeds):", "", "```bash", f"qsmc compare {case.scenario}",
-              f"qsmc compare {case.scenario} --seeds {n} --perturb {SEED_PERTURB:g}", "```", ""]
-    lines += [compare.table_markdown(c), ""]
-    if c.results:
-        n_fail = sum(not r.passed for _, r in c.results)
-        lines.append(f"Scenario assertions (`qsmc compare` exits {1 if n_fail else 0}): "
-                     f"{len(c.results) - n_fail} pass, {n_fail} fail.")
-        lines.append("")
-        for who, r in c.results:
-            lines.append(f"- {'PASS' if r.passed else '**FAIL**'} {who + ': ' if who != 'compare' else ''}"
-                         f"{r.text.replace('|', '/')}")
-        lines.append("")
-    if figs:
-        by = {p.stem.removeprefix(f"{sc.name}_"): p for p in figs}
-        for key, cap in (("position_error", "Position error (cf. the paper's position-error figure)"),
-                         ("attitude_error", "Attitude error"), ("attitude", "Attitude and references")):
-            if key in by:
-                lines += [f"![{cap}]({_rel(by[key], docs)})", ""]
-        others = [f"[{k.replace('_', ' ')}]({_rel(p, docs)})" for k, p in by.items()
-                  if k not in ("position_error", "attitude_error", "attitude")]
-        if others:
-            lines += ["More figures: " + ", ".join(others) + ".", ""]
-    yes = lambda h: "yes" if h else "**no**"  # noqa: E731
-    if tuned is None:
-        lines += ["| claim | paper gains | measured |", "|---|---|---|"]
-        for cl in claims:
-            lines.append(f"| {cl.text} | {yes(cl.holds)} | {cl.evidence.replace('|', '/')} |")
-    else:
-        lines += ["With the equal-budget gains (`tuned/`, every controller tuned alike on the training set; "
-                  "see [Equal tuning budget](#equal-tuning-budget)):", "", compare.table_markdown(tuned.comparison), ""]
-        lines += ["| claim | paper gains | equal tuning budget | measured, paper gains | measured, equal tuning budget |",
-                  "|---|---|---|---|---|"]
-        for cl, ct in zip(claims, tuned.claims):
-            lines.append(f"| {cl.text} | {yes(cl.holds)} | {yes(ct.holds)} | {cl.evidence.replace('|', '/')} | "
-                         f"{ct.evidence.replace('|', '/')} |")
-    lines += ["", f"**Verdict, paper gains (seed 1): {v}.** {_why(case.number, claims, paper_view(c))}", ""]
-    if tuned is not None:
-        tv = verdict(tuned.claims)
-        moved = [(cl.text, cl.holds, ct.holds) for cl, ct in zip(claims, tuned.claims) if cl.holds != ct.holds]
-        text = "; ".join(f"{t} ({'now holds' if now else 'no longer holds'})" for t, _, now in moved)
-        lines += [f"**Verdict, equal tuning budget (seed 1): {tv}** ({sum(x.holds for x in tuned.claims)} of {len(claims)} "
-                  f"claims hold). " + (f"Changed from the paper gains: {text}." if moved else
-                                       "No claim changes from the paper gains.")
-                  + (f" Case {case.number} is in the training set (`tuned/train.yaml`), so this verdict is not on "
-                     "held-out data." if trained else " This case is held out: no training flight has its faults "
-                     "or noise."), ""]
-    if over:
-        lines += _seeds_block(claims, over)
-    return "\n".join(lines)
-
-
-def _why(number: int, claims: list[Claim], c: compare.Comparison) -> str:
-    held = [cl.text for cl in claims if cl.holds]
-    failed = [cl.text for cl in claims if not cl.holds]
-    parts = []
-    if held:
-        parts.append("Holds: " + "; ".join(held) + ".")
-    if failed:
-        parts.append("Does not hold: " + "; ".join(failed) + ".")
-    fl = c.flights
-    if number == 1:
-        tsmc, btsmc = fl["tsmc"], fl["btsmc"]
-        if not tsmc.crashed and not btsmc.crashed:
-            parts.append("Neither TSMC nor BTSMC crashes in qsmc's physics with their Case-0 gains; their gains were "
-                         "not retuned to make them crash (see the sensitivity study below for softer gains).")
-        beat = [k for k in ("tsmc", "btsmc", "aibs") if fl[k].row["rmse_post"] < fl["proposed"].row["rmse_post"]]
-        if beat:
-            parts.append(f"After the fault, {', '.join(k.upper() for k in beat)} track{'s' if len(beat) == 1 else ''} "
-                         "with a lower RMSE than the proposed controller.")
-        off = max(abs(tsmc.row["mean_roll_end"]), abs(tsmc.row["mean_pitch_end"]))
-        if not tsmc.crashed and off > 0.005:
-            parts.append(f"TSMC has no integral action: in the last 10 s it holds roll/pitch with a steady offset "
-                         f"of {off * 1e3:.3g} mrad from its reference, which its stiff attitude gain keeps small.")
-        elif not tsmc.crashed:
-            parts.append("TSMC has no integral action, but its stiff attitude gain (k of the NTSM reaching law) "
-                         f"keeps the steady attitude offset under the fault below 5 mrad ({off * 1e3:.3g} mrad).")
-        if fl["proposed"].row["rmse_pre"] > max(f.row["rmse_pre"] for k, f in fl.items() if k != "proposed"):
-            parts.append("Before the fault the proposed controller already has the largest error: its x/y loop "
-                         "(Table 2 gains, K = 1, η = 1) follows the 2 rad/s Table 3 disturbance with about "
-                         "±0.15 m, which the baselines' stiffer loops reject.")
-    if number == 3:
-        p = fl["proposed"]
-        parts.append(f"The paper says \"accurately\"; the proposed controller's RMSE ‖e_p‖ after 10 s is "
-                     f"{_f(max(p.row['rmse_pre'], p.row['rmse_post']))} m here, against about 0.002 m without noise "
-                     "(Case 0); the paper does not say whether its yaw-error figure shows the measured or the true "
-                     "error, so both are checked.")
-        for k, f in fl.items():
-            if f.row["saturation_fraction"] > 0.5:
-                parts.append(f"Not a claim of the paper, but visible in the table: under the noise {k.upper()}'s "
-                             f"switching terms keep the allocator saturated {100 * f.row['saturation_fraction']:.0f} % "
-                             "of the time.")
-    if number == 0 and any(cl.holds for cl in claims[1:]):
-        parts.append("The chattering comes from the sgn switching terms that TSMC (eq. 21) and BTSMC use; with "
-                     "a boundary layer instead it all but disappears (sensitivity study, `boundary` rows).")
-    return " ".join(parts)
-
-
-def command(kinds: list[str], n_seeds: int, overrides: list[str] = ()) -> str:
-    """The command that regenerates this report as it was made: with the --set items that a flown controller
-    needs to fly at all (its own keys, e.g. a policy's compare.gains.policy.path)."""
-    extra = [] if list(kinds) == list(PAPER) else [f"--controllers {','.join(kinds)}"]
-    extra += [] if n_seeds == MIN_SEEDS else [f"--seeds {n_seeds}"]
-    for o in overrides:
-        key = o.split("=", 1)[0].strip().split(".")
-        if len(key) == 4 and key[:2] == ["compare", "gains"] and key[2] in kinds \
-                and key[3] in registry.get(key[2]).options:
-            extra.append(f"--set {o}")
-    return " ".join(["qsmc report", *extra])
-
-
-def _document(summary, sections, sens, results, tuned: Path = TUNED, kinds: list[str] = PAPER,
-              n_seeds: int = MIN_SEEDS, overrides: list[str] = ()) -> str:
-    import mujoco
-
-    cmd = command(kinds, n_seeds, overrides)
-    others = [k for k in kinds if k not in PAPER]
-    head = [
-        "# Reproduction of Zhang et al., Drones 2025, 9, 82, Section 4 (Cases 0–3)",
-        "",
-        f"<!-- Generated by `{cmd}`; do not edit by hand. -->",
-        "",
-        "This page checks each claim of the paper's comparison (Section 4) against qsmc's MuJoCo physics. Every "
-        f"table, figure and verdict below is produced by `{cmd}` from the shipped scenarios; the "
-        "verdict sentences are chosen by checks on the measured numbers (`qsmc/report.py`). Regenerate with",
-        "",
-        "```bash",
-        f"{cmd:<32} # a few minutes on 2 cores; rewrites this file and docs/figures/",
-        "```",
-        "",
-        f"Physics: MuJoCo {mujoco.__version__}, 1 kHz Euler, controller at 1 kHz. The tables, figures and the "
-        "\"seed 1\" verdicts are the shipped scenarios as they are (seed 1); every verdict is then restated over "
-        f"seeds 1–{n_seeds} ([Seeds](#seeds)). "
-        "Controllers: **proposed** = STATSMC-STABATSMC ([controllers.md](controllers.md)); **tsmc**, **btsmc**, "
-        "**aibs** = the baselines ([baselines.md](baselines.md)). **AIBS-ABFNITSMC is a reconstruction** from "
-        "the published structure of Jiao et al., Drones 2024, 8, 67 (its full text was not available); its "
-        "results say how a controller of that structure behaves, not how Jiao et al.'s exact law does. The "
-        "baselines' gains are not in the paper: qsmc chose them on Case 0 only (no fault), by a documented "
-        "grid search (`scripts/tune_baselines.py`), and did not retune them for Cases 1–3. The proposed "
-        "controller flies [Z25] Table 2's gains plus qsmc's K1 = 20 s⁻¹ (the backstepping gain of eq. 45, which "
-        "Table 2 does not print); **K1 = 20 was chosen while looking at Case 1**, so the \"paper gains\" "
-        "verdicts of the proposed controller are not blind to the cases they judge. The tuning effort is thus "
-        "unequal; the [equal tuning budget](#equal-tuning-budget) verdicts beside every claim remove that."
-        + (f" Also flown, beside the paper's four (the claims are checked among the four only): "
-           f"{', '.join(f'**{k}** = {registry.get(k).title}' for k in others)}; with its registered gains in both "
-           "columns unless `tuned/` has a gains file for it." if others else ""),
-        "",
-        "Columns, on the windows `qsmc run` names the same way (`metrics.spans`): RMSE and max of ‖p − p_ref‖ "
-        "pre-fault (from 10 s, after the take-off from the origin, to the onset) and post-fault (from the onset); "
-        "attitude RMSE (all three angles) while tracking (from 10 s); crash (floor contact, tilt > 80° or "
-        "divergence); lost control (first time ‖e_p‖ exceeds the band after 10 s, or the crash); recovery (time "
-        "after the onset from which ‖e_p‖ stays below the band to the end, for at least the hold time, else "
-        "not recovered); effort ∫Σω² dt; chattering index (total variation "
-        "of the commanded moments per second, from 10 s); share of control steps with the allocator saturated.",
-        "",
-        "## Summary",
-        "",
-        f"| case | scenario | paper gains, seed 1 | equal tuning budget, seed 1 | paper gains, seeds 1–{n_seeds} "
-        f"| equal tuning budget, seeds 1–{n_seeds} |",
-        "|---|---|---|---|---|---|",
-    ]
-    for case, sc, v, claims, variants, over in summary:
-        t = variants.get("tuned")
-        tcell = f"**{verdict(t.claims)}** ({sum(c.holds for c in t.claims)} of {len(t.claims)})" if t else "– (no tuned/)"
-        if t and (ROOT / case.scenario).resolve() in training_files(tuned):
-            tcell += ", trained on"
-        ot = over.get("tuned")
-        head.append(f"| {case.number} | `{case.scenario}` | **{v}** ({sum(c.holds for c in claims)} of {len(claims)}) "
-                    f"| {tcell} | {seeds_verdict(over['paper'])} | {seeds_verdict(ot) if ot else '–'} |")
-    head += ["", "(n of m: the claims that hold on seed 1; \"in k of N seeds\": the seeds on which the case's "
-             "verdict is \"reproduced\", i.e. every claim holds.)", ""]
-    tail = _seeds_section(summary, n_seeds) + _equal_budget_section(summary, tuned) + _acceleration_section(summary)
-    sens_lines = [
-        "## Sensitivity of the verdicts to the baselines' gains",
-        "",
-        "Case 0 has no fault and no disturbance, so it barely constrains the gains that decide Case 1. Each row "
-        "changes one gain of one controller from its default and flies Case 0 and Case 1 again. The last row "
-        "gives the proposed controller a stiffer x/y loop than [Z25] Table 2 does: it tells whether the "
-        "proposed controller's Case 1 numbers come from its structure or from its gains.",
-        "",
-        "| controller | gain | value | Case 0 RMSE ‖e_p‖ t ≥ 10 s [m] | Case 0 chattering [N m/s] | "
-        "Case 1 RMSE ‖e_p‖ after fault [m] | Case 1 max ‖e_p‖ after fault [m] | Case 1 outcome |",
-        "|---|---|---:|---:|---:|---:|---:|---|",
-    ]
-    for kind, name, v, f0, f1 in sens:
-        r0 = math.sqrt((30.0 * f0.row["rmse_pre"] ** 2 + 40.0 * f0.row["rmse_post"] ** 2) / 70.0)
-        sens_lines.append(f"| {kind} | `{name}` | {v} | {_f(r0)} | {f0.row['chattering_index']:.3g} | "
-                          f"{_f(f1.row['rmse_post'])}{'†' if f1.crashed else ''} | {_f(f1.row['max_post'])}"
-                          f"{'†' if f1.crashed else ''} | {_when(f1)} |")
-    d = {k: results[1].flights[k] for k in results[1].flights}
-    sens_lines += ["", "Defaults (from the main Case 1 table): " + "; ".join(
-        f"{k}: RMSE after fault {_f(f.row['rmse_post'])} m, {_when(f)}" for k, f in d.items()) + ".",
-        "", "† over the part flown before the crash.", "", *_sens_summary(sens, d), ""]
-    return "\n".join(head + sections + tail + sens_lines)
-
-
-def _seeds_section(summary, n_seeds: int) -> list[str]:
-    """How the verdicts over seeds are made, and how far they move from seed 1's."""
-    out = ["## Seeds", "",
-           f"Each case is flown again on seeds 1–{n_seeds} (`qsmc.seeds`, as `qsmc compare SCENARIO --seeds "
-           f"{n_seeds} --perturb {SEED_PERTURB:g}` flies it), with both sets of gains. Seed s sets `seed: s`, which "
-           "draws the attitude noise of Case 3, and moves the initial position by "
-           f"{SEED_PERTURB:g} m in the x-y plane in a direction drawn from s: Cases 0–2 draw nothing from the seed, so "
-           "without the move their seeds would fly one flight ten times. A claim that holds on seed 1 but not on "
-           "every seed depends on round-off-sized differences (chattering and switching laws are chaotic), so "
-           "the verdict over seeds is the one to quote. Every controller flies the same seeds; the claims and "
-           "the verdict are checked on each seed as on seed 1. Success: neither crashed nor lost control; 95 % "
-           "Wilson intervals; quartiles are empirical (a crash inside the window counts as +inf).", "",
-           "| case | gains | seed 1 | seeds: reproduced | partly | not | claims whose count is neither 0 nor N |",
-           "|---|---|---|---:|---:|---:|---|"]
-    for case, sc, v, claims, variants, over in summary:
-        for key, label in (("paper", "paper gains"), ("tuned", "equal tuning budget")):
-            o = over.get(key)
-            if o is None:
-                continue
-            first = variants[key].claims if key in variants else claims
-            split = [f"{cl.text} ({o.held(i)} of {o.n})" for i, cl in enumerate(first) if 0 < o.held(i) < o.n]
-            out.append(f"| {case.number} | {label} | {verdict(first)} | {o.count('reproduced')} | "
-                       f"{o.count('partly reproduced')} | {o.count('not reproduced')} | {'; '.join(split) or 'none'} |")
-    out.append("")
-    return out
-
-
-def _equal_budget_section(summary, tuned: Path) -> list[str]:
-    import json
-
-    out = ["## Equal tuning budget", ""]
-    studies = {}
-    for kind in registry.paper_names():
-        p = tuned / f"{kind}.summary.json"
-        if p.is_file():
-            studies[kind] = json.loads(p.read_text(encoding="utf-8"))
-    if not studies:
-        return out + ["No tuned gains under `tuned/`: run `PYTHONPATH=. python scripts/equal_budget.py`.", ""]
-    any_s = next(iter(studies.values()))
-    out += [
-        "Every controller is tuned by `qsmc tune` ([tuning.md](tuning.md)) with the same budget, "
-        f"{any_s['trials']} trials of seeded TPE (sampler seed {any_s['sampler_seed']}, batches of "
-        f"{any_s['batch']}), over the ranges its registry entry declares for its gains "
-        "([controllers.md](controllers.md)), on the same training set, `tuned/train.yaml`: "
-        f"{'; '.join(any_s['training_flights'])} — Case 0 and the hexagon with the Table 3 disturbance (its "
-        "phase on x and y drawn from each seed) and the Table 4 model error, **without any Table 5 fault and "
-        "without noise**. The objective is the mean over the training flights of the RMSE of ‖e_p‖ after 10 s, a "
-        "crash or lost control costing 1 m plus the share of the flight not flown in control. No study starts "
-        "from a controller's current gains. Cases 1–3 are held out: `qsmc tune` refuses a held-out scenario "
-        "that is a training file or flies a training flight. The gains and each study's summary are in `tuned/`.",
-        "",
-        "| controller | trials | best objective [m] | today's gains on the training set [m] | best trial |",
-        "|---|---:|---:|---:|---:|",
-    ]
-    for kind, st in studies.items():
-        d = st.get("defaults_value")
-        out.append(f"| {kind} | {st['trials']} | {st['best_value']:.5f} | {'–' if d is None else f'{d:.5f}'} | "
-                   f"{st['best_trial']} |")
-    out += ["", "Each study's gains: [tuned/README.md](../tuned/README.md); how long the protocol took: "
-            "[tuning.md](tuning.md#how-long-it-takes)."]
-    if (ROOT / "docs" / "fault_envelope_tuned.md").is_file():
-        out += ["", "The fault envelope (a constant drop on rotor 1 from 0 to −700 rad/s × onset × seed, all held "
-                "out) flown with both gain sets: [fault_envelope_tuned.md](fault_envelope_tuned.md)."]
-    missing = [k for k in registry.paper_names() if k not in studies]
-    if missing:
-        out += ["", f"**No tuned gains for {', '.join(missing)}**: they fly their paper gains in the \"equal tuning "
-                "budget\" columns, so those columns are not an equal-budget comparison."]
-    trials = {st["trials"] for st in studies.values()}
-    if len(trials) > 1:
-        out += ["", f"**The budgets differ ({', '.join(map(str, sorted(trials)))} trials): the comparison is not "
-                "equal-budget.**"]
-    worse = [k for k, st in studies.items() if st.get("defaults_value") is not None and st["best_value"] > st["defaults_value"]]
-    if worse:
-        out += ["", f"On the training set the budget found gains worse than today's for {', '.join(worse)}: "
-                "their hand-chosen (grid-searched) gains carry more tuning effort than the budget gives."]
-    out += ["", "Verdicts with these gains, beside the paper gains' (per claim in each case above):", "",
-            "| case | paper gains | equal tuning budget | claims that change |", "|---|---|---|---|"]
-    for case, sc, v, claims, variants, _ in summary:
-        t = variants.get("tuned")
-        if t is None:
-            continue
-        moved = [f"{cl.text}: {'no → yes' if ct.holds else 'yes → no'}" for cl, ct in zip(claims, t.claims)
-                 if cl.holds != ct.holds]
-        out.append(f"| {case.number} | {v} | {verdict(t.claims)} | {'; '.join(moved) or 'none'} |")
-    out.append("")
-    return out
-
-
-def _acceleration_section(summary) -> list[str]:
-    out = ["## Table 3 as an acceleration (eq. 34) instead of a force (eq. 1)", "",
-           "[Z25] Table 3 prints the disturbance as 0.1 sin(2t) and 0.2 sin(2t) without a unit. Eq. 1 adds it to "
-           "the forces (N), eq. 34 to the accelerations (m/s²). qsmc reads it as a force; here every case with the "
-           "disturbance is flown again with the force set to the plant's mass (0.41 + 0.0265 kg) times the printed "
-           "value, i.e. the printed value as an acceleration (a disturbance 0.44 times as large).", "",
-           "| case | gains | verdict, force [N] | verdict, acceleration [m/s²] | proposed RMSE ‖e_p‖ before the fault, "
-           "force → acceleration [m] | claims that change |", "|---|---|---|---|---:|---|"]
-    changed = verdicts = False
-    for case, sc, v, claims, variants, _ in summary:
-        for base_key, acc_key, label in (("paper", "accel", "paper gains"), ("tuned", "tuned_accel", "equal tuning budget")):
-            acc = variants.get(acc_key)
-            if acc is None:
-                continue
-            bclaims = variants[base_key].claims
-            moved = [f"{a.text}: {'no → yes' if x.holds else 'yes → no'}" for a, x in zip(bclaims, acc.claims)
-                     if a.holds != x.holds]
-            changed |= bool(moved)
-            verdicts |= verdict(bclaims) != verdict(acc.claims)
-            pre = acc.comparison.flights["proposed"].row["rmse_pre"]
-            before = variants[base_key].comparison.flights["proposed"].row["rmse_pre"]
-            out.append(f"| {case.number} | {label} | {verdict(bclaims)} | {verdict(acc.claims)} | "
-                       f"{_f(before)} → {_f(pre)} | {'; '.join(moved) or 'none'} |")
-    if verdicts:
-        word = "**The reading changes a case's verdict** (rows above)."
-    elif changed:
-        word = ("**The reading changes no case's verdict, but it changes single claims** (last column); the "
-                "proposed controller's pre-fault error shrinks with the disturbance, as the RMSE column shows.")
-    else:
-        word = "**The reading changes no claim and no verdict** in any case, with either set of gains."
-    out += ["", word + " Case 0 has no disturbance and is not affected.", ""]
-    return out
-
-
-def _sens_summary(sens, defaults: dict[str, compare.Flight]) -> list[str]:
-    """Plain sentences on what the sensitivity rows show, chosen by the numbers."""
-    out = []
-    for kind in ("tsmc", "btsmc", "aibs"):
-        rows = [(g, v, f1) for k, g, v, _, f1 in sens if k == kind]
-        if not rows:
-            continue
-        bad = [f"`{g}` = {v}" for g, v, f1 in rows if f1.crashed or not math.isinf(f1.row["lost_time"])]
-        base = defaults.get(kind)
-        base_bad = base is not None and (base.crashed or not math.isinf(base.row["lost_time"]))
-        if not bad and not base_bad:
-            out.append(f"- {kind.upper()}: with every gain tried (and the default), it neither crashes nor loses "
-                       "control in Case 1.")
-        else:
-            out.append(f"- {kind.upper()}: loses control or crashes in Case 1 with "
-                       + ", ".join(bad + (["the default gains"] if base_bad else [])) + "; not with the others tried.")
-    prop = [(g, v, f0, f1) for k, g, v, f0, f1 in sens if k == "proposed"]
-    if prop and "proposed" in defaults:
-        g, v, f0, f1 = prop[0]
-        b = defaults["proposed"].row["rmse_post"]
-        out.append(f"- The proposed controller with `{g}` = {v}: Case 1 RMSE ‖e_p‖ after the fault {_f(f1.row['rmse_post'])} m "
-                   f"instead of {_f(b)} m with the Table 2 gains"
-                   + (" — its weaker showing in Case 1 is a matter of the paper's x/y gains, not of its structure."
-                      if f1.row["rmse_post"] < 0.5 * b else "."))
-    return out
-
-
-README_BEGIN = "<!-- the summary of docs/reproduction.md, copied by `qsmc report`; do not edit by hand -->"
-README_END = "<!-- end of the copied summary -->"
-
-
-def summary_table(text: str) -> str:
-    """The Summary table of a generated reproduction.md, with its caption line."""
-    part = text.split("\n## Summary\n", 1)[1].split("\n## ", 1)[0].strip("\n")
-    return part
-
-
-def readme_with(readme: str, reproduction: str) -> str:
-    """`readme` with the block between README_BEGIN and README_END replaced by `reproduction`'s Summary
-    table (the README quotes the report; `qsmc report` keeps it so). Unchanged if it has no such block."""
-    if README_BEGIN not in readme or README_END not in readme:
-        return readme
-    head, rest = readme.split(README_BEGIN, 1)
-    _, tail = rest.split(README_END, 1)
-    return f"{head}{README_BEGIN}\n{summary_table(reproduction)}\n{README_END}{tail}"
 
 
 def default_docs() -> Path:
