@@ -24,23 +24,35 @@ def _module(name: str):
     return module
 
 
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def shipped_files() -> list[str]:
+    """The files of the top-level folders qsmc reads (qsmc/resources.py's SHIPPED: the MJCF models/, scenarios/,
+    tuned/, policies/), relative to the repository; a folder that is missing is an error, not an empty wheel
+    (MANIFEST.in grafts them into the sdist, so that a wheel built from it has them too)."""
+    out = []
+    for folder, suffixes in _module("resources").SHIPPED.items():
+        top = os.path.join(HERE, folder)
+        if not os.path.isdir(top):
+            raise SystemExit(f"qsmc: {top} is missing: a wheel without it cannot fly its scenarios")
+        for base, dirs, files in os.walk(top):
+            dirs.sort()
+            out += [os.path.relpath(os.path.join(base, n), HERE) for n in sorted(files) if n.endswith(suffixes)]
+    return out
+
+
 class BuildPy(build_py):
-    """Ship the top-level folders qsmc reads (qsmc/resources.py's SHIPPED: the MJCF models/, scenarios/, tuned/,
-    policies/) inside the package as qsmc/<folder>/, in the same layout (no second copy in git)."""
+    """Ship the shipped folders (`shipped_files`) inside the package as qsmc/<folder>/, in the same layout (no
+    second copy in git)."""
 
     def run(self) -> None:
         super().run()
-        here = os.path.dirname(os.path.abspath(__file__))
-        for folder, suffixes in _module("resources").SHIPPED.items():
-            top = os.path.join(here, folder)
-            for base, dirs, files in os.walk(top):
-                dirs.sort()
-                for name in sorted(files):
-                    if name.endswith(suffixes):
-                        rel = os.path.relpath(os.path.join(base, name), here)
-                        dest = os.path.join(self.build_lib, "qsmc", rel)
-                        os.makedirs(os.path.dirname(dest), exist_ok=True)
-                        self.copy_file(os.path.join(here, rel), dest)
+        for rel in shipped_files():
+            dest = os.path.join(self.build_lib, "qsmc", rel)
+            os.makedirs(os.path.dirname(dest), exist_ok=True)
+            self.copy_file(os.path.join(HERE, rel), dest)
+
 
 
 def mujoco_include() -> list[str]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -37,9 +38,17 @@ print(json.dumps({
 """
 
 
+def test_the_sdist_carries_every_shipped_folder() -> None:
+    grafted = {line.split()[1] for line in (ROOT / "MANIFEST.in").read_text().splitlines() if line.startswith("graft ")}
+    assert grafted == set(resources.SHIPPED)
+
+
 @pytest.mark.slow
 def test_a_wheel_installed_elsewhere_finds_the_shipped_files(tmp_path: Path) -> None:
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path / "dist"), str(ROOT)],
+    src = tmp_path / "src"  # a copy of the source: the in-tree build's build/ never lands in the repository
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", ".venv*", ".ci-venv*", "build", "runs", "*.egg-info",
+                                                             "__pycache__", ".pytest_cache", ".hypothesis", "*.so"))
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path / "dist"), str(src)],
                    check=True, capture_output=True, timeout=600)
     wheel, = (tmp_path / "dist").glob("qsmc-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
