@@ -7,7 +7,9 @@ each inside the package (``qsmc/models/``, ``qsmc/scenarios/``, ...; setup.py's 
 training file's ``../scenarios/...``) resolves alike in both. `ROOT` is the folder holding them;
 `CHECKOUT` is the repository when qsmc runs from one (the report writes its docs/ there), else None.
 
-    python -m qsmc.resources          # prints where they are (e.g. the shipped policy's path, for --set)
+    python -m qsmc.resources          # prints where they are
+    qsmc run hexagon_fault            # a shipped scenario by name, from any directory
+    --set compare.gains.policy.path=hover_loe_ppo    # the shipped policy by name (when no such file is here)
 
 This module imports nothing from qsmc (a leaf): plant, airframes, envs, report and cli read it, and
 setup.py reads `SHIPPED` without importing qsmc.
@@ -42,6 +44,16 @@ def scenario_path(arg: str) -> str:
     return str(shipped) if shipped.is_file() else arg
 
 
+def shipped_policy(ref: str) -> str | None:
+    """The shipped policy a bare name (no folder, no suffix) names, ``hover_loe_ppo`` for
+    policies/hover_loe_ppo.onnx, or None."""
+    p = Path(ref)
+    if p.name != ref or p.suffix:
+        return None
+    shipped = POLICIES / f"{ref}.onnx"
+    return str(shipped) if shipped.is_file() else None
+
+
 def shipped_scenarios() -> list[str]:
     """The names of the shipped scenarios (`scenario_path` takes each)."""
     return sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
@@ -52,3 +64,4 @@ if __name__ == "__main__":
     for name, where in (("models", MODELS), ("scenarios", SCENARIOS), ("tuned", TUNED), ("policies", POLICIES)):
         print(f"  {name + ':':<11} {where}")
     print(f"  scenarios by name: {', '.join(shipped_scenarios())}")
+    print(f"  policies by name: {', '.join(sorted(p.stem for p in POLICIES.glob('*.onnx')))}")

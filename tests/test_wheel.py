@@ -83,7 +83,8 @@ def test_a_wheel_installed_elsewhere_finds_the_shipped_files(tmp_path: Path) -> 
     assert r.returncode == 1 and "hexagon_fault: proposed, 0.50 s flown" in r.stdout, r.stdout + r.stderr
     assert "compiled loop" in r.stdout, r.stdout  # the wheel's compiled loop loads
     r = subprocess.run([qsmc, "run", "hover_loe", "--controller", "policy", "--no-rrd", "-q", "--set", "duration=0.5",
-                        "--set", f"compare.gains.policy.path={got['policy']}"],
+                        "--set", "compare.gains.policy.path=hover_loe_ppo"],  # the shipped policy, by name
                        capture_output=True, text=True, cwd=here, env=env, timeout=300)
     assert r.returncode in (0, 1, 5) and "hover_loe: policy, 0.50 s flown" in r.stdout, r.stdout + r.stderr
+    assert Path(got["policy"]).is_file() and Path(got["policy"]).is_relative_to(pkg), got
     assert not any(here.iterdir())  # nothing written but where asked

@@ -283,6 +283,7 @@ def _factory(vehicle: VehicleParams, gains: dict, yaw0: float = 0.0) -> PolicyCo
 def _path_spec():
     """`controller.path`: checked when the scenario is read, so that a bad policy is one line naming the file,
     line and key (exit 2), never a failure mid-campaign; the value kept is the absolute path."""
+    from .. import resources
     from ..spec import Str, _fail, _is_null, _loc
 
     class PolicyPath(Str):
@@ -292,6 +293,8 @@ def _path_spec():
             ref = super().check(node, path, ctx)
             from_set = node.start_mark.name.startswith("--set")
             full = ref if from_set or os.path.isabs(ref) else os.path.join(os.path.dirname(ctx.file), ref)
+            if not os.path.exists(full):  # a bare name: a shipped policy (qsmc.resources), e.g. hover_loe_ppo
+                full = resources.shipped_policy(ref) or full
             try:
                 return check(full).path
             except PolicyError as e:
