@@ -324,6 +324,3 @@ def check(c: Comparison) -> None:
                 nv, nw = _num(v, fw, a["metric"]), _num(w, fo, a["metric"])
                 text = f"{name}: {who} {op} {other}  ({who} {nv}, {other} {nw})"
                 c.results.append(("compare", metrics.AssertionResult(text, v, ok, f"{nv} vs {nw}")))
-
-
-

@@ -301,5 +301,3 @@ def main_tune(args) -> int:
     if res.best_value > res.defaults_value:
         print(f"qsmc tune: warning: {loses_text(res)}", file=sys.stderr)
     return 0
-
-
