@@ -159,15 +159,15 @@ def test_a_preset_refuses_default_gains_under_compare_gains_too(tmp_path: Path, 
         err = capsys.readouterr().err
         assert f"compare.controllers: compare.gains.{ENTRY.name}: crazyflie2 has no tuned gains" in err, err
         assert scenario.load(listed)  # `qsmc run` flies controller.kind only: a scenario may list what it does not fly
-        sweep = tmp_path / "s.yaml"
-        sweep.write_text(f"scenario: cf.yaml\ncontrollers: [{ENTRY.name}]\ngrid: {{duration: [1, 2]}}\n")
-        assert cli.main(["sweep", str(sweep), "--dry-run"]) == cli.EXIT_BAD_INPUT
-        err = capsys.readouterr().err
-        assert err.count("\n") == 1 and f"controllers: {ENTRY.name}: crazyflie2 has no tuned gains" in err, err
         monkeypatch.setattr(airframes, "TUNED", tmp_path)  # a built-in without its tuned file (before #25: a wheel)
         path.write_text("vehicle: {preset: crazyflie2}\nduration: 1\ncontroller: {kind: proposed, attitude: {K: 3.5}}\n")
         assert cli.main(["run", str(path), "--controller", "tsmc", "--no-rrd"]) == cli.EXIT_BAD_INPUT
         assert "compare.gains.tsmc: crazyflie2 has no tuned gains of tsmc" in capsys.readouterr().err
+        sweep = tmp_path / "s.yaml"  # (a built-in: the sweep file's controller choices are those known at its first use)
+        sweep.write_text("scenario: cf.yaml\ncontrollers: [tsmc]\ngrid: {duration: [1, 2]}\n")
+        assert cli.main(["sweep", str(sweep), "--dry-run"]) == cli.EXIT_BAD_INPUT
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "controllers: tsmc: crazyflie2 has no tuned gains" in err, err
     finally:
         controllers.unregister(ENTRY.name)
     own = scenario.load(path, ["compare.gains.tsmc.attitude.k=300"])  # gains of its own: the researcher's choice
