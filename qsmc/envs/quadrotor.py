@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from .. import kernel, plantloop, sim, sweep
+from .. import kernel, plantloop, resources, sim, sweep
 from .. import scenario as scn
 from ..controllers import policy
 from ..flightlog import EXTRA_WIDTH, ROW_WIDTH
@@ -34,7 +34,7 @@ from ..logstore import Rows
 from ..plant import BODY
 from ..spec import _Ctx
 
-SCENARIOS = Path(__file__).resolve().parent.parent.parent / "scenarios"
+SCENARIOS = resources.SCENARIOS  # scenarios/ of a checkout, or its copy in an installed wheel
 
 # The reward, per policy step (weights configurable through `reward=`), from the true state at the end of the step:
 #   r = alive - pos tanh|e_p| - vel tanh|e_v| - tilt tanh((roll² + pitch²)^½) - rate tanh|ω| - action |a|²/4
