@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from .config import DetectorConfig
     from .vehicle import VehicleParams
 
+_cos, _sin = math.cos, math.sin
 NAMES = ("fdi_e1", "fdi_e2", "fdi_e3", "fdi_e4", "fdi_rotor", "fdi_detected")  # logged beside the telemetry
 
 
@@ -44,6 +45,9 @@ class FaultEstimate(NamedTuple):
     rotor: int | None  # 0-based index of the rotor declared faulty (None: none yet)
     detected: bool  # the decision, latched
     t_detect: float | None  # s, the instant of the decision
+
+
+_new = tuple.__new__  # _new(FaultEstimate, (...)): a FaultEstimate without the keyword handling (once per step)
 
 
 class RotorFDI:
@@ -59,6 +63,13 @@ class RotorFDI:
         self.jx, self.jy, self.jz = vehicle.inertia
         minv = inverse([[float(v) for v in row] for row in mc])
         self.minv = tuple(tuple(row) for row in minv)
+        # the "+" layout's M_c⁻¹ has the pattern (a, 0, -g, d), (a, b, 0, -d), (a, 0, g, d), (a, -b, 0, -d): then
+        # ŵ_i is a sum of the shared products a T, b M_x, g M_y, d M_z (a product by -c is minus the product by c,
+        # and a term 0·M is exactly 0: the same floats as the full rows, a third of the work)
+        (a0, b0, g0, d0), (a1, b1, g1, d1), (a2, b2, g2, d2), (a3, b3, g3, d3) = self.minv
+        pattern = (a0 == a1 == a2 == a3 and b0 == 0.0 and b2 == 0.0 and b3 == -b1 and g1 == 0.0 and g3 == 0.0
+                   and g0 == -g2 and d1 == -d0 and d2 == d0 and d3 == -d0)
+        self.plus = (a0, b1, g2, d0) if pattern else None
         self.dt = dt
         self.a_f = 1.0 - math.exp(-dt / filter_tau)  # low-pass gain per control step (exact for a held input)
         self.a_m = 1.0 - math.exp(-dt / motor_tau) if motor_tau > 0.0 else 1.0  # the nominal motor lag
@@ -68,6 +79,8 @@ class RotorFDI:
         # the vehicle's spinning-flight terms as configured (rotor_effects.py), in the moment model
         self.i_r, self.drag, self.sigma = rotor_inertia, tuple(rotational_drag), tuple(-float(v) for v in spin)
         self.has_drag = any(v != 0.0 for v in self.drag)
+        self.k = (self.a_f, self.a_m, motor_tau > 0.0, self.g, self.m, self.jx, self.jy, self.jz, self.i_r,
+                  *self.sigma, self.has_drag)  # what `update` reads, in one tuple
         self.reset()
 
     @classmethod
@@ -82,12 +95,10 @@ class RotorFDI:
 
     def reset(self) -> None:
         self.primed = False
-        self.v = (0.0, 0.0, 0.0)  # the low-passed measured velocity, m/s
-        self.w = (0.0, 0.0, 0.0)  # ... and body rates, rad/s
-        self.w_m = (0.0, 0.0, 0.0, 0.0)  # the commanded speeds through the nominal motor lag, rad/s
-        self.u_f = (0.0, 0.0, 0.0, 0.0)  # the omega^2 the rotors applied, through the low-pass
-        self.hw = (0.0, 0.0, 0.0, 0.0)  # the rotor speeds through the low-pass (for the rotors' momentum)
-        self.h_prev = 0.0
+        # the filters' state, one list (read and written once a step): the low-passed measured velocity (m/s) and
+        # body rates (rad/s), the omega^2 the rotors applied through the low-pass, the rotor speeds through the
+        # low-pass (for the rotors' momentum), the commanded speeds through the nominal motor lag (rad/s), h_prev
+        self.state = [0.0] * 19
         self.rotor: int | None = None
         self.detected = False
         self.t_detect: float | None = None
@@ -98,72 +109,69 @@ class RotorFDI:
 
     def update(self, t: float, meas: tuple, omega_cmd, dt: float) -> FaultEstimate:
         """One control step: `meas` the measured state (controllers.base.Meas), `omega_cmd` the rotor speeds
-        commanded at the previous step (applied since). Unrolled over the rotors: the 1 kHz loop calls it."""
+        commanded at the previous step (applied since). Unrolled over the rotors, the state in one list and the
+        constants in one tuple (the 1 kHz loop calls it: benchmarks/ftc_cost.py); the arithmetic is the module
+        docstring's, term by term."""
         x, y, z, vx, vy, vz, roll, pitch, yaw, p, q, r = meas
         c0, c1, c2, c3 = omega_cmd
-        if self.motor_tau > 0.0:  # the speed each rotor had over the last step (motor.MotorLag: applied, then lag)
-            m0, m1, m2, m3 = self.w_m
-            am = self.a_m
-            self.w_m = (m0 + am * (c0 - m0), m1 + am * (c1 - m1), m2 + am * (c2 - m2), m3 + am * (c3 - m3))
+        st = self.state
+        v0x, v0y, v0z, w0x, w0y, w0z, f0, f1, f2, f3, h0, h1, h2, h3, m0, m1, m2, m3, h_prev = st[:19]
+        a, am, lag, g, mass, jx, jy, jz, i_r, s0, s1, s2, s3, has_drag = self.k
+        if lag:  # the speed each rotor had over the last step (motor.MotorLag: applied, then lag)
+            n0, n1, n2, n3 = m0 + am * (c0 - m0), m1 + am * (c1 - m1), m2 + am * (c2 - m2), m3 + am * (c3 - m3)
         else:  # the ideal rotor: the command itself
-            m0, m1, m2, m3 = c0, c1, c2, c3
+            m0, m1, m2, m3 = n0, n1, n2, n3 = c0, c1, c2, c3
         if not self.primed:  # the filters start at the first measurement: no derivative kick
             self.primed = True
-            self.v = (vx, vy, vz)
-            self.w = (p, q, r)
-            self.u_f = (m0 * m0, m1 * m1, m2 * m2, m3 * m3)
-            self.hw = (m0, m1, m2, m3)
-            s0, s1, s2, s3 = self.sigma
-            self.h_prev = self.i_r * (s0 * m0 + s1 * m1 + s2 * m2 + s3 * m3)
+            st[:19] = (vx, vy, vz, p, q, r, m0 * m0, m1 * m1, m2 * m2, m3 * m3, m0, m1, m2, m3, n0, n1, n2, n3,
+                       i_r * (s0 * m0 + s1 * m1 + s2 * m2 + s3 * m3))
             return self.estimate
-        a = self.a_f
-        v0x, v0y, v0z = self.v
-        w0x, w0y, w0z = self.w
         v1x, v1y, v1z = v0x + a * (vx - v0x), v0y + a * (vy - v0y), v0z + a * (vz - v0z)
         pf, qf, rf = w0x + a * (p - w0x), w0y + a * (q - w0y), w0z + a * (r - w0z)
-        self.v, self.w = (v1x, v1y, v1z), (pf, qf, rf)
-        f0, f1, f2, f3 = self.u_f
         f0 += a * (m0 * m0 - f0)
         f1 += a * (m1 * m1 - f1)
         f2 += a * (m2 * m2 - f2)
         f3 += a * (m3 * m3 - f3)
-        self.u_f = (f0, f1, f2, f3)
         inv = 1.0 / dt
-        ax, ay, az = (v1x - v0x) * inv, (v1y - v0y) * inv, (v1z - v0z) * inv + self.g
+        ax, ay, az = (v1x - v0x) * inv, (v1y - v0y) * inv, (v1z - v0z) * inv + g
         # body z axis in the world (third column of R of the measured ZYX attitude)
-        cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), \
-            math.cos(yaw), math.sin(yaw)
-        thrust = self.m * ((cy * sp * cr + sy * sr) * ax + (sy * sp * cr - cy * sr) * ay + cp * cr * az)
-        jx, jy, jz = self.jx, self.jy, self.jz
+        cr, sr, cp, sp, cy, sy = _cos(roll), _sin(roll), _cos(pitch), _sin(pitch), _cos(yaw), _sin(yaw)
+        thrust = mass * ((cy * sp * cr + sy * sr) * ax + (sy * sp * cr - cy * sr) * ay + cp * cr * az)
         mx = jx * (pf - w0x) * inv + (jz - jy) * qf * rf
         my = jy * (qf - w0y) * inv + (jx - jz) * pf * rf
         mz = jz * (rf - w0z) * inv + (jy - jx) * pf * qf
-        if self.i_r:  # the rotors' momentum h = I_r Σ σ_i ω_i e_z: + Ω × h + ḣ (filtered like the rest)
-            h0, h1, h2, h3 = self.hw
+        if i_r:  # the rotors' momentum h = I_r Σ σ_i ω_i e_z: + Ω × h + ḣ (filtered like the rest)
             h0 += a * (m0 - h0)
             h1 += a * (m1 - h1)
             h2 += a * (m2 - h2)
             h3 += a * (m3 - h3)
-            self.hw = (h0, h1, h2, h3)
-            s0, s1, s2, s3 = self.sigma
-            h = self.i_r * (s0 * h0 + s1 * h1 + s2 * h2 + s3 * h3)
+            h = i_r * (s0 * h0 + s1 * h1 + s2 * h2 + s3 * h3)
             mx += qf * h
             my -= pf * h
-            mz += (h - self.h_prev) * inv
-            self.h_prev = h
-        if self.has_drag:
+            mz += (h - h_prev) * inv
+            h_prev = h
+        if has_drag:
             kp_, kq_, kr_ = self.drag
             mx += kp_ * pf
             my += kq_ * qf
             mz += kr_ * rf
+        st[:19] = (v1x, v1y, v1z, pf, qf, rf, f0, f1, f2, f3, h0, h1, h2, h3, n0, n1, n2, n3, h_prev)
         # the missing omega^2 relative to the command, or to hover for a rotor commanded below hover: a rotor
         # commanded near 0 tells nothing, and the nominal model's errors (J, m) must not be divided by it
         uh = self.u_hover
-        (a0, b0, g0, d0), (a1, b1, g1, d1), (a2, b2, g2, d2), (a3, b3, g3, d3) = self.minv
-        e0 = 1.0 - (f0 - (a0 * thrust + b0 * mx + g0 * my + d0 * mz)) / (f0 if f0 > uh else uh)
-        e1 = 1.0 - (f1 - (a1 * thrust + b1 * mx + g1 * my + d1 * mz)) / (f1 if f1 > uh else uh)
-        e2 = 1.0 - (f2 - (a2 * thrust + b2 * mx + g2 * my + d2 * mz)) / (f2 if f2 > uh else uh)
-        e3 = 1.0 - (f3 - (a3 * thrust + b3 * mx + g3 * my + d3 * mz)) / (f3 if f3 > uh else uh)
+        if self.plus:  # the "+" layout's M_c⁻¹ (see __init__): the same sums without the exact zeros, each product once
+            a_, b_, g_, d_ = self.plus
+            at, bm, gm, dm = a_ * thrust, b_ * mx, g_ * my, d_ * mz
+            e0 = 1.0 - (f0 - (at - gm + dm)) / (f0 if f0 > uh else uh)
+            e1 = 1.0 - (f1 - (at + bm - dm)) / (f1 if f1 > uh else uh)
+            e2 = 1.0 - (f2 - (at + gm + dm)) / (f2 if f2 > uh else uh)
+            e3 = 1.0 - (f3 - (at - bm - dm)) / (f3 if f3 > uh else uh)
+        else:
+            (a0, b0, g0, d0), (a1, b1, g1, d1), (a2, b2, g2, d2), (a3, b3, g3, d3) = self.minv
+            e0 = 1.0 - (f0 - (a0 * thrust + b0 * mx + g0 * my + d0 * mz)) / (f0 if f0 > uh else uh)
+            e1 = 1.0 - (f1 - (a1 * thrust + b1 * mx + g1 * my + d1 * mz)) / (f1 if f1 > uh else uh)
+            e2 = 1.0 - (f2 - (a2 * thrust + b2 * mx + g2 * my + d2 * mz)) / (f2 if f2 > uh else uh)
+            e3 = 1.0 - (f3 - (a3 * thrust + b3 * mx + g3 * my + d3 * mz)) / (f3 if f3 > uh else uh)
         if not self.detected and t > self.start:
             low, el = 0, e0
             if e1 < el:
@@ -177,15 +185,30 @@ class RotorFDI:
                     self.candidate, self.below_since = low, t
                 elif t - self.below_since >= self.persistence:
                     self.detected, self.rotor, self.t_detect = True, low, t
-            else:
+            elif self.candidate is not None:
                 self.candidate = self.below_since = None
-        e0 = 0.0 if e0 < 0.0 else 1.5 if e0 > 1.5 else e0
-        e1 = 0.0 if e1 < 0.0 else 1.5 if e1 > 1.5 else e1
-        e2 = 0.0 if e2 < 0.0 else 1.5 if e2 > 1.5 else e2
-        e3 = 0.0 if e3 < 0.0 else 1.5 if e3 > 1.5 else e3
-        est = self.estimate = FaultEstimate((e0, e1, e2, e3), self.rotor, self.detected, self.t_detect)
-        self.values = (e0, e1, e2, e3, self.rotor_logged, 1.0 if self.detected else 0.0) if self.detected else \
-            (e0, e1, e2, e3, 0.0, 0.0)
+        if e0 < 0.0:
+            e0 = 0.0
+        elif e0 > 1.5:
+            e0 = 1.5
+        if e1 < 0.0:
+            e1 = 0.0
+        elif e1 > 1.5:
+            e1 = 1.5
+        if e2 < 0.0:
+            e2 = 0.0
+        elif e2 > 1.5:
+            e2 = 1.5
+        if e3 < 0.0:
+            e3 = 0.0
+        elif e3 > 1.5:
+            e3 = 1.5
+        if self.detected:
+            est = self.estimate = _new(FaultEstimate, ((e0, e1, e2, e3), self.rotor, True, self.t_detect))
+            self.values = (e0, e1, e2, e3, self.rotor + 1.0, 1.0)
+        else:
+            est = self.estimate = _new(FaultEstimate, ((e0, e1, e2, e3), None, False, None))
+            self.values = (e0, e1, e2, e3, 0.0, 0.0)
         return est
 
     @property
