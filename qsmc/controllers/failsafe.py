@@ -47,6 +47,9 @@ GAINS = {
     "failsafe_attitude": block(
         kp=Gain(150.0, "1/s^2", "reduced-attitude stiffness", ge=0.0, search=(10.0, 1000.0), log=True),
         kd=Gain(20.0, "1/s", "reduced-attitude damping", ge=0.0, search=(2.0, 60.0), log=True),
+        gyro=Gain(5.0, "rad/s", "recovery: the largest rate about the free axis used to brake the blocked one "
+                  "through the gyroscopic coupling (0: off)", ge=0.0),
+        gyro_k=Gain(40.0, "1/s", "recovery: rate-loop gain of that free-axis rate", ge=0.0),
     ),
     "failsafe_model": block(
         rho=Gain(0.5, "", "thrust of the rotor opposite the lost one / its neighbours' (M&D's design ratio)",
@@ -79,6 +82,7 @@ class RelaxedHover:
         self.pos, self.att, self.model = dict(position), dict(attitude), dict(model)
         self.rotors = tuple((cx * self.d, cy * self.d, 0.0) for cx, cy in ROTORS_PLUS)
         self.lost = int(self.model["lost_rotor"]) - 1 if self.model["lost_rotor"] else None
+        self._blocked = self._blocked_axis(self.lost) if self.lost is not None else None
         self._eq: dict[int, Equilibrium] = {}
         self.hold_point = None  # world position held (gains hold = 1), set at the first step in charge
         self.integral = [0.0, 0.0, 0.0]
@@ -98,9 +102,16 @@ class RelaxedHover:
                                                     self.model["yaw_drag"]))
         return self._eq[lost]
 
+    def _blocked_axis(self, lost: int) -> tuple[float, float]:
+        """m̂ (body x, y): the axis of the lost rotor's moment r × f e_z; on it the other three give only ≤ 0."""
+        lx, ly, _ = self.rotors[lost]
+        nrm = math.hypot(lx, ly)
+        return (ly / nrm, -lx / nrm)
+
     def engage(self, lost: int, hold_point: tuple[float, float, float] | None) -> None:
         """Take over for rotor `lost` (0-based); hold `hold_point` (world, m) if the gains say hold."""
         self.lost = lost
+        self._blocked = self._blocked_axis(lost)
         self.hold_point = hold_point
         self.integral = [0.0, 0.0, 0.0]
         self.window = None
@@ -185,6 +196,20 @@ class RelaxedHover:
         kt = self.model["tilt_drag"]
         tx = jx * pd + q * (jz * r + hr) - r * jy * q + kt * p
         ty = jy * qd + r * jx * p - p * (jz * r + hr) + kt * q
+        gmax = self.att["gyro"]
+        if gmax > 0.0:  # the recovery (docs/active_ftc.md, "The transient"): a moment the three rotors cannot give
+            mx_, my_ = self._blocked
+            if tx * mx_ + ty * my_ > 0.0:  # about m̂ the others give only ≤ 0: ask the gyroscopic coupling instead
+                cg = (jz - jx) * r + hr  # jx ω̇_m = τ_m − c ω_k,  ω_k = k̂·Ω,  k̂ = e_z × m̂ = (−m_y, m_x)
+                if abs(cg) > 1e-4:
+                    wk_des = -jx * (pd * mx_ + qd * my_) / cg  # the rate about k̂ whose coupling gives ω̇_m asked
+                    wk_des = gmax if wk_des > gmax else -gmax if wk_des < -gmax else wk_des
+                    wk_d = -pd * my_ + qd * mx_ + self.att["gyro_k"] * (wk_des - (-my_ * p + mx_ * q))
+                    pd, qd = -my_ * wk_d, mx_ * wk_d
+                    tx = jx * pd + q * (jz * r + hr) - r * jy * q + kt * p
+                    ty = jy * qd + r * jx * p - p * (jz * r + hr) + kt * q
+                tk = -my_ * tx + mx_ * ty  # τ_m = 0 (the opposite rotor off): the coupling acts about m̂
+                tx, ty = -my_ * tk, mx_ * tk
         thrust = self.m * size / h3c
         # allocation on the three remaining rotors: rows T, Mx, My of M_c ('+' layout)
         cols = [i for i in range(4) if i != lost]
