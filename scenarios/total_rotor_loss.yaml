@@ -5,7 +5,8 @@
 # the four passive controllers crash, and the run reports it cleanly (crash time, reason, metrics up to the
 # crash). The active controller `ftc` (the proposed one until the detector fires, then relaxed hover on
 # three rotors, Mueller & D'Andrea 2014/2016) gives up yaw, spins at about 22 rad/s and can keep flying the
-# hexagon (whether it does is chaotic: a distribution, docs/active_ftc.md). It flies at 1 m, not the paper's
+# hexagon (whether it does is chaotic: a distribution, docs/active_ftc.md; the claim about it, in hover, is
+# sweeps/total_rotor_loss_seeds.yaml). It flies at 1 m, not the paper's
 # 0.5 m: the recovery drops the vehicle by 0.3 m.
 name: total_rotor_loss
 description: "Hexagon at 1 m, Table 3 disturbance, Table 4 model error, rotor 2 lost from t > 40 s; active FTC"
@@ -28,8 +29,10 @@ vehicle:                  # nominal values the controller is given (Table 1; C_M
   gravity: 9.78           # m/s^2
   # spinning flight (docs/model.md, docs/active_ftc.md, "The vehicle's spinning-flight values")
   motor_tau: 0.0333333333333333   # s, 1/30 s: [S21]'s first-order motor model of the Bebop 2
-  rotor_inertia: 3.0e-6   # kg m^2: an estimate (no source gives the Bebop 2's), see docs/active_ftc.md
-  rotational_drag: [0.0, 0.0, 1.2e-3]   # N m s/rad: yaw drag chosen for a 22 rad/s relaxed-hover spin
+  # No published value of these two was found for the Bebop 2 (RotorPy models neither; [S21] and Mueller &
+  # D'Andrea could not be read here): docs/active_ftc.md, "The vehicle's spinning-flight values, and their sources"
+  rotor_inertia: 3.0e-6   # kg m^2: an estimate (a 3 g, 0.15 m propeller and the motor bell), no source
+  rotational_drag: [0.0, 0.0, 1.2e-3]   # N m s/rad: yaw drag chosen for a 22 rad/s relaxed-hover spin, no source
 
 model_error:              # Table 4, in the plant only
   mass: 0.0265            # kg

@@ -73,3 +73,24 @@ def test_flown_relaxed_hover_agrees_with_the_closed_form_within_2_percent(rotor,
 def test_the_failsafe_flies_python_only():
     with pytest.raises(kernel.Unsupported, match="extended interface|spinning-flight"):
         sim.simulate(sim.setup(scenario.loads(SC.format(rotor=2, rho=0.5), "rh.yaml")), loop="compiled")
+
+
+def test_the_recovery_brakes_the_blocked_axis_through_the_gyroscopic_coupling():
+    """Right after rotor 3's loss the body pitches at −4 rad/s about m̂ = y, where the three rotors can only push
+    it further (rotor 1 alone acts there, τ_y = −c_T d ω_1² ≤ 0). The failsafe puts no moment about m̂ (rotor 1 off)
+    and rolls instead, τ_x > 0, so that the coupling −c ω_k / J_x (c = h > 0 here, ω_k = −p) brakes q
+    (docs/active_ftc.md, "Recovery of the transient"). Main's NDI asked τ_y > 0, lost it in the clip, and its τ_x was
+    the gyroscopic compensation q h < 0."""
+    from qsmc.controllers.base import ControlInputs
+
+    s = sim.setup(scenario.loads(SC.format(rotor=3, rho=0.5), "rh.yaml"))
+    ctrl, v = s.controller, s.nominal
+    ctrl.omega = [0.0, 1100.0, 0.0, 1100.0]  # the last command: the rotors beside the lost one near full speed
+    inputs = ControlInputs()
+    meas = (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -4.0, 0.0)  # level, at the hover point, q = −4 rad/s
+    inputs.rates = meas[9:12]
+    omega = ctrl.update(12.0, meas, (0.0, 0.0, 1.0) + (0.0,) * 9, 0.001, inputs)
+    u = [w * w for w in omega]
+    tau_x = v.c_t * v.arm_length * (u[1] - u[3])
+    assert omega[2] == 0.0 and omega[0] == 0.0  # rotor 3 lost, rotor 1 (the only one acting about m̂) off
+    assert tau_x > 0.1, tau_x  # N m: a roll whose coupling brakes the pitch rate (main: q h = −0.026 N m)
