@@ -15,6 +15,11 @@ model-based dynamic inversion (NDI) instead of their incremental (INDI) form:
                  (τ_x, τ_y) = J (ṗ, q̇) + [Ω × (J Ω + h_r) + K_d Ω]_xy   (the controller's model of I_r and K_d)
     allocation   [f_Σ, τ_x, τ_y] = rows T, M_x, M_y of M_c on the three remaining rotors, solved exactly;
                  the yaw moment is whatever results (given up).
+    recovery     (the transient after the switch) when that moment has τ_m = τ·m̂ > 0 about the lost rotor's axis m̂,
+                 which the three rotors cannot give (only the opposite rotor acts there, with τ_m ≤ 0): no moment
+                 about m̂, and the rate ω_k* = −J_x ω̇_m* / c about k̂ = e_z × m̂ instead (|ω_k*| ≤ gyro), tracked
+                 with gain gyro_k; the coupling J_x ω̇_m = τ_m − c ω_k, c = (J_z − J_x) r + h_r, brakes ω_m.
+                 Derived in docs/active_ftc.md ("Recovery of the transient"); not in the papers.
 
 It commands rotor speeds (`OUTPUT = "rotor_speeds"`; the lost rotor 0). `ActiveFTC` (``ftc``) flies a nominal
 controller (the proposed one) until the scenario's detector declares a rotor faulty, then `RelaxedHover` for that
