@@ -74,9 +74,10 @@ controller:
   failsafe_model: {rho: 0.5, rotor_inertia: 3.0e-6, yaw_drag: 1.2e-3, tilt_drag: 0.0, lost_rotor: 0}
 
 assertions:               # measured: docs/active_ftc.md
-  # ftc's survival of the loss is chaotic (1e-9 m changes of the initial position decide it): a distribution,
-  # not a claim about this one flight. It survived this flight and 8 of 10 such perturbations; over the sweep
-  # (sweeps/total_rotor_loss.yaml: rotor 1-4, onset, turbulence, seed) 14 of 32 flights.
+  # ftc's survival of the loss is chaotic (1e-9 m changes of the initial position decided it last round): a
+  # distribution, not a claim about this one flight. With the recovery (round 7) it survives this flight and all
+  # 10 such perturbations, 25 of the 32 flights of sweeps/total_rotor_loss.yaml (rotor 1-4, onset, turbulence,
+  # seed), and in hover the claim of sweeps/total_rotor_loss_seeds.yaml (40 of 40; docs/active_ftc.md).
   - {metric: crashed, equals: true, controller: proposed}    # the passive controllers flip over after the loss
   - {metric: crashed, equals: true, controller: tsmc}        # (TSMC at take-off under tiny perturbations)
   - {metric: crashed, equals: true, controller: btsmc}
