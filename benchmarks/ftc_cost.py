@@ -13,6 +13,11 @@ every new term off:
   detector    off + detector.kind: thrust_residual                target: <= 1.10 x off (Python loop)
 
     python benchmarks/ftc_cost.py [--repeat 5] [--duration 10]
+    python benchmarks/ftc_cost.py --detector-step [--repeat 7]
+
+--detector-step times `RotorFDI.update` alone: the detector's inputs of the `detector` variant's flight are recorded
+once, then replayed `--repeat` times through a fresh detector (median µs a step). Less sensitive to a loaded machine
+than the flight ratios (no MuJoCo step, no controller in the measurement).
 """
 
 from __future__ import annotations
@@ -41,7 +46,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--detector-step", action="store_true", help="time the detector's update alone (see above)")
     a = ap.parse_args()
+    if a.detector_step:
+        detector_step(a)
+        return
     scs = {name: scenario.load("scenarios/total_rotor_loss.yaml", BASE + [f"duration={a.duration}"] + extra)
            for name, extra in VARIANTS.items()}
     times: dict[str, list[float]] = {name: [] for name in scs}
@@ -63,6 +72,31 @@ def main() -> None:
     for name, ts in times.items():
         m = statistics.median(ts)
         print(f"  {name:<15} {m:7.3f} s   {m / base:5.2f} x off")
+
+
+def detector_step(a) -> None:
+    sc = scenario.load("scenarios/total_rotor_loss.yaml", BASE + [f"duration={a.duration}"] + VARIANTS["detector"])
+    s = sim.setup(sc)
+    calls = []
+    update = s.detector.update
+
+    def record(t, meas, omega_cmd, dt):
+        calls.append((t, tuple(meas), tuple(omega_cmd), dt))
+        return update(t, meas, omega_cmd, dt)
+
+    s.detector.update = record
+    sim.simulate(s, loop="python", keep="memory")
+    det = sim.setup(sc).detector
+    per_step = []
+    for _ in range(a.repeat):
+        det.reset()
+        upd = det.update
+        t0 = time.process_time()
+        for t, meas, omega_cmd, dt in calls:
+            upd(t, meas, omega_cmd, dt)
+        per_step.append((time.process_time() - t0) / len(calls) * 1e6)
+    print(f"detector update alone: {statistics.median(per_step):.2f} us a step (median of {a.repeat}, "
+          f"{len(calls)} steps of a {a.duration:g} s hover)")
 
 
 if __name__ == "__main__":
