@@ -53,7 +53,7 @@ def test_assertions_hold_on_ten_seeds_and_under_tiny_perturbations(path: Path, k
 def test_a_seed_sweep_states_each_chaotic_claim() -> None:
     claimed = {scenario_of(p) for p in SEED_SWEEPS}
     assert ROOT / "scenarios" / "rotor_loss_lag_wind.yaml" in claimed
-    assert ROOT / "scenarios" / "total_rotor_loss.yaml" in claimed  # ftc's survival (sweeps/total_rotor_loss_seeds.yaml)
+    assert ROOT / "scenarios" / "total_rotor_loss.yaml" in claimed  # ftc: sweeps/total_rotor_loss_seeds.yaml
 
 
 def scenario_of(path: Path) -> Path:

@@ -202,7 +202,7 @@ class RelaxedHover:
         tx = jx * pd + q * (jz * r + hr) - r * jy * q + kt * p
         ty = jy * qd + r * jx * p - p * (jz * r + hr) + kt * q
         gmax = self.att["gyro"]
-        if gmax > 0.0:  # the recovery (docs/active_ftc.md, "The transient"): a moment the three rotors cannot give
+        if gmax > 0.0:  # the recovery (docs/active_ftc.md, "Recovery of the transient"; J_xx = J_yy taken)
             mx_, my_ = self._blocked
             if tx * mx_ + ty * my_ > 0.0:  # about m̂ the others give only ≤ 0: ask the gyroscopic coupling instead
                 cg = (jz - jx) * r + hr  # jx ω̇_m = τ_m − c ω_k,  ω_k = k̂·Ω,  k̂ = e_z × m̂ = (−m_y, m_x)
