@@ -77,6 +77,7 @@ def row_problem(row: dict) -> str | None:
 
 def flight_key(cfg: dict) -> str:
     """A hash of everything in a resolved flight scenario that changes its row."""
+    cfg = cfg.thaw() if hasattr(cfg, "thaw") else cfg  # plain dicts and lists, as JSON has them
     flown = {k: v for k, v in cfg.items() if k not in _NOT_FLOWN}
     flown["compare"] = {k: v for k, v in cfg["compare"].items() if k not in _NOT_FLOWN_COMPARE}
     text = json.dumps([ROW_VERSION, flown], sort_keys=True, separators=(",", ":"), allow_nan=True)

@@ -83,7 +83,7 @@ def profile_from_config(cfg: object) -> Profile:
     """Build a Profile from a validated profile term (see scenario schema)."""
     if isinstance(cfg, (int, float)):
         return Constant(cfg)
-    assert isinstance(cfg, dict) and len(cfg) == 1, cfg
+    assert hasattr(cfg, "items") and len(cfg) == 1, cfg  # a dict, or a qsmc.config profile section
     (kind, arg), = cfg.items()
     if kind == "constant":
         return Constant(arg)

@@ -742,7 +742,7 @@ def flat_params(cfg: dict, prefix: str = "") -> dict[str, object]:
     out: dict[str, object] = {}
     for k, v in cfg.items():
         key = f"{prefix}{k}"
-        if isinstance(v, dict) and k not in ("delta",):
+        if hasattr(v, "items") and k not in ("delta",):  # a section (qsmc.config) or a dict
             out.update(flat_params(v, key + "."))
         elif k not in ("assertions",):
             out[key] = v

@@ -4,8 +4,8 @@ World frame z-up: the paper's NED z_ref = -0.5 m is an altitude of +0.5 m, and i
 z_ref = -0.025 t is a climb at +0.025 m/s.
 
 Trajectory kinds are registered (`register(Kind(...))`), as controllers are: each declares the keys
-of its ``trajectory:`` block with the schema's specs (`qsmc.spec`) and a factory from the validated
-block. The scenario schema, `from_config` and the docs table read the registry. A kind from outside
+of its ``trajectory:`` block as a pydantic model (a `qsmc.config.TrajectoryConfig` subclass whose ``kind`` is
+``Literal["<name>"]``, its keys with `qsmc.config.key`) and a factory from the validated block. The scenario schema, `from_config` and the docs table read the registry. A kind from outside
 the package registers by calling `register`, or through the ``qsmc.trajectories`` entry point (a
 module that registers, or a `Kind`); it then flies by name in the Python loop.
 
@@ -22,10 +22,12 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable, ClassVar, Protocol
 
-from .spec import ListOf, Map, Num, Spec, Vec
+from typing import Annotated, Literal
 
-if TYPE_CHECKING:
-    from .config import HexagonConfig, SpiralConfig, TrajectoryConfig, WaypointsConfig
+import annotated_types as at
+from pydantic import ConfigDict
+
+from .config import Float, Section, TrajectoryConfig, Vec2, Vec3, key
 
 # (x, y, z, vx, vy, vz, ax, ay, az, yaw, yaw_rate)
 Ref = tuple[float, float, float, float, float, float, float, float, float, float, float]
@@ -176,13 +178,18 @@ ENTRY_POINT_GROUP = "qsmc.trajectories"
 
 @dataclass(frozen=True)
 class Kind:
-    """A trajectory kind: its `trajectory:` keys (specs, with defaults and units) and how to build it."""
+    """A trajectory kind: its `trajectory:` block (a `TrajectoryConfig` subclass with ``kind: Literal[name]``, its
+    keys with defaults and units) and how to build it from the validated block."""
 
     name: str
-    fields: dict[str, Spec]
-    factory: Callable[[TrajectoryConfig], Trajectory] = field(compare=False)  # the validated block (its keys
-    # as attributes and items; the built-in kinds' blocks are qsmc.config classes, e.g. HexagonConfig)
+    model: type[TrajectoryConfig]
+    factory: Callable[[TrajectoryConfig], Trajectory] = field(compare=False)
     doc: str = ""
+
+    @property
+    def fields(self) -> dict:
+        """Its keys but ``kind``: {name: pydantic FieldInfo}."""
+        return {k: f for k, f in self.model.model_fields.items() if k != "kind"}
 
 
 _KINDS: dict[str, Kind] = {}
@@ -252,15 +259,48 @@ def _waypoints(c: WaypointsConfig) -> Waypoints:
     return Waypoints([(w.t, *w.pos, w.yaw) for w in c.waypoints])
 
 
-WAYPOINT = Map({"t": Num(ge=0.0, unit="s"), "pos": Vec(3), "yaw": Num(0.0, unit="rad")}, default_ok=False,
-               type_name="WaypointConfig")
-YAW_STEPS = ListOf(Vec(2), default=list(PAPER_YAW_STEPS), min_len=1)
+class WaypointConfig(Section):
+    t: Float = key(..., unit="s", ge=0.0)
+    pos: Vec3 = key()
+    yaw: Float = key(0.0, unit="rad")
 
-register(Kind("hexagon", {"speed": Num(0.05, gt=0.0, unit="m/s"), "altitude": Num(0.5, unit="m"),
-                          "yaw_steps": YAW_STEPS},
-              _hexagon, "[Z25] eqs. 58-61"))
-register(Kind("spiral", {"radius": Num(0.5, gt=0.0, unit="m"), "omega": Num(0.5, gt=0.0, unit="rad/s"),
-                         "climb_rate": Num(0.025, unit="m/s"), "yaw_steps": YAW_STEPS},
-              _spiral, "[Z25] eqs. 62-65"))
-register(Kind("waypoints", {"waypoints": ListOf(WAYPOINT, min_len=1)},  # each waypoint has its own yaw
-              _waypoints, "timed waypoints, piecewise linear"))
+
+YawSteps_ = Annotated[tuple[Vec2, ...], at.MinLen(1)]
+
+
+class HexagonConfig(TrajectoryConfig):
+    """kind `hexagon`, [Z25] eqs. 58-61"""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["hexagon"] = key("hexagon")
+    speed: Float = key(0.05, unit="m/s", gt=0.0)
+    altitude: Float = key(0.5, unit="m")
+    yaw_steps: YawSteps_ = key(PAPER_YAW_STEPS)
+
+
+class SpiralConfig(TrajectoryConfig):
+    """kind `spiral`, [Z25] eqs. 62-65"""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["spiral"] = key("spiral")
+    radius: Float = key(0.5, unit="m", gt=0.0)
+    omega: Float = key(0.5, unit="rad/s", gt=0.0)
+    climb_rate: Float = key(0.025, unit="m/s")
+    yaw_steps: YawSteps_ = key(PAPER_YAW_STEPS)
+
+
+class WaypointsConfig(TrajectoryConfig):
+    """kind `waypoints`, timed waypoints, piecewise linear (each waypoint has its own yaw)"""
+
+    REFUSED: ClassVar[dict[str, str]] = {"yaw_steps": "not used by waypoints, which set their own yaw: give each waypoint a yaw (rad) instead"}
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["waypoints"] = key("waypoints")
+    waypoints: Annotated[tuple[WaypointConfig, ...], at.MinLen(1)] = key()
+
+
+register(Kind("hexagon", HexagonConfig, _hexagon, "[Z25] eqs. 58-61"))
+register(Kind("spiral", SpiralConfig, _spiral, "[Z25] eqs. 62-65"))
+register(Kind("waypoints", WaypointsConfig, _waypoints, "timed waypoints, piecewise linear"))

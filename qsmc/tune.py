@@ -159,7 +159,7 @@ _NOT_FLOWN = ("name", "description", "output", "assertions", "controller", "comp
 def flown_key(sc: Scenario) -> str:
     """What a flight is, apart from the controller that flies it: everything that shapes the plant,
     the reference and the disturbances (the gains and the reporting keys left out)."""
-    return json.dumps({k: v for k, v in sc.cfg.items() if k not in _NOT_FLOWN}, sort_keys=True, default=str)
+    return json.dumps({k: v for k, v in sc.cfg.thaw().items() if k not in _NOT_FLOWN}, sort_keys=True, default=str)
 
 
 def check_disjoint(training: Training, held_out: Iterable[Scenario]) -> None:
@@ -242,7 +242,7 @@ def search_space(kind: str) -> dict[str, tuple[float, float, bool]]:
 def with_gains(sc: Scenario, kind: str, gains: dict[str, float]) -> Scenario:
     """`sc` flown by `kind` with `gains` ({"block.gain": value}, inside the registry's valid ranges)."""
     fsc = scenario.for_controller(sc, kind)
-    ctl = {k: dict(v) if isinstance(v, dict) else v for k, v in fsc.cfg["controller"].items()}
+    ctl = {k: dict(v) if hasattr(v, "items") else v for k, v in fsc.cfg["controller"].items()}
     for name, v in gains.items():
         b, k = name.split(".")
         g = registry.get(kind).gains[b][k]

@@ -39,7 +39,7 @@ def test_plus_layout_is_unchanged() -> None:
 @pytest.mark.parametrize("name", airframes.PRESET_NAMES)
 def test_every_preset_is_complete_and_flyable(name: str) -> None:
     preset = airframes.PRESETS[name]
-    vehicle = scenario.SCHEMA.fields["vehicle"].fields
+    vehicle = scenario.SCHEMA.model_fields["vehicle"].annotation.model_fields
     assert set(preset) == set(vehicle) - {"preset", "gravity", "motor_rate_max"}  # a value for every parameter
     sc = scenario.loads(f"vehicle: {{preset: {name}}}\nduration: 1\n", "p.yaml")
     v = sc.cfg["vehicle"]

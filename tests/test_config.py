@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from qsmc import scenario
-from qsmc.spec import Record
+from qsmc.config import Section as Record
 
 ROOT = Path(__file__).resolve().parent.parent
 FAULT = ROOT / "scenarios" / "hexagon_fault.yaml"
@@ -40,7 +40,7 @@ def test_records_replace_pickle_copy_and_serialise():
         cfg.replace(durration=5.0)
     assert pickle.loads(pickle.dumps(cfg)) == cfg and isinstance(pickle.loads(pickle.dumps(cfg)), Record)
     assert copy.deepcopy(cfg) is cfg
-    assert json.loads(json.dumps(cfg)) == json.loads(json.dumps(cfg.thaw()))
+    assert json.loads(cfg.model_dump_json(serialize_as_any=True)) == json.loads(json.dumps(cfg.thaw()))
     sc = scenario.load(FAULT)
     assert dataclasses.replace(sc, cfg=short).cfg.duration == 5.0
 

@@ -151,7 +151,11 @@ def test_the_fault_kinds_labels_and_key_rules_come_from_rotor_faults() -> None:
 
     assert not hasattr(rerun_log, "_FAULT_BITS")
     assert rotor_faults.BIT == {k.name: 1 << k.code for k in rotor_faults.FAULTS.values()}
-    assert tuple(schema.ROTOR_FAULT.fields["kind"].choices) == tuple(rotor_faults.FAULTS)
+    import typing
+
+    from qsmc import config
+
+    assert typing.get_args(config.RotorFaultConfig.model_fields["kind"].annotation) == tuple(rotor_faults.FAULTS)
     for kind in rotor_faults.FAULTS.values():  # a kind that takes no profile refuses one; one that takes it needs it
         base = ["faults.onset=1", f"faults.rotors=[{{rotor: 1, kind: {kind.name}}}]"]
         if kind.value is None:
@@ -179,7 +183,7 @@ def test_built_in_controllers_are_found_in_the_package_and_the_paper_flag_names_
     assert registering and set(registry.builtin_names()) == registering
     paper = registry.paper_names()
     assert len(paper) == 4 and [registry.get(n).paper for n in paper] == [1, 2, 3, 4]
-    assert tuple(schema.COMPARE.fields["controllers"].default) == paper
+    assert tuple(scenario.loads("seed: 0").cfg.compare.controllers) == paper
     extra = registry.register(registry.Entry(name="pd_extra", title="x", factory=lambda v, g, y=0.0: None, gains={}))
     try:  # a controller that is not one of the paper's four does not join compare's default set
         assert registry.paper_names() == paper

@@ -28,11 +28,12 @@ def test_every_list_of_controllers_is_the_registry():
     names = registry.names()
     assert names[:4] == registry.paper_names() and len(registry.paper_names()) == 4
     assert tuple(controllers.KINDS) == names
-    assert set(scenario.controller_gains()) == set(names)
-    assert scenario.SCHEMA.fields["compare"].fields["controllers"].default == names[:4]
+    from qsmc.scenario.registered import controller_model
+
+    assert scenario.load(CASE0).cfg.compare.controllers == names[:4]
     for n, e in registry.entries().items():
         assert n in registry.markdown_table()
-        assert set(scenario.controller_gains()[n]) == set(e.gains)
+        assert set(e.gains) <= set(controller_model(n).model_fields)
 
 
 def test_gain_defaults_lie_inside_their_search_ranges():
@@ -113,11 +114,21 @@ class Lissajous:
 
 
 def test_a_registered_trajectory_flies_by_name_in_the_python_loop():
-    from qsmc import spec, trajectories
+    from typing import Literal
 
-    kind = trajectories.Kind("lissajous", {"a": spec.Num(0.3, gt=0.0, unit="m"), "w": spec.Num(0.4, unit="rad/s"),
-                                           "altitude": spec.Num(0.6, unit="m")},
-                             lambda c: Lissajous(c["a"], c["w"], c["altitude"]))
+    from pydantic import ConfigDict
+
+    from qsmc import trajectories
+    from qsmc.config import Float, TrajectoryConfig, key
+
+    class LissajousConfig(TrajectoryConfig):
+        model_config = ConfigDict(extra="forbid")
+        kind: Literal["lissajous"] = key("lissajous")
+        a: Float = key(0.3, unit="m", gt=0.0)
+        w: Float = key(0.4, unit="rad/s")
+        altitude: Float = key(0.6, unit="m")
+
+    kind = trajectories.Kind("lissajous", LissajousConfig, lambda c: Lissajous(c["a"], c["w"], c["altitude"]))
     trajectories.register(kind)
     try:
         sc = scenario.load(CASE0, ["duration=15", "trajectory.kind=lissajous", "trajectory.a=0.4"])

@@ -280,25 +280,26 @@ def _factory(vehicle: VehicleParams, gains: dict, yaw0: float = 0.0) -> PolicyCo
     return PolicyController(vehicle, gains["path"], yaw0)
 
 
-def _path_spec():
+def _path_key():
     """`controller.path`: checked when the scenario is read, so that a bad policy is one line naming the file,
-    line and key (exit 2), never a failure mid-campaign; the value kept is the absolute path."""
-    from ..spec import Str, _fail, _is_null, _loc
+    line and key (exit 2), never a failure mid-campaign. A relative path is the scenario file's (the loader
+    resolves keys marked ``file``; the current directory's when given by --set); the value kept is absolute."""
+    from typing import Annotated
 
-    class PolicyPath(Str):
-        def check(self, node, path, ctx):
-            if _is_null(node):
-                return None
-            ref = super().check(node, path, ctx)
-            from_set = node.start_mark.name.startswith("--set")
-            full = ref if from_set or os.path.isabs(ref) else os.path.join(os.path.dirname(ctx.file), ref)
-            try:
-                return check(full).path
-            except PolicyError as e:
-                raise _fail(_loc(node, ctx.file), path, f"{full}: {e}") from None
+    from pydantic import AfterValidator
+    from pydantic_core import PydanticCustomError
 
-    return PolicyPath(None, nullable=True, doc="the ONNX policy (docs/learning.md); relative to the scenario file "
-                      "(to the current directory when given by --set)")
+    from ..config import Str, key
+
+    def checked(full: str) -> str:
+        try:
+            return check(full).path
+        except PolicyError as e:
+            raise PydanticCustomError("rule", "{full}: {e}", {"full": full, "e": str(e)}) from None
+
+    return (Annotated[Str, AfterValidator(checked)] | None,
+            key(None, "the ONNX policy (docs/learning.md); relative to the scenario file (to the current directory "
+                "when given by --set)", json_schema_extra={"file": True}))
 
 
 def _validate(cfg, block) -> tuple[str, str] | None:
@@ -315,5 +316,5 @@ def _validate(cfg, block) -> tuple[str, str] | None:
 
 ENTRY = register(Entry(
     name="policy", title="a learned policy (ONNX, docs/learning.md)", factory=_factory, gains={},
-    options={"path": _path_spec()}, validate=_validate, doc="an ONNX policy trained in qsmc.envs, flown through onnxruntime",
+    options={"path": _path_key()}, validate=_validate, doc="an ONNX policy trained in qsmc.envs, flown through onnxruntime",
 ))

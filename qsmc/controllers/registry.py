@@ -101,8 +101,9 @@ class Entry:
     ``paper``: its place in [Z25]'s comparison (1 = the proposed controller, then the baselines as the paper
     lists them), 0 for any other controller. The paper's four are what `qsmc compare` and the reproduction
     report fly by default (`paper_names`).
-    ``options``: keys of the controller block beside its gain blocks, as `spec` specs ({"path": Str(...)}:
-    the ONNX file of the `policy` controller); the factory gets them with the gain blocks. ``validate(cfg, block)``
+    ``options``: keys of the controller block beside its gain blocks, as pydantic fields {name: (annotation,
+    `qsmc.config.key(...)`)} ({"path": (str | None, key(None, ...))}: the ONNX file of the `policy` controller; a key
+    whose field says ``json_schema_extra={"file": True}`` is a path relative to the scenario file); the factory gets them with the gain blocks. ``validate(cfg, block)``
     checks a block against its scenario when the scenario is read: None, or (key, message) for a one-line error.
     """
 

@@ -1,11 +1,10 @@
-"""python -m qsmc.scenario [--update-docs | --json-schema]: the generated docs of the scenario keys and
-qsmc/config.py, the typed classes of its sections."""
+"""python -m qsmc.scenario [--update-docs | --json-schema]: the generated docs of the scenario keys
+(docs/scenarios.md's table, docs/scenario.schema.json), from the models of qsmc/config.py."""
 
 import sys
 from pathlib import Path
 
 from ..output import write_text
-from .classes import module_text
 from .docs import json_schema_text, reference_table, update_doc
 
 docs = Path(__file__).resolve().parent.parent.parent / "docs"
@@ -17,11 +16,6 @@ if sys.argv[1:] == ["--update-docs"]:
     if not js.exists() or js.read_text(encoding="utf-8") != new:
         write_text(js, new)
         print(f"{js}: updated")
-    types = Path(__file__).resolve().parent.parent / "config.py"
-    new = module_text()
-    if not types.exists() or types.read_text(encoding="utf-8") != new:
-        write_text(types, new)
-        print(f"{types}: updated")
 elif sys.argv[1:] == ["--json-schema"]:
     print(json_schema_text(), end="")
 else:

@@ -14,27 +14,27 @@ from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from ..airframes import PRESETS, preset_gains_file
 from ..controllers import registry
-from ..spec import (  # noqa: F401  (re-exported: scenario.ScenarioError, scenario.Num, ... as before)
-    _NULL_TAG, _STD_TAGS, MAX_DEPTH, MISSING, Bool, ListOf, Loc, Map, Num, ProfileSpec, ScenarioError, Spec, Str,
-    Record, Tagged, Vec, _Ctx, freeze, _fail, _is_null, _join, _Loader, _loc, _Refused, _show, one_line,
-)
+from ..config import PRESET_NAMES, ScenarioConfig, as_input, plain
+from ..spec import Loc, ScenarioError, _fail, _join, _loc, _show
 
 from .composing import _check_tree, _compose, _compose_yaml  # noqa: F401  (scenario._compose, ... as before)
 from .overrides import _get_child, apply_overrides
-from .schema import MAX_FILE_BYTES, MAX_GAINS_FILE_BYTES, SCHEMA, controller_gains
+from .registered import controller_model
+from .schema import MAX_FILE_BYTES, MAX_GAINS_FILE_BYTES
 from .semantics import _check_semantics
+from .validating import _unknown, to_data, validate
 
 
 # --------------------------------------------------------------------------- loading
 @dataclass(frozen=True)
 class Scenario:
-    """A loaded scenario: `cfg` is the validated configuration, read-only (`spec.Record`), every
-    default filled in (from the schema, where each default is written once)."""
+    """A loaded scenario: `cfg` is the validated configuration, read-only (`qsmc.config.ScenarioConfig`, a frozen
+    pydantic model), every default filled in (from the models, where each default is written once)."""
 
     path: Path
     name: str
     text: str
-    cfg: Record
+    cfg: ScenarioConfig
     overrides: tuple[str, ...] = ()  # the --set items applied to `text`, in order
 
 
@@ -105,16 +105,51 @@ def resolve(root: MappingNode, text: str, file: str = "<scenario>", overrides: l
     `root` (`apply_overrides`), recorded before `overrides` in the Scenario."""
     root = apply_overrides(root, overrides)
     overrides = (*applied, *overrides)
-    ctx = _Ctx(file, root.start_mark.line + 1)
-    _apply_preset(root, ctx)
-    cfg = SCHEMA.check(root, "", ctx)
+    _apply_preset(root, file)
     path = path or Path(file)
-    name = cfg["name"] or path.stem
-    cfg["name"] = name
-    _apply_gains_files(cfg, root, file, path)
-    _apply_preset_gains(cfg, root, file)
-    _check_semantics(cfg, root, file)
-    return Scenario(path=path, name=name, text=text, cfg=SCHEMA.freeze(cfg), overrides=tuple(overrides))
+    data = to_data(root, file)
+    _resolve_files(data, root, file)
+    cfg = validate(ScenarioConfig, data, root, file)
+    name = cfg.name or path.stem
+    if _has_gains_files(cfg):  # the checked values with the gains files' values, checked again
+        d = as_input(cfg)
+        _apply_gains_files(d, root, file, path)
+        _apply_preset_gains(d, root, file)
+        cfg = validate(ScenarioConfig, d, root, file)
+    if cfg.name is None:
+        cfg = cfg.model_copy(update={"name": name})
+    _check_semantics(plain(cfg), root, file)
+    return Scenario(path=path, name=name, text=text, cfg=cfg, overrides=tuple(overrides))
+
+
+def _has_gains_files(cfg: ScenarioConfig) -> bool:
+    from ..airframes import PRESET_GAINS
+
+    return (cfg.controller.gains_file is not None or cfg.vehicle.preset in PRESET_GAINS
+            or any(g.gains_file is not None for g in cfg.compare.gains.values()))
+
+
+def _resolve_files(data: dict, root: Node, file: str) -> None:
+    """A controller option that is a file (its field says ``file``) is relative to the scenario file (to the current
+    directory when given by --set): made absolute here, before its own check."""
+    blocks = [(["controller"], (data.get("controller") or {}).get("kind", "proposed"))]
+    gains = (data.get("compare") or {}).get("gains") or {}
+    blocks += [(["compare", "gains", k], k) for k in gains if isinstance(gains, dict)]
+    for where, kind in blocks:
+        model = controller_model(kind) if isinstance(kind, str) else None
+        if model is None:
+            continue
+        for k, f in model.model_fields.items():
+            if not (isinstance(f.json_schema_extra, dict) and f.json_schema_extra.get("file")):
+                continue
+            block = data
+            for w in where:
+                block = block.get(w) if isinstance(block, dict) else None
+            ref = block.get(k) if isinstance(block, dict) else None
+            node = _exact_node(root, where + [k])
+            if isinstance(ref, str) and node is not None and not node.start_mark.name.startswith("--set") \
+                    and not Path(ref).is_absolute():
+                block[k] = str(Path(file).parent / ref)
 
 
 def with_overrides(sc: Scenario, overrides: list[str] | tuple[str, ...]) -> Scenario:
@@ -208,7 +243,6 @@ def _read_gains_file(gpath: Path, kind: str, who: str) -> dict[tuple[str, str], 
     except OSError as e:
         raise ScenarioError(f"{who}: {g}: cannot read: {e.strerror or e}") from None
     root = _compose(text, g)
-    ctx = _Ctx(g, root.start_mark.line + 1)
     top = {k.value: (k, v) for k, v in root.value}
     for k, _ in top.values():
         if k.value not in ("kind", "gains", "source"):
@@ -216,38 +250,52 @@ def _read_gains_file(gpath: Path, kind: str, who: str) -> dict[tuple[str, str], 
     for need in ("kind", "gains"):
         if need not in top:
             raise ScenarioError(f"{g}: {need}: required key is missing")
-    have = Str().check(top["kind"][1], "kind", ctx)
+    for k in ("kind", "source"):
+        if k in top and not (isinstance(top[k][1], ScalarNode) and top[k][1].tag == "tag:yaml.org,2002:str"):
+            raise _fail(_loc(top[k][1], g), k, f"expected a string, got {_show(top[k][1])}")
+    have = top["kind"][1].value
     if have != kind:
         raise _fail(_loc(top["kind"][1], g), "kind", f"the file holds gains of {have!r}, but it is named for "
                     f"controller {kind!r} ({who.rsplit(': ', 1)[-1]})")
-    if "source" in top:
-        Str().check(top["source"][1], "source", ctx)
-    spec = controller_gains()[kind]
+    model = controller_model(kind)
     gnode = top["gains"][1]
     if not isinstance(gnode, MappingNode):
         raise _fail(_loc(gnode, g), "gains", f"expected a mapping of gain blocks, got {_show(gnode)}")
+    blocks = {b: f for b, f in model.model_fields.items() if getattr(f.annotation, "OPEN", None) is not None}
     out: dict[tuple[str, str], float] = {}
-    blocks = list(spec)
     for bk, bv in gnode.value:
         bpath = _join("gains", bk.value)
         if bk.value not in blocks:
-            hint = difflib.get_close_matches(bk.value, blocks, 1)
+            hint = difflib.get_close_matches(bk.value, list(blocks), 1)
             raise _fail(_loc(bk, g), bpath, f"no gain block {bk.value!r} for {kind}"
                         + (f"; did you mean {hint[0]!r}?" if hint else f"; allowed: {', '.join(blocks)}"))
         if not isinstance(bv, MappingNode):
             raise _fail(_loc(bv, g), bpath, f"expected a mapping of gains, got {_show(bv)}")
-        fields = spec[bk.value].fields
+        bmodel = blocks[bk.value].annotation
         for gk, gv in bv.value:
             kpath = _join(bpath, gk.value)
-            if gk.value not in fields:
-                hint = difflib.get_close_matches(gk.value, list(fields), 1)
+            if gk.value not in bmodel.model_fields:
+                hint = difflib.get_close_matches(gk.value, list(bmodel.model_fields), 1)
                 raise _fail(_loc(gk, g), kpath, "unknown gain"
-                            + (f"; did you mean {hint[0]!r}?" if hint else f"; allowed: {', '.join(fields)}"))
-            out[(bk.value, gk.value)] = fields[gk.value].check(gv, kpath, ctx)
+                            + (f"; did you mean {hint[0]!r}?" if hint else
+                               f"; allowed: {', '.join(bmodel.model_fields)}"))
+        checked = validate(bmodel, to_data(bv, g, bpath), root, g) if False else None
+        try:
+            checked = bmodel.model_validate(to_data(bv, g, bpath))
+        except Exception as e:
+            from pydantic import ValidationError
+
+            from .validating import error_of
+            if not isinstance(e, ValidationError):
+                raise
+            err = error_of(e, bv, g, bmodel)
+            raise ScenarioError(str(err).replace(f": {e.errors()[0]['loc'][0]}:", f": {bpath}.{e.errors()[0]['loc'][0]}:", 1)) from None
+        for gk, _ in bv.value:
+            out[(bk.value, gk.value)] = checked[gk.value]
     return out
 
 
-def _apply_preset(root: MappingNode, ctx: _Ctx) -> None:
+def _apply_preset(root: MappingNode, file: str) -> None:
     """``vehicle.preset: name`` fills in every vehicle key the file (or --set) does not give, from airframes.PRESETS.
 
     Done on the composed file before the schema check, so a preset value is checked like a written one
@@ -258,7 +306,9 @@ def _apply_preset(root: MappingNode, ctx: _Ctx) -> None:
     pnode = _get_child(vehicle, "preset")
     if pnode is None:
         return
-    name = SCHEMA.fields["vehicle"].fields["preset"].check(pnode, "vehicle.preset", ctx)
+    name = pnode.value if isinstance(pnode, ScalarNode) and pnode.tag == "tag:yaml.org,2002:str" else None
+    if name not in PRESET_NAMES:
+        return  # the model says why
     mark = pnode.start_mark
     given = {k.value for k, _ in vehicle.value}
 

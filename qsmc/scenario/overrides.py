@@ -8,13 +8,117 @@ import re
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
-from ..spec import (  # noqa: F401  (re-exported: scenario.ScenarioError, scenario.Num, ... as before)
-    _NULL_TAG, _STD_TAGS, MAX_DEPTH, MISSING, Bool, ListOf, Loc, Map, Num, ProfileSpec, ScenarioError, Spec, Str,
-    Record, Tagged, Vec, _Ctx, freeze, _fail, _is_null, _join, _Loader, _loc, _Refused, _show, one_line,
-)
+from dataclasses import dataclass
+from typing import Any
 
+from .. import config
+from ..spec import _NULL_TAG, ScenarioError, _is_null, _join, _show
 from .composing import _check_tree, _compose_yaml
-from .schema import SCHEMA
+from .registered import _refresh, controller_model
+from .validating import _model_in
+
+
+@dataclass(frozen=True)
+class Key:
+    """A key of the scenario models as --set follows it: its annotation and pydantic field (unit, note)."""
+
+    ann: Any
+    info: Any = None
+
+    @property
+    def unit(self) -> str:
+        extra = getattr(self.info, "json_schema_extra", None)
+        return extra.get("unit", "") if isinstance(extra, dict) else ""
+
+    @property
+    def doc(self) -> str:
+        d = getattr(self.info, "description", None) or ""
+        return d.removesuffix(f"[{self.unit}]").strip() if self.unit else d
+
+    def _profile(self) -> bool:
+        return config.is_profile(self.ann)
+
+    def _seq(self) -> Any:
+        ann = self.ann
+        while hasattr(ann, "__metadata__"):
+            ann = ann.__origin__
+        for a in (ann, *(getattr(ann, "__args__", ()) or ())):
+            b = a
+            while hasattr(b, "__metadata__"):
+                b = b.__origin__
+            if getattr(b, "__origin__", None) is tuple:
+                return b.__args__[0]
+        return None
+
+    @property
+    def model(self) -> Any:
+        return None if self._profile() or self._seq() is not None else _model_in(self.ann)
+
+    @property
+    def what(self) -> str:
+        if self._profile():
+            return "a number or a profile"
+        if self._seq() is not None:
+            return "a list"
+        if self.model is not None:
+            return "a mapping"
+        text = str(self.ann)
+        if "int" in text and "float" not in text:
+            return "an integer"
+        if "float" in text:
+            return "a number"
+        if "bool" in text:
+            return "true or false"
+        return "a value"
+
+    def kinds(self) -> dict[str, dict[str, Any]] | None:
+        """{kind: {key: FieldInfo}} of a block whose ``kind`` selects its keys, else None."""
+        from .. import trajectories
+
+        if self.model is config.TrajectoryConfig:
+            return {n: {k: f for k, f in k_.model.model_fields.items() if k != "kind"}
+                    for n, k_ in trajectories.kinds().items()}
+        if self.model is config.ControllerConfig:
+            return {n: dict(m.model_fields) for n, m in _refresh()["controllers"].items()}
+        return None
+
+    def keys(self) -> list[str]:
+        if self._profile():
+            return list(config.PROFILE_PARTS)
+        kinds = self.kinds()
+        if kinds is not None:
+            return ["kind", *dict.fromkeys(k for fs in kinds.values() for k in fs)]
+        if self.model is config.CompareGainsConfig:
+            return list(_refresh()["controllers"])
+        return list(self.model.model_fields) if self.model is not None else []
+
+    @property
+    def refused(self) -> dict[str, str]:
+        return dict(getattr(self.model, "REFUSED", {}) or {})
+
+    def child(self, part: str | int) -> "Key | None":
+        item = self._seq()
+        if item is not None:
+            return Key(item, self.info) if isinstance(part, int) else None
+        if isinstance(part, int):
+            return None
+        if self._profile():
+            m = config.PROFILE_PARTS.get(part)
+            return None if m is None else Key(m.model_fields[part].annotation, m.model_fields[part])
+        kinds = self.kinds()
+        if kinds is not None:
+            if part == "kind":
+                return Key(config.Str, self.model.model_fields["kind"])
+            f = next((fs[part] for fs in kinds.values() if part in fs), None)
+            return None if f is None else Key(f.annotation, f)
+        if self.model is config.CompareGainsConfig:
+            m = controller_model(part)
+            return None if m is None else Key(m)
+        f = self.model.model_fields.get(part) if self.model is not None else None
+        return None if f is None else Key(f.annotation, f)
+
+
+SCHEMA = Key(config.ScenarioConfig)
 
 
 _SEG = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)")
@@ -34,27 +138,22 @@ def _parse_set(item: str) -> tuple[list[str | int], str]:
     return parts, value
 
 
-def schema_at(parts: list[str | int], label: str) -> tuple[Spec, Spec]:
-    """(the spec at key path `parts`, the spec of its container), following the schema alone (list items of
-    any index); a path that is not a key path is a one-line ScenarioError starting with `label`."""
-    spec: Spec = SCHEMA
+def schema_at(parts: list[str | int], label: str) -> tuple[Key, Key]:
+    """(the key at key path `parts`, the key of its container), following the models alone (list items of any
+    index); a path that is not a key path is a one-line ScenarioError starting with `label`."""
+    spec = SCHEMA
     path = ""
-    parent: Spec = SCHEMA
+    parent = SCHEMA
     for part in parts:
         parent = spec
         sub = spec.child(part)
         if sub is None:
             if isinstance(part, int):
                 raise ScenarioError(f"{label}: {path}: is {spec.what}, not a list, so it has no item [{part}]")
-            if isinstance(spec, Map) and part in spec.refused:
+            if part in spec.refused:
                 raise ScenarioError(f"{label}: {_join(path, part)}: {spec.refused[part]}")
-            if isinstance(spec, Map):
-                keys = list(spec.fields)
-            elif isinstance(spec, Tagged):
-                keys = ["kind", *dict.fromkeys(k for kind in spec.kinds.values() for k in kind)]
-            elif isinstance(spec, ProfileSpec):
-                keys = list(spec._parts())
-            else:
+            keys = spec.keys()
+            if not keys:
                 raise ScenarioError(f"{label}: {path}: is {spec.what}, not a mapping, so it has no key {part!r}")
             hint = difflib.get_close_matches(part, keys, 1)
             extra = f"; did you mean {hint[0]!r}?" if hint else f"; allowed: {', '.join(keys)}"
@@ -86,13 +185,15 @@ def _apply_set(root: MappingNode, item: str) -> None:
     for i, part in enumerate(parts):  # then the file: find or make the containers on the way
         here = _join(path, part)
         if i == len(parts) - 1:
-            switch = part == "kind" and isinstance(parent, Tagged)
+            kinds = parent.kinds() if part == "kind" else None
+            switch = kinds is not None
             if switch:  # a new kind: the file's keys of the old kind go, but for those both kinds share
                 was = _get_child(node, "kind")
-                old = parent.kinds.get(was.value if isinstance(was, ScalarNode) else parent.default_kind, {})
+                default = parent.model.model_fields["kind"].default
+                old = kinds.get(was.value if isinstance(was, ScalarNode) else default, {})
             _put_child(node, part, vnode, label, path)
-            if switch and isinstance(vnode, ScalarNode) and vnode.value in parent.kinds:
-                shared = {k for k, spec in parent.kinds[vnode.value].items() if old.get(k) is spec}
+            if switch and isinstance(vnode, ScalarNode) and vnode.value in kinds:
+                shared = {k for k, f in kinds[vnode.value].items() if k in old and repr(old[k]) == repr(f)}
                 node.value[:] = [(k, v) for k, v in node.value if k.value == "kind" or k.value in shared
                                  or k.start_mark.name.startswith("--set")]
             return

@@ -7,10 +7,7 @@ import math
 from yaml.nodes import MappingNode, Node, SequenceNode
 
 from ..controllers import registry
-from ..spec import (  # noqa: F401  (re-exported: scenario.ScenarioError, scenario.Num, ... as before)
-    _NULL_TAG, _STD_TAGS, MAX_DEPTH, MISSING, Bool, ListOf, Loc, Map, Num, ProfileSpec, ScenarioError, Spec, Str,
-    Record, Tagged, Vec, _Ctx, freeze, _fail, _is_null, _join, _Loader, _loc, _Refused, _show, one_line,
-)
+from ..spec import ScenarioError, _fail, _join, _loc
 
 from .schema import MAX_STEPS, MAX_FLIGHT_STEPS, NOISE_BYTES_PER_STEP, MIN_MASS, MIN_INERTIA
 
