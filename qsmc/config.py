@@ -236,7 +236,8 @@ def is_profile(ann: Any) -> bool:
     """Whether an annotation is a time profile's (`ProfileConfig`, optional or not)."""
     while hasattr(ann, "__metadata__"):
         ann = ann.__origin__
-    return ConstantProfile in (getattr(ann, "__args__", ()) or ())
+    args = getattr(ann, "__args__", ()) or ()
+    return ConstantProfile in args or any(hasattr(a, "__metadata__") and is_profile(a) for a in args)
 
 
 def as_input(value: Any) -> Any:
@@ -551,11 +552,12 @@ class WindConfig(Section):
 
 
 class SensorChannelConfig(Section):
-    """one measured group (units: m, m/s, rad, rad/s for position, velocity, attitude, body_rates)"""
+    """one measured group; its unit is the group's (m, m/s, rad, rad/s for position, velocity, attitude,
+    body_rates: ``{unit}`` below)"""
 
-    std: Float = key(0.0, "white Gaussian, per control step", ge=0.0)
-    bias: Vec3 = key((0.0, 0.0, 0.0))
-    random_walk: Float = key(0.0, "random-walk bias, [unit]/sqrt(s)", ge=0.0)
+    std: Float = key(0.0, "white Gaussian, per control step", unit="{unit}", ge=0.0)
+    bias: Vec3 = key((0.0, 0.0, 0.0), unit="{unit}")
+    random_walk: Float = key(0.0, "random-walk bias", unit="{unit}/sqrt(s)", ge=0.0)
 
 
 class SensorsConfig(Section):

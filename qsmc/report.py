@@ -308,7 +308,7 @@ def tuned_sets(sc: scenario.Scenario, tuned: Path = TUNED, kinds: list[str] | No
 
 
 def _scaled(profile, path: str, f: float) -> list[str]:
-    """--set overrides that multiply a time profile (spec.ProfileSpec) by `f`."""
+    """--set overrides that multiply a time profile (qsmc.config.ProfileConfig) by `f`."""
     if isinstance(profile, (int, float)):
         return [f"{path}={profile * f!r}"] if profile else []
     (kind, v), = profile.items()

@@ -1,10 +1,12 @@
-"""The scenario schema's building blocks: a safe YAML loader and declarative specs with one-line errors.
+"""The safe YAML loader every qsmc file is read with, its one-line errors, and the small specs of the files that
+are not scenarios.
 
-`Spec` subclasses (Num, Bool, Str, Vec, ListOf, Map, Tagged, ProfileSpec) check a composed YAML node
-and return plain Python values, or raise `ScenarioError` whose text is one line naming the file,
-line, column and key. Nothing here knows the scenario's keys (`scenario.SCHEMA` does), so sweep
-files, trajectories and plug-ins declare their own keys with the same blocks and get the same errors.
-No value is ever evaluated: YAML scalars are constructed by PyYAML's safe loader only.
+`_Loader` composes YAML with PyYAML's safe loader only (no tags but the standard ones, no aliases, at most
+`MAX_DEPTH` levels; `scenario.composing` refuses merge keys and duplicates), so no value is ever evaluated.
+Every problem is a `ScenarioError` whose text is one line naming the file, line, column and key (`_fail`, `Loc`).
+A scenario's keys are pydantic models (qsmc/config.py); the sweep and training files (qsmc/sweep.py,
+qsmc/tune.py) still declare theirs with the `Spec` blocks below (Num, Str, Vec, ListOf, Map), which check a
+composed node and return plain values.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import difflib
 import math
 import re
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any
 
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
@@ -158,8 +160,7 @@ class Spec:
         return None
 
     def freeze(self, value: Any) -> Any:
-        """`value` (checked by this spec) made read-only: mappings become records of their section's
-        class (`Map.type_name`, see qsmc/config.py), lists tuples."""
+        """`value` (checked by this spec) made read-only: mappings become `Record`s, lists tuples."""
         return freeze(value)
 
 
@@ -211,19 +212,6 @@ class Num(Spec):
             if bound is not None and not ok(bound):
                 raise _fail(_loc(node, ctx.file), path, f"must be {word} {bound:g}{' ' + self.unit if self.unit else ''}, got {v:g}")
         return int(v) if self.integer else float(v)
-
-
-class Bool(Spec):
-    def __init__(self, default: Any = MISSING, doc: str = "") -> None:
-        self.default, self.doc = default, doc
-
-    what = "true or false"
-
-    def check(self, node, path, ctx):
-        v = ctx.scalar(node, path) if isinstance(node, ScalarNode) else None
-        if not isinstance(v, bool):
-            raise _fail(_loc(node, ctx.file), path, f"expected true or false, got {_show(node)}")
-        return v
 
 
 class Str(Spec):
@@ -291,18 +279,16 @@ class Map(Spec):
     what = "a mapping"
 
     def __init__(self, fields: dict[str, Spec], doc: str = "", default_ok: bool = True, label: str = "",
-                 refused: dict[str, str] | None = None, type_name: str = "") -> None:
+                 refused: dict[str, str] | None = None) -> None:
         self.fields, self.doc, self.default_ok = fields, doc, default_ok
-        self.label = label  # e.g. "trajectory kind 'hexagon'", named in unknown-key messages
+        self.label = label  # named in unknown-key messages
         self.refused = refused or {}  # keys that are not allowed here, with why (e.g. where they moved)
-        self.type_name = type_name  # the class of its records (RECORD_TYPES); "" = a plain Record
 
     def freeze(self, value):
-        cls = RECORD_TYPES.get(self.type_name, Record)
-        if type(value) is cls:
-            return value  # frozen already, by this spec
+        if isinstance(value, Record):
+            return value  # frozen already
         fields = self.fields
-        return cls({k: fields[k].freeze(v) if k in fields else freeze(v) for k, v in value.items()})
+        return Record({k: fields[k].freeze(v) if k in fields else freeze(v) for k, v in value.items()})
 
     def child(self, key):
         return self.fields.get(key) if isinstance(key, str) else None
@@ -337,94 +323,6 @@ class Map(Spec):
         return out
 
 
-class Tagged(Spec):
-    """A mapping whose ``kind`` selects the schema of the rest."""
-
-    what = "a mapping"
-
-    def __init__(self, kinds: dict[str, dict[str, Spec]], default_kind: str | None, doc: str = "",
-                 refused: dict[str, dict[str, str]] | None = None, type_name: str = "") -> None:
-        self.kinds, self.default_kind, self.doc = kinds, default_kind, doc
-        self.refused = refused or {}  # per kind: keys other kinds have that this one refuses, with why
-        self.type_name = type_name  # the class of its records, whatever the kind ("" = a plain Record) ...
-        self.kind_types: dict[str, str] = {}  # ... unless its kind has a class of its own here
-
-    def freeze(self, value):
-        kind = value.get("kind")
-        fields = self.kinds.get(kind, {})
-        cls = RECORD_TYPES.get(self.kind_types.get(kind, ""))
-        if cls is None or set(fields_of(cls)) != {"kind", *fields}:  # e.g. a plug-in kind that replaced a built-in
-            cls = RECORD_TYPES.get(self.type_name, Record)
-        if type(value) is cls:
-            return value
-        return cls({k: fields[k].freeze(v) if k in fields else freeze(v) for k, v in value.items()})
-
-    def make_default(self, path, ctx, loc=None):
-        if self.default_kind is None:
-            return super().make_default(path, ctx, loc)
-        return {"kind": self.default_kind, **Map(self.kinds[self.default_kind]).make_default(path, ctx, loc)}
-
-    def child(self, key):
-        if key == "kind":
-            return Str(choices=tuple(self.kinds))
-        return next((kind[key] for kind in self.kinds.values() if key in kind), None)
-
-    def check(self, node, path, ctx):
-        if _is_null(node):
-            return self.make_default(path, ctx, _loc(node, ctx.file))
-        if not isinstance(node, MappingNode):
-            raise _fail(_loc(node, ctx.file), path, f"expected a mapping, got {_show(node)}")
-        kind_node = next((v for k, v in node.value if isinstance(k, ScalarNode) and k.value == "kind"), None)
-        if kind_node is None:
-            if self.default_kind is None:
-                raise _fail(_loc(node, ctx.file), _join(path, "kind"), "required key is missing")
-            kind = self.default_kind
-        else:
-            kind = Str(choices=tuple(self.kinds)).check(kind_node, _join(path, "kind"), ctx)
-        rest = MappingNode(node.tag, [(k, v) for k, v in node.value if not (isinstance(k, ScalarNode) and k.value == "kind")],
-                           node.start_mark, node.end_mark)
-        return {"kind": kind, **Map(self.kinds[kind], label=f"{path or 'the'} kind {kind!r}",
-                                    refused=self.refused.get(kind)).check(rest, path, ctx)}
-
-
-class ProfileSpec(Spec):
-    """A time profile: a number, or exactly one of constant / sine / window / sum."""
-
-    SINE = Map({"amplitude": Num(), "omega": Num(None, nullable=True, unit="rad/s"),
-                "frequency_hz": Num(None, nullable=True, unit="Hz"), "phase": Num(0.0), "offset": Num(0.0)})
-
-    what = "a number or a profile"
-
-    def __init__(self, default: Any = 0.0, doc: str = "", unit: str = "") -> None:
-        self.default, self.doc, self.unit = default, doc, unit  # unit: of the profile's value
-
-    def _parts(self) -> dict[str, Spec]:
-        return {"constant": Num(), "sine": self.SINE,
-                "window": Map({"start": Num(0.0, ge=0.0, unit="s"), "end": Num(math.inf, unit="s"),
-                               "value": ProfileSpec(MISSING)}),
-                "sum": ListOf(ProfileSpec(MISSING), min_len=1)}
-
-    def child(self, key):
-        return self._parts().get(key) if isinstance(key, str) else None
-
-    def check(self, node, path, ctx):
-        if isinstance(node, ScalarNode):
-            return Num().check(node, path, ctx)
-        if not isinstance(node, MappingNode) or len(node.value) != 1:
-            raise _fail(_loc(node, ctx.file), path,
-                        "expected a number or a mapping with exactly one of: constant, sine, window, sum")
-        knode, vnode = node.value[0]
-        parts = self._parts()
-        kind = Str(choices=tuple(parts)).check(knode, path, ctx)
-        sub = _join(path, kind)
-        v = parts[kind].check(vnode, sub, ctx)
-        if kind == "sine" and (v["omega"] is None) == (v["frequency_hz"] is None):
-            raise _fail(_loc(vnode, ctx.file), sub, "give exactly one of omega (rad/s) or frequency_hz")
-        if kind == "window" and v["end"] <= v["start"]:
-            raise _fail(_loc(vnode, ctx.file), sub, "end must be after start")
-        return {kind: v}
-
-
 # --------------------------------------------------------------------------- frozen, typed values
 class Record(dict):
     """A validated mapping: read-only, with attribute access (``cfg.vehicle.mass``) as well as items.
@@ -433,12 +331,10 @@ class Record(dict):
     a different value is a new record (`replace`), or a ``--set`` override before loading. Lists in a
     record are tuples, so nothing inside it changes either.
 
-    A scenario's sections are subclasses, one per section of the schema (qsmc/config.py, generated):
-    `replace`, pickling and `repr` keep the class.
+    The sweep and training files load as these (a scenario's sections are pydantic models, qsmc/config.py).
     """
 
     __slots__ = ()
-    _spec: ClassVar[Spec | None] = None  # the spec whose records this class holds (set by qsmc.scenario.schema)
 
     def __getattr__(self, name: str) -> Any:
         try:
@@ -447,8 +343,7 @@ class Record(dict):
             raise AttributeError(f"no key {name!r} here; keys: {', '.join(self)}") from None
 
     def _frozen(self, *args, **kwargs):
-        raise TypeError("a scenario's configuration is read-only: use .replace(key=value), "
-                        "scenario.with_overrides(sc, ['a.b=value']) or a --set override")
+        raise TypeError("a loaded file's configuration is read-only: use .replace(key=value) or a --set override")
 
     __setitem__ = __delitem__ = __setattr__ = __delattr__ = _frozen
     clear = pop = popitem = setdefault = update = __ior__ = _frozen  # type: ignore[assignment]
@@ -458,9 +353,6 @@ class Record(dict):
         unknown = set(changes) - set(self)
         if unknown:
             raise KeyError(f"no such key: {', '.join(sorted(unknown))}")
-        spec = type(self)._spec
-        if spec is not None:  # changed values become records of their sections' classes, as when loaded
-            return spec.freeze({**self, **changes})
         return type(self)({**self, **{k: freeze(v) for k, v in changes.items()}})
 
     def thaw(self) -> dict:
@@ -480,17 +372,6 @@ class Record(dict):
         return f"{type(self).__name__}({dict.__repr__(self)})"
 
 
-RECORD_TYPES: dict[str, type[Record]] = {}  # type name -> class (qsmc.config's, registered by qsmc.scenario.schema)
-
-
-def fields_of(cls: type) -> dict[str, Any]:
-    """The declared fields of a record class and its bases: {name: annotation (a string)}."""
-    out: dict[str, Any] = {}
-    for c in reversed(cls.__mro__):
-        out.update({k: v for k, v in vars(c).get("__annotations__", {}).items() if not k.startswith("_")})
-    return out
-
-
 def freeze(value: Any) -> Any:
     """Mappings become `Record`s and lists tuples, recursively (a spec's `freeze` gives sections their classes)."""
     if isinstance(value, Record):
@@ -508,90 +389,3 @@ def thaw(value: Any) -> Any:
     if isinstance(value, tuple):
         return [thaw(v) for v in value]
     return value
-
-
-# --------------------------------------------------------------------------- JSON Schema
-def json_schema(spec: Spec, title: str = "") -> dict:
-    """A JSON Schema (draft 2020-12) of `spec`, for editors' completion and checks of YAML files.
-
-    It says what the specs say: types, bounds, choices, defaults, units and docs. Cross-field rules
-    (scenario semantics: hover below omega_max, ordered waypoints, ...) are qsmc's alone.
-    """
-    defs: dict[str, Any] = {}
-    out = {"$schema": "https://json-schema.org/draft/2020-12/schema", **_js(spec, defs)}
-    if title:
-        out["title"] = title
-    if defs:
-        out["$defs"] = defs
-    return out
-
-
-def _described(spec: Spec, d: dict) -> dict:
-    words = [spec.doc] if spec.doc else []
-    unit = getattr(spec, "unit", "")
-    if unit:
-        words.append(f"[{unit}]")
-    if words:
-        d["description"] = " ".join(words)
-    default = spec.default
-    infinite = isinstance(default, float) and not math.isfinite(default)  # JSON has no inf
-    if default is not MISSING and not infinite and not isinstance(spec, (Map, Tagged)):
-        d["default"] = thaw(default)
-    return d
-
-
-def _js(spec: Spec, defs: dict) -> dict:
-    if isinstance(spec, Num):
-        d: dict[str, Any] = {"type": ["integer"] if spec.integer else ["number"]}
-        for key, bound in (("exclusiveMinimum", spec.gt), ("minimum", spec.ge), ("exclusiveMaximum", spec.lt),
-                           ("maximum", spec.le)):
-            if bound is not None:
-                d[key] = bound
-        if spec.nullable:
-            d["type"].append("null")
-        d["type"] = d["type"][0] if len(d["type"]) == 1 else d["type"]
-        return _described(spec, d)
-    if isinstance(spec, Bool):
-        return _described(spec, {"type": ["boolean", "null"] if spec.default is None else "boolean"})
-    if isinstance(spec, Str):
-        d = {"type": ["string", "null"] if spec.nullable else "string"}
-        if spec.choices:
-            d["enum"] = list(spec.choices)
-        if spec.pattern:
-            d["pattern"] = f"^(?:{spec.pattern[0].pattern})$"
-        return _described(spec, d)
-    if isinstance(spec, Vec):
-        return _described(spec, {"type": "array", "items": _js(spec.elem, defs), "minItems": spec.n,
-                                 "maxItems": spec.n})
-    if isinstance(spec, ListOf):
-        d = {"type": ["array", "null"], "items": _js(spec.item, defs)}
-        if spec.min_len:
-            d["minItems"] = spec.min_len
-        return _described(spec, d)
-    if isinstance(spec, Tagged):
-        variants = []
-        for kind, fields in spec.kinds.items():
-            v = _js(Map(fields), defs)
-            v["properties"] = {"kind": {"const": kind}, **v["properties"]}
-            if kind != spec.default_kind:
-                v["required"] = ["kind", *v.get("required", [])]
-            variants.append(v)
-        return _described(spec, {"oneOf": variants} if variants else {"type": "object"})
-    if isinstance(spec, Map):
-        props = {k: _js(s, defs) for k, s in spec.fields.items()}
-        required = [k for k, s in spec.fields.items() if s.default is MISSING and not isinstance(s, (Map, Tagged))]
-        d = {"type": ["object", "null"] if spec.default_ok else "object", "properties": props,
-             "additionalProperties": False}
-        if required:
-            d["required"] = required
-        return _described(spec, d)
-    if isinstance(spec, ProfileSpec):
-        if "profile" not in defs:
-            defs["profile"] = {}  # placeholder while the recursive parts refer to it
-            parts = spec._parts()
-            defs["profile"] = {
-                "description": "a time profile: a number, or exactly one of constant, sine, window, sum",
-                "anyOf": [{"type": "number"}, *({"type": "object", "properties": {k: _js(p, defs)}, "required": [k],
-                                                 "additionalProperties": False} for k, p in parts.items())]}
-        return _described(spec, {"$ref": "#/$defs/profile"})
-    return _described(spec, {})

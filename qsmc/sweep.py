@@ -26,8 +26,8 @@ from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from . import scenario as scn
 from .controllers import KINDS
-from .scenario import (ListOf, Loc, Map, Num, ScenarioError, Spec, Str, Vec, _Ctx, _fail, _join, _loc,
-                       _parse_set, _show)
+from .scenario import ScenarioError, _parse_set
+from .spec import ListOf, Loc, Map, Num, Spec, Str, Vec, _Ctx, _fail, _join, _loc, _show
 
 STATS = ("success_rate", "success_low", "success_high", "failure_rate", "crash_rate", "lost_rate", "median", "p90")
 

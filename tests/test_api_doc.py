@@ -31,7 +31,8 @@ def test_api_doc_examples_run(tmp_path: Path, monkeypatch, capsys) -> None:
     namespace: dict = {"__name__": "api_doc"}
     for i, code in enumerate(blocks()):
         try:
-            exec(compile(code, f"docs/api.md block {i + 1}", "exec"), namespace)  # noqa: S102 (our own docs)
+            # dont_inherit: a block runs as a user runs it, without this module's `from __future__ import annotations`
+            exec(compile(code, f"docs/api.md block {i + 1}", "exec", dont_inherit=True), namespace)  # noqa: S102
         except Exception as e:
             raise AssertionError(f"docs/api.md block {i + 1} failed: {e!r}\n{code}") from e
     out = capsys.readouterr().out

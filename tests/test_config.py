@@ -70,3 +70,38 @@ def test_the_json_schema_accepts_the_shipped_scenarios_and_refuses_bad_ones():
     bad["trajectory"]["speeed"] = 1
     bad["controller"]["attitude"]["K"] = "five"
     assert len(list(v.iter_errors(bad))) == 3
+
+
+def test_the_sections_are_pydantic_models_and_the_json_schema_is_theirs():
+    """The schema is the models' (model_json_schema): each section's properties are its fields, with units."""
+    from pydantic import BaseModel
+
+    from qsmc import config
+
+    cfg = scenario.load(FAULT).cfg
+    assert isinstance(cfg, BaseModel) and isinstance(cfg.wind.turbulence, BaseModel)
+    defs = scenario.json_schema()["$defs"]
+    for name in ("VehicleConfig", "WindConfig", "TurbulenceConfig", "RotorFaultConfig", "SensorsConfig"):
+        model = getattr(config, name)
+        assert set(defs[name]["properties"]) == set(model.model_fields), name
+        assert defs[name]["additionalProperties"] is False
+    mass = defs["VehicleConfig"]["properties"]["mass"]
+    assert mass["exclusiveMinimum"] == 0.0 and mass["unit"] == "kg" and mass["default"] == cfg.vehicle.mass
+
+
+def test_every_validation_error_is_one_line_naming_file_line_column_and_key():
+    """pydantic's own texts never reach the user: each error is mapped to its YAML node and worded as qsmc's."""
+    for text, expect in [("vehicle:\n  mass: -1\n", "x.yaml:2:9: vehicle.mass: must be > 0 kg, got -1"),
+                         ("wind:\n  turbulence: {intensity: mild}\n",
+                          "x.yaml:2:27: wind.turbulence.intensity: unknown value 'mild', expected one of none, light, "
+                          "moderate, severe"),
+                         ("controller: {kind: tsmc, attitude: {k: x}}\n", "x.yaml:1:40: controller.attitude.k: "
+                          "expected a number, got 'x'"),
+                         ("compare:\n  gains: {btsmc: {attitude: {kk: 1}}}\n",
+                          "x.yaml:2:30: compare.gains.btsmc.attitude.kk: unknown key"),
+                         ("faults: {rotors: [{rotor: 1, kind: stuck, end: 5, start: 6}]}\n",
+                          "x.yaml:1:48: faults.rotors[0].end: the fault window is empty")]:
+        with pytest.raises(scenario.ScenarioError) as e:
+            scenario.loads(text, "x.yaml")
+        assert str(e.value).startswith(expect), str(e.value)
+        assert "Input should" not in str(e.value) and "\n" not in str(e.value)

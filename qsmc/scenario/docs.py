@@ -13,7 +13,8 @@ from pydantic_core import PydanticUndefined
 from .. import config, trajectories
 from ..spec import _join
 from .overrides import SCHEMA, Key
-from .registered import _refresh
+from .validating import _fixed_len
+from .registered import compare_model, controller_models
 
 
 def reference_table() -> str:
@@ -25,11 +26,9 @@ def reference_table() -> str:
             return "required"
         if isinstance(v, float) and math.isinf(v):
             return "inf"
-        if isinstance(v, tuple):
-            v = config.thaw(v)
         return "null" if v is None else f"`{v}`".replace("|", "\\|")
 
-    def walk(k: Key, path: str) -> None:
+    def walk(k: Key, path: str, group_unit: str = "") -> None:
         kinds = k.kinds()
         if kinds is not None:
             default = k.model.model_fields["kind"].default
@@ -43,20 +42,21 @@ def reference_table() -> str:
             return
         if k.model is not None and not k._profile():
             for name, f in k.model.model_fields.items():
-                walk(Key(f.annotation, f), _join(path, name))
+                walk(Key(f.annotation, f), _join(path, name), k.unit)
             return
         item = k._seq()
-        item_model = config.validating_model(item) if hasattr(config, "validating_model") else None
         from .validating import _model_in
 
         item_model = _model_in(item) if item is not None else None
-        default = k.info.default if k.info is not None else PydanticUndefined
+        default = k.info.get_default(call_default_factory=True) if k.info is not None else PydanticUndefined
+        if isinstance(default, tuple) and not _fixed_len(k.info):
+            default = list(default)  # a list of any length (a fixed-length vector stays a tuple)
         if item_model is not None:
             rows.append(f"| `{path}` | {fmt(default)} | list | {k.doc} |")
             for name, f in item_model.model_fields.items():
                 walk(Key(f.annotation, f), f"{path}[].{name}")
             return
-        unit = k.unit
+        unit = k.unit.replace("{unit}", group_unit)
         choices = _choices(k.ann)
         if choices:
             unit = ", ".join(choices) if len(choices) < 8 else "see metrics list"
@@ -95,7 +95,7 @@ def json_schema() -> dict:
     blocks (controllers, compare.gains, trajectory kinds) put in place of their open sections."""
     from pydantic.json_schema import models_json_schema
 
-    reg = _refresh()
+    reg = {"controllers": controller_models(), "compare": compare_model()}
     kinds = {n: k.model for n, k in trajectories.kinds().items()}
     models = [config.ScenarioConfig, *kinds.values(), *reg["controllers"].values(), reg["compare"],
               *config.PROFILE_PARTS.values()]

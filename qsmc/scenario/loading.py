@@ -9,7 +9,6 @@ import stat
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from ..airframes import PRESETS, preset_gains_file
@@ -22,7 +21,7 @@ from .overrides import _get_child, apply_overrides
 from .registered import controller_model
 from .schema import MAX_FILE_BYTES, MAX_GAINS_FILE_BYTES
 from .semantics import _check_semantics
-from .validating import _unknown, to_data, validate
+from .validating import to_data, validate
 
 
 # --------------------------------------------------------------------------- loading
@@ -279,17 +278,7 @@ def _read_gains_file(gpath: Path, kind: str, who: str) -> dict[tuple[str, str], 
                 raise _fail(_loc(gk, g), kpath, "unknown gain"
                             + (f"; did you mean {hint[0]!r}?" if hint else
                                f"; allowed: {', '.join(bmodel.model_fields)}"))
-        checked = validate(bmodel, to_data(bv, g, bpath), root, g) if False else None
-        try:
-            checked = bmodel.model_validate(to_data(bv, g, bpath))
-        except Exception as e:
-            from pydantic import ValidationError
-
-            from .validating import error_of
-            if not isinstance(e, ValidationError):
-                raise
-            err = error_of(e, bv, g, bmodel)
-            raise ScenarioError(str(err).replace(f": {e.errors()[0]['loc'][0]}:", f": {bpath}.{e.errors()[0]['loc'][0]}:", 1)) from None
+        checked = validate(bmodel, to_data(bv, g, bpath), bv, g, ("gains", bk.value))
         for gk, _ in bv.value:
             out[(bk.value, gk.value)] = checked[gk.value]
     return out

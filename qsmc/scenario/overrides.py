@@ -14,7 +14,7 @@ from typing import Any
 from .. import config
 from ..spec import _NULL_TAG, ScenarioError, _is_null, _join, _show
 from .composing import _check_tree, _compose_yaml
-from .registered import _refresh, controller_model
+from .registered import _refresh, controller_model, controller_models
 from .validating import _model_in
 
 
@@ -79,7 +79,7 @@ class Key:
             return {n: {k: f for k, f in k_.model.model_fields.items() if k != "kind"}
                     for n, k_ in trajectories.kinds().items()}
         if self.model is config.ControllerConfig:
-            return {n: dict(m.model_fields) for n, m in _refresh()["controllers"].items()}
+            return {n: dict(m.model_fields) for n, m in controller_models().items()}
         return None
 
     def keys(self) -> list[str]:
@@ -89,7 +89,7 @@ class Key:
         if kinds is not None:
             return ["kind", *dict.fromkeys(k for fs in kinds.values() for k in fs)]
         if self.model is config.CompareGainsConfig:
-            return list(_refresh()["controllers"])
+            return list(_refresh()["names"])
         return list(self.model.model_fields) if self.model is not None else []
 
     @property

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import create_model
+from pydantic import ValidationError, create_model
 
 from .. import config, trajectories
 from ..config import ControllerGainsConfig, Float, GainBlock, Int, Section, ShapingConfig, key
@@ -34,32 +34,57 @@ def _block_model(name: str, gains: dict[str, Gain]) -> type[Section]:
 
 def _refresh() -> dict[str, Any]:
     version = registry.version()
-    if _CACHE["version"] == version:
-        return _CACHE
-    blocks: dict[int, type[Section]] = {}
+    if _CACHE["version"] != version:
+        _CACHE.update(version=version, controllers={}, blocks={}, defaults={}, names=registry.names())
+    return _CACHE
 
-    def block(kind: str, b: str, gains) -> type[Section]:
-        if id(gains) not in blocks:
-            blocks[id(gains)] = _block_model("ShapingGains" if gains is SHAPING else f"{kind}_{b}_gains", gains)
-        return blocks[id(gains)]
 
-    models: dict[str, type[Section]] = {}
-    for name, e in registry.entries().items():
-        fields: dict[str, Any] = {b: (block(name, b, gains), key(block(name, b, gains)))
+def _block(kind: str, b: str, gains: dict[str, Gain]) -> type[Section]:
+    blocks = _refresh()["blocks"]
+    if id(gains) not in blocks:  # kinds that share a block (the shaping) share its model
+        blocks[id(gains)] = _block_model("ShapingGains" if gains is SHAPING else f"{kind}_{b}_gains", gains)
+    return blocks[id(gains)]
+
+
+def controller_model(kind: str) -> type[Section] | None:
+    """The model of controller `kind`'s block (without ``kind``), or None for a kind the registry does not know.
+    Built when a scenario first names the kind (a model costs ~1 ms to build; most scenarios name one or two)."""
+    models = _refresh()["controllers"]
+    if kind not in models:
+        e = registry.entries().get(kind)
+        if e is None:
+            return None
+        fields: dict[str, Any] = {b: (_block(kind, b, gains), key(_block(kind, b, gains)))
                                   for b, gains in e.gains.items()}
         fields.update(e.options)
         fields["gains_file"] = (ControllerGainsConfig.model_fields["gains_file"].annotation,
                                 ControllerGainsConfig.model_fields["gains_file"])
-        models[name] = create_model(f"{name}_block", __base__=Section, **fields)
-    compare = create_model("CompareGains", __base__=Section,
-                           **{n: (m, key(m)) for n, m in models.items()})
-    _CACHE.update(version=version, controllers=models, compare=compare, names=registry.names())
-    return _CACHE
+        models[kind] = create_model(f"{kind}_block", __base__=Section, **fields)
+    return models[kind]
 
 
-def controller_model(kind: str) -> type[Section] | None:
-    """The model of controller `kind`'s block (without ``kind``), or None for a kind the registry does not know."""
-    return _refresh()["controllers"].get(kind)
+def controller_models() -> dict[str, type[Section]]:
+    """{kind: model of its block} of every registered controller (the docs and --set paths)."""
+    return {n: controller_model(n) for n in _refresh()["names"]}
+
+
+def compare_model() -> type[Section]:
+    """compare.gains as one model (for the JSON Schema): a block per registered controller."""
+    return create_model("CompareGains", __base__=Section, **{n: (m, key(m)) for n, m in controller_models().items()})
+
+
+def controller_defaults(kind: str) -> ControllerGainsConfig:
+    """Controller `kind`'s block with every key at its registered default (what compare.gains holds for a kind the
+    scenario does not write), built without validation: the defaults are the registry's own."""
+    defaults = _refresh()["defaults"]
+    if kind not in defaults:
+        e = registry.get(kind)
+        blocks = {b: (ShapingConfig if gains is SHAPING else GainBlock).model_construct(
+            **{k: (int(g.default) if g.integer else g.default) for k, g in gains.items()})
+            for b, gains in e.gains.items()}
+        options = {k: f.default for k, (_, f) in e.options.items()}
+        defaults[kind] = ControllerGainsConfig.model_construct(gains_file=None, **blocks, **options)
+    return defaults[kind]
 
 
 def opened(value: Any) -> Any:
@@ -68,22 +93,37 @@ def opened(value: Any) -> Any:
     return cls.model_construct(**dict(value.items())) if cls is not None else value
 
 
-def _controller_gains(kind: str, checked: Section) -> ControllerGainsConfig:
-    return ControllerGainsConfig.model_construct(**{k: opened(v) for k, v in checked.items()})
-
-
 class _CompareGains:
-    """compare.gains: validate against the registry's blocks, keep each as a ControllerGainsConfig."""
+    """compare.gains: each block the scenario writes checked against its controller's model, the others the
+    registered defaults; one ControllerGainsConfig per registered controller."""
 
     @staticmethod
-    def model_validate(data: dict) -> Section:
-        m = _refresh()["compare"].model_validate(data)
-        return _Checked({k: _controller_gains(k, v) for k, v in m.items()})
+    def model_validate(data: dict) -> dict:
+        from ..config import error_at
+        from pydantic_core import PydanticCustomError
 
-
-class _Checked(dict):
-    def keys(self):  # type: ignore[override]
-        return list(super().keys())
+        names = _refresh()["names"]
+        for k in data:
+            if k not in names:
+                raise error_at((k,), PydanticCustomError("extra_forbidden", "Extra inputs are not permitted"), data[k])
+        out = {}
+        errors = []
+        for k in names:
+            if k in data:
+                try:
+                    m = controller_model(k).model_validate(data[k])
+                except ValidationError as e:
+                    errors += [{**x, "loc": (k, *x["loc"])} for x in e.errors()]
+                    continue
+                out[k] = ControllerGainsConfig.model_construct(**{b: opened(v) for b, v in m.items()})
+            else:
+                out[k] = controller_defaults(k)
+        if errors:
+            raise ValidationError.from_exception_data("compare.gains", [
+                {"type": PydanticCustomError(x["type"], x["msg"].replace("{", "{{").replace("}", "}}"),
+                                             x.get("ctx") or {}), "loc": x["loc"], "input": x.get("input")}
+                for x in errors])
+        return out
 
 
 def trajectory_model(kind: str) -> type[config.TrajectoryConfig] | None:

@@ -31,12 +31,13 @@ def to_data(node: Node, file: str, path: str = "") -> Any:
         raise _fail(_loc(node, file), path, f"{_show(node)} is not a valid YAML {tag}") from None
 
 
-def validate(model: type[BaseModel], data: Any, root: Node, file: str) -> Any:
-    """`model.model_validate(data)`; a failure is the ScenarioError of its first error in the file."""
+def validate(model: type[BaseModel], data: Any, root: Node, file: str, prefix: tuple = ()) -> Any:
+    """`model.model_validate(data)` of the data of node `root` (at key path `prefix` in its file); a failure is the
+    ScenarioError of its first error in the file."""
     try:
         return model.model_validate(data)
     except ValidationError as e:
-        raise error_of(e, root, file, model) from None
+        raise error_of(e, root, file, model, prefix) from None
 
 
 def _node_at(root: Node, loc: tuple) -> tuple[Node, Node | None, int]:
@@ -56,7 +57,8 @@ def _node_at(root: Node, loc: tuple) -> tuple[Node, Node | None, int]:
     return node, knode, n
 
 
-def error_of(e: ValidationError, root: Node, file: str, model: type[BaseModel] = config.ScenarioConfig) -> ScenarioError:
+def error_of(e: ValidationError, root: Node, file: str, model: type[BaseModel] = config.ScenarioConfig,
+             prefix: tuple = ()) -> ScenarioError:
     errors = e.errors(include_url=False)
 
     def where(err: dict) -> tuple:
@@ -67,7 +69,7 @@ def error_of(e: ValidationError, root: Node, file: str, model: type[BaseModel] =
     locs = [tuple(x["loc"]) for x in errors]  # an item's error, not its list's follow-on length error
     errors = [x for x in errors if not any(len(o) > len(x["loc"]) and o[:len(x["loc"])] == tuple(x["loc"])
                                            for o in locs)]
-    return message(min(errors, key=where), root, file, model)
+    return message(min(errors, key=where), root, file, model, prefix)
 
 
 def _path(loc: tuple) -> str:
@@ -153,14 +155,15 @@ def _keys_at(model: type[BaseModel], loc: tuple, root: Node) -> tuple[list[str],
     return list(cls.model_fields), label
 
 
-def message(err: dict, root: Node, file: str, model: type[BaseModel] = config.ScenarioConfig) -> ScenarioError:
-    """The one-line ScenarioError of one pydantic error."""
+def message(err: dict, root: Node, file: str, model: type[BaseModel] = config.ScenarioConfig,
+            prefix: tuple = ()) -> ScenarioError:
+    """The one-line ScenarioError of one pydantic error (`prefix`: the key path of `root` in its file)."""
     loc = tuple(err["loc"])
     kind = err["type"]
     ctx = err.get("ctx") or {}
     node, knode, n = _node_at(root, loc)
     found = n == len(loc)
-    path = _path(loc)
+    path = _path(prefix + loc)
     show = _show(node) if found else repr(err.get("input"))
     at = _loc(node, file)
 
@@ -174,6 +177,10 @@ def message(err: dict, root: Node, file: str, model: type[BaseModel] = config.Sc
         parent = _field(model, loc[:-1], root)
         if parent is not None and isinstance(parent.json_schema_extra, dict):
             unit = parent.json_schema_extra.get("unit", "")
+    if "{unit}" in unit:  # a key of a section whose unit is its group's (sensors.<group>)
+        group = _field(model, tuple(p for p in loc[:-1] if not isinstance(p, int)), root)
+        extra = getattr(group, "json_schema_extra", None)
+        unit = unit.replace("{unit}", extra.get("unit", "") if isinstance(extra, dict) else "")
     if kind == "missing":
         return _fail(_loc(node, file), path, "required key is missing")
     if kind == "extra_forbidden":
@@ -256,7 +263,7 @@ def _fixed_len(info: Any) -> int | None:
 
 
 def _refused_at(model: type[BaseModel], loc: tuple, root: Node) -> dict[str, str]:
-    from .registered import controller_model, trajectory_model
+    from .registered import trajectory_model
 
     info = _field(model, loc, root) if loc else None
     cls = _model_in(info.annotation) if info is not None else (model if not loc else None)
