@@ -311,10 +311,6 @@ def _profile(value: Any) -> Any:
     return PROFILE_PARTS[part].model_validate(value)
 
 
-def _profile_schema(handler_schema: Any = None) -> dict:
-    return {"$ref": "#/$defs/profile"}
-
-
 from pydantic import PlainValidator, TypeAdapter, WithJsonSchema  # noqa: E402
 
 _FLOAT = TypeAdapter(Float)
@@ -328,12 +324,6 @@ for _m in (WindowConfig, SumProfile):
 # Filled in by qsmc.scenario.registered: {"gains": f(kind) -> model of a controller's block (its gain blocks, options
 # and gains_file), "controllers": f() -> names, "trajectory": f(kind) -> model of a trajectory kind's block}
 KEYS: dict[str, Callable[..., Any]] = {}
-
-
-def _kind_of(cls: type, data: Any, default: str | None) -> str | None:
-    if isinstance(data, dict):
-        return data.get("kind", default)
-    return default
 
 
 def _choice_error(value: Any, choices: tuple[str, ...], what: str = "") -> ValidationError:
@@ -610,10 +600,8 @@ class AssertionConfig(Section):
 
     @model_validator(mode="after")
     def _known(self) -> "AssertionConfig":
-        if self.controller is not None and "controllers" in KEYS and self.controller not in (*KEYS["controllers"](), "any"):
-            raise error_at(("controller",), PydanticCustomError(
-                "choice", "unknown value {value!r}", {"value": self.controller,
-                                                      "choices": (*KEYS["controllers"](), "any")}), self.controller)
+        if self.controller != "any":
+            _known_names(self, ("controller",) if self.controller is not None else (), (), ("any",))
         return self
 
 
@@ -649,10 +637,11 @@ class CompareAssertionConfig(Section):
         return self
 
 
-def _known_names(section: Section, single: tuple[str, ...], lists: tuple[str, ...]) -> None:
+def _known_names(section: Section, single: tuple[str, ...], lists: tuple[str, ...], extra: tuple = ()) -> None:
+    """The controller names of `section`'s keys `single` and lists `lists` must be registered ones (or `extra`)."""
     if "controllers" not in KEYS:
         return
-    known = KEYS["controllers"]()
+    known = (*KEYS["controllers"](), *extra)
     bad = [((k,), section[k]) for k in single if section[k] not in known]
     bad += [((k, i), n) for k in lists for i, n in enumerate(section[k]) if n not in known]
     if bad:

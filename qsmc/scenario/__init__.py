@@ -24,5 +24,6 @@ from .schema import *  # noqa: F401,F403
 from .schema import _V  # noqa: F401
 from .semantics import _check_semantics, _node_at, _size, available_memory  # noqa: F401
 from . import registered as _registered
+from .registered import controller_gains  # noqa: F401
 
 _registered.bind()  # qsmc.config's open sections check their keys against the registries

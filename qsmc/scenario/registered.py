@@ -68,6 +68,12 @@ def controller_models() -> dict[str, type[Section]]:
     return {n: controller_model(n) for n in _refresh()["names"]}
 
 
+def controller_gains() -> dict[str, dict[str, type[Section]]]:
+    """{kind: {block: model of its gains}} for every registered controller (scenario.controller_gains, as before)."""
+    return {n: {b: f.annotation for b, f in m.model_fields.items() if getattr(f.annotation, "OPEN", None)}
+            for n, m in controller_models().items()}
+
+
 def compare_model() -> type[Section]:
     """compare.gains as one model (for the JSON Schema): a block per registered controller."""
     return create_model("CompareGains", __base__=Section, **{n: (m, key(m)) for n, m in controller_models().items()})
