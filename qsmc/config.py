@@ -166,10 +166,9 @@ class Section(BaseModel):
         if unknown:
             raise KeyError(f"no such key: {', '.join(sorted(unknown))}")
         data = {k: self[k] for k in self.keys()}
-        data.update(changes)
-        new = type(self).model_validate(_thawed_sections(data))
+        new = type(self).model_validate({**data, **as_input(changes)})  # the unchanged sections pass as they are
         data.update({k: new[k] for k in changes})
-        return type(self).model_construct(**data)  # checked by `new`; the unchanged sections are the same objects
+        return type(self).model_construct(**data)  # the unchanged sections are the same objects
 
     def thaw(self) -> dict:
         """A plain, mutable deep copy (dicts and lists)."""
@@ -215,12 +214,6 @@ def thaw(value: Any) -> Any:
     if isinstance(value, (tuple, list)):
         return [thaw(v) for v in value]
     return value
-
-
-def _thawed_sections(data: dict) -> dict:
-    """`data` as plain input again (sections as dicts, so validation sees their keys; an infinite value, which only
-    a default can be, left out so that the default applies)."""
-    return as_input(data)
 
 
 def plain(value: Any) -> Any:
