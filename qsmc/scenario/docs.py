@@ -126,6 +126,9 @@ def json_schema() -> dict:
                                                       for m in config.PROFILE_PARTS.values())]}
     out = {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "qsmc scenario",
            **defs.pop(name(config.ScenarioConfig)), "$defs": defs}
+    out["title"] = "qsmc scenario"
+    for k in ("trajectory", "controller"):  # their default is their default kind's, said by its variant
+        out["properties"][k].pop("default", None)
     return _finite(out)
 
 
