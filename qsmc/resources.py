@@ -54,6 +54,12 @@ def shipped_policy(ref: str) -> str | None:
     return str(shipped) if shipped.is_file() else None
 
 
+def shipped(kind: str, ref: str) -> str | None:
+    """The shipped file of `kind` that a bare name names, or None: what a scenario key whose field says
+    ``shipped: "policy"`` may name (`scenario.loading`)."""
+    return {"policy": shipped_policy}[kind](ref)
+
+
 def shipped_scenarios() -> list[str]:
     """The names of the shipped scenarios (`scenario_path` takes each)."""
     return sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
