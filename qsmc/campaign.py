@@ -243,11 +243,11 @@ def _fly_and_report(args, sw, flights, keys, journal, out: Path) -> int:
         for name, data in files:
             output.write_bytes(out / name, data)  # atomic; an OutputError (exit 3) names the file
             written.append(out / name)
-        for kind, logs, params in worst:
+        for kind, logs, params, lost in worst:
             path = out / f"worst_{kind}.rrd"
             try:
                 rerun_log.write_rrd(path, logs, scenario_name=f"{sw.name}_worst_{kind}", scenario_text=sw.text,
-                                    params=params)
+                                    params=params, lost=lost)
             except output.OutputError:
                 raise
             except OSError as e:
@@ -310,10 +310,10 @@ def flight_name(kind: str, rank: int, flight, seed: int, varying: set[str] | Non
     return "_".join([kind, str(rank), *parts, f"seed{seed}"])
 
 
-def _fly_worst(sw, flights, table) -> tuple[list[str], list[tuple[str, dict, dict]]]:
+def _fly_worst(sw, flights, table) -> tuple[list[str], list[tuple[str, dict, dict, dict]]]:
     """Fly the k worst flights of each controller again (deterministic: the same scenario and seed) and check
-    that they give their rows again: the report's lines and, per controller, (kind, logs by name, params)
-    for worst_<controller>.rrd."""
+    that they give their rows again: the report's lines and, per controller, (kind, logs by name, params, the
+    time each lost control) for worst_<controller>.rrd."""
     from . import engines, results, sim
 
     k, by = sw.cfg["worst"]["k"], sw.cfg["worst"]["by"]
@@ -324,7 +324,7 @@ def _fly_worst(sw, flights, table) -> tuple[list[str], list[tuple[str, dict, dic
         picked = results.worst(table, kind, k, by)
         if not picked:
             continue
-        logs, params = {}, {}
+        logs, params, lost = {}, {}, {}
         for rank, r in enumerate(picked, 1):
             f = flights[r["index"]]
             spec = f.spec
@@ -335,6 +335,7 @@ def _fly_worst(sw, flights, table) -> tuple[list[str], list[tuple[str, dict, dic
             name = flight_name(kind, rank, f, r["seed"], varying)
             every = max(1, round(1.0 / (spec.scenario.cfg.output.log_rate_hz * s.model.opt.timestep)))
             logs[name] = log.decimated(every)
+            lost[name] = r["lost_time"]  # the row's (metrics.lost_time at the full rate): the viewer marks it
             params[f"{name}.flight"] = f"{r['index']}: {sweep_mod.describe(f.point)}, seed {r['seed']}"
             params[f"{name}.state"] = results.worst_text(r)
             params[f"{name}.overrides"] = " ".join(f"--set {o}" for o in f.overrides)
@@ -344,5 +345,5 @@ def _fly_worst(sw, flights, table) -> tuple[list[str], list[tuple[str, dict, dic
             if not same:
                 print(f"qsmc sweep: flight {r['index']} gave a different row when flown again (was the qsmc "
                       "build changed since it was flown? run with a fresh --out)", file=sys.stderr)
-        out.append((kind, logs, params))
+        out.append((kind, logs, params, lost))
     return lines, out

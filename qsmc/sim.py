@@ -825,7 +825,7 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
                 write_rrd(result, rrd_path)
             else:
                 with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's huge values go in as ±inf
-                    stream.close(log)
+                    stream.close(log, metrics.lost_time(log, settings) if keep == "memory" else None)
                 result.rrd_path = rrd_path
         except Exception as e:  # noqa: BLE001 (an output failure: the flight and its metrics are good)
             failed = e
@@ -929,13 +929,13 @@ class _RrdStream:
             self.error = e
             self.abort()
 
-    def close(self, log: FlightLog) -> None:
+    def close(self, log: FlightLog, lost: float | None = None) -> None:
         if self.error is not None:
             raise self.error
         w = self._writer()
         if self.last is not None:
             w.add(self.name, self.last)
-        w.close({self.name: log})
+        w.close({self.name: log}, {self.name: lost})  # lost: when it lost control, marked in the viewer
 
     def abort(self) -> None:
         if self.writer is not None:
@@ -945,10 +945,11 @@ class _RrdStream:
 def write_rrd(result: RunResult, rrd_path: str) -> None:
     """Write the flight of `result` as a Rerun .rrd, atomically (`qsmc.output`): on failure, nothing is left
     under the name and `output.OutputError` is raised."""
-    from . import rerun_log
+    from . import metrics, rerun_log
 
     sc, log = result.scenario, result.log
+    lost = {log.controller: metrics.lost_time(log, metrics.Settings.of(sc.cfg))} if log.n else None
     with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's huge values go in as ±inf
         rerun_log.write_rrd(rrd_path, {log.controller: log.decimated(_log_every(sc))}, scenario_name=sc.name,
-                            scenario_text=sc.text, params=_rrd_params(sc, result.plant, log.controller))
+                            scenario_text=sc.text, params=_rrd_params(sc, result.plant, log.controller), lost=lost)
     result.rrd_path = rrd_path

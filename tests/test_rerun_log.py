@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
-from qsmc import decimate, rerun_log  # noqa: E402
+from qsmc import decimate, rerun_flight, rerun_log  # noqa: E402
 from qsmc.flightlog import FlightLog  # noqa: E402
 
 TELEMETRY = ("s_z", "s_roll", "k_hat")
@@ -210,7 +210,7 @@ def test_minmax_indices_match_the_reference_on_ties_nan_and_signed_zeros() -> No
             y[rng.random(n) < 0.1] = rng.choice([np.inf, -np.inf, 0.0, -0.0])
         elif kind == 4:
             y = np.where(rng.random(n) < 0.5, 0.0, -0.0)
-        got = rerun_log._minmax_indices(y, max_rows)
+        got = decimate.minmax_indices(y, max_rows)
         np.testing.assert_array_equal(got, _reference_minmax_indices(y, max_rows), err_msg=f"{trial=} {n=} {max_rows=}")
         assert got.dtype == np.int64
 
@@ -223,11 +223,11 @@ def test_deg_and_wrap180_are_bitwise_numpy() -> None:
     d = np.concatenate((rng.uniform(-1000.0, 1000.0, 100_000), edges))
     f32 = rng.standard_normal(1000).astype(np.float32)
     with np.errstate(all="ignore"):
-        np.testing.assert_array_equal(rerun_log._deg(x).view(np.int64), np.rad2deg(x).view(np.int64))
+        np.testing.assert_array_equal(rerun_flight.deg(x).view(np.int64), np.rad2deg(x).view(np.int64))
         wrapped = ((d + 180.0) % 360.0 - 180.0).view(np.int64)
-        np.testing.assert_array_equal(rerun_log._wrap180(d.copy()).view(np.int64), wrapped)
-        assert rerun_log._deg(f32).dtype == np.float32
-        np.testing.assert_array_equal(rerun_log._deg(f32), np.rad2deg(f32))
+        np.testing.assert_array_equal(rerun_flight.wrap180(d.copy()).view(np.int64), wrapped)
+        assert rerun_flight.deg(f32).dtype == np.float32
+        np.testing.assert_array_equal(rerun_flight.deg(f32), np.rad2deg(f32))
 
 
 @pytest.mark.parametrize("layout", ["C", "F", "row buffer"])
@@ -239,7 +239,7 @@ def test_rows_of_any_layout(layout: str) -> None:
         buf = np.zeros((20, 50))
         buf[:, 7:10] = a
         a = buf[:, 7:10]
-    rows = rerun_log._rows(a)
+    rows = rerun_flight.by_component(a)
     assert rows.flags.c_contiguous and rows.shape == (3, 20)
     np.testing.assert_array_equal(rows, np.arange(60.0).reshape(20, 3).T)
 
@@ -257,7 +257,7 @@ def test_line_style_matches_series_lines(tmp_path: Path) -> None:
         kw = {} if visible is None else {"visible_series": [visible]}
         rec.log(f"ref/{i}", rr.SeriesLines(names=label, colors=colour, widths=width, aggregation_policy=policy, **kw),
                 static=True)
-        rec.send_columns(f"new/{i}", indexes=[], columns=rerun_log._line_style(label, colour, width, visible, policy))
+        rec.send_columns(f"new/{i}", indexes=[], columns=rerun_flight.line_style(label, colour, width, visible, policy))
     rec.flush()
     rec.disconnect()
     _, chunks, _ = read_back(path)

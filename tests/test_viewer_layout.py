@@ -4,6 +4,7 @@ references unlike their flights, the view opening at the end, compare labels apa
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from pathlib import Path
 
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from qsmc import rerun_log, scenario as scn, sim
+from qsmc import rerun_layout, rerun_log, scenario as scn, sim
 from qsmc.flightlog import FlightLog
 
 HEX = Path(__file__).resolve().parent.parent / "scenarios" / "hexagon_fault.yaml"
@@ -59,16 +60,16 @@ def _write(tmp_path: Path, flights: dict[str, FlightLog]) -> Path:
 
 def test_y_range_is_set_after_take_off(log: FlightLog) -> None:
     t_range = (float(log.t[0]), float(log.t[log.n - 1]))
-    thrust = rerun_log._Plot("thrust", [], [(log.t, log.wrench_cmd[:, 0])], 1)
-    lo, hi = rerun_log._y_range(thrust, t_range)
-    after = log.wrench_cmd[log.t >= rerun_log.TAKEOFF_SKIP, 0]
+    thrust = rerun_layout.Plot("thrust", [], [(log.t, log.wrench_cmd[:, 0])], 1)
+    lo, hi = rerun_layout.y_range_of(thrust, t_range)
+    after = log.wrench_cmd[log.t >= rerun_layout.TAKEOFF_SKIP, 0]
     assert log.wrench_cmd[log.t < 1.0, 0].max() > hi + 2 * (hi - lo)  # the take-off peak is off scale
     assert np.mean((after >= lo) & (after <= hi)) >= 0.998 and hi - lo < 3 * np.ptp(after)
 
 
 def test_legend_only_where_it_fits() -> None:
-    assert rerun_log._legend_fits(2, 4) and rerun_log._legend_fits(5, 3)
-    assert not rerun_log._legend_fits(8, 4) and not rerun_log._legend_fits(14, 4) and not rerun_log._legend_fits(0, 1)
+    assert rerun_layout.legend_fits(2, 4) and rerun_layout.legend_fits(5, 3)
+    assert not rerun_layout.legend_fits(8, 4) and not rerun_layout.legend_fits(14, 4) and not rerun_layout.legend_fits(0, 1)
 
 
 def test_blueprint_opens_at_the_end_with_legends_right_of_the_data(log: FlightLog, tmp_path: Path) -> None:
@@ -218,3 +219,102 @@ def test_open_tab_chooses_the_tab_the_viewer_opens_on(log: FlightLog, tmp_path: 
         rerun_log.write_rrd(tmp_path / "x.rrd", {"proposed": log}, scenario_name="t", scenario_text="", params={},
                             open_tab="nope")
     assert not (tmp_path / "x.rrd").exists()
+
+
+def _views(nodes: dict) -> list[str]:
+    return [n["ViewBlueprint:display_name"][0] for n in nodes.values() if "ViewBlueprint:display_name" in n]
+
+
+def _phase(path: Path, name: str) -> tuple[list, dict]:
+    """The phase lane's states in time order and its static configuration (value -> label)."""
+    from tests.test_rerun_log import column, read_back
+
+    _, chunks, _ = read_back(path)
+    lane = chunks[f"/{name}/status/phase"]
+    states = column([c for c in lane if not c.is_static], "StateChange:state")
+    config = [c for c in lane if c.is_static]
+    values = column(config, "StateConfiguration:values")[-1]
+    labels = column(config, "StateConfiguration:labels")[-1]
+    return [s[0] for s in states], dict(zip(values, labels))
+
+
+def test_a_flight_that_lost_control_says_so_in_the_default_view(log: FlightLog, tmp_path: Path) -> None:
+    """A flight that lost control without crashing (#22.9) is said as a crash is: the 3-D view's title, the drone's
+    label, a line on every plot of the flight, the phase lane and the events. A loss of control that is the crash
+    itself (metrics.lost_time is the crash time then) is the crash's, and never (inf) is nothing."""
+    path = tmp_path / "lost.rrd"
+    rerun_log.write_rrd(path, {"proposed": log}, scenario_name="t", scenario_text="", params={},
+                        lost={"proposed": 7.25})
+    nodes = _nodes(path)
+    assert "world  —  proposed lost control at 7.25 s" in _views(nodes)
+    plots = _plots(nodes)
+    assert len(plots) >= 12 and all(any(q.endswith("/lost_control") for q in query) for query in plots.values())
+    styles = _styles(path)
+    assert styles["/proposed/world/drone/body"]["Boxes3D:labels"] == ["proposed lost control 7.25 s"]
+    assert styles["/proposed/markers/position_x_m/lost_control"]["SeriesLines:names"] == ["lost control at 7.25 s"]
+    states, labels = _phase(path, "proposed")
+    assert states == ["nominal", "fault", "lost"] and labels["lost"] == "lost control 7.25 s"
+    from tests.test_rerun_log import column, read_back
+
+    events = column(read_back(path)[1]["/proposed/events"], "TextLog:text")
+    assert ["proposed: lost control at t=7.250 s"] in events
+    crashed = _crashed(log)  # lost control at its crash: the crash says it; never: nothing is said
+    for lost in (crashed.crash_time, math.inf):
+        q = tmp_path / "c.rrd"
+        rerun_log.write_rrd(q, {"proposed": crashed if lost != math.inf else log}, scenario_name="t",
+                            scenario_text="", params={}, lost={"proposed": lost})
+        assert not any(q_.endswith("/lost_control") for query in _plots(_nodes(q)).values() for q_ in query)
+        assert not any("lost control" in v for v in _views(_nodes(q)))
+
+
+def test_a_compare_names_each_flight_that_lost_control(log: FlightLog, tmp_path: Path) -> None:
+    names = ["proposed", "tsmc", "btsmc"]
+    path = tmp_path / "cmp.rrd"
+    rerun_log.write_rrd(path, {"proposed": log, "tsmc": _crashed(log), "btsmc": log}, scenario_name="t",
+                        scenario_text="", params={}, lost={"proposed": 6.5, "tsmc": 7.0, "btsmc": math.inf})
+    nodes = _nodes(path)
+    assert ("world  —  tsmc crashed at 7.50 s: tilt over 80 degrees;  proposed lost control at 6.50 s;  tsmc at 7.00 s"
+            in _views(nodes))  # tsmc lost control 0.5 s before it crashed
+    plots = _plots(nodes)
+    assert any(q.endswith("proposed/markers/position_x_m/lost_control") for q in plots["position x [m]"])
+    assert any(q.endswith("tsmc/markers/position_x_m/lost_control") for q in plots["position x [m]"])  # 7.0 < 7.5
+    assert not any("btsmc/markers" in q and not q.endswith("/fault_onset") for query in plots.values() for q in query)
+    styles = _styles(path)
+    assert styles["/proposed/world/label"]["Points3D:labels"] == ["proposed lost control 6.50 s"]
+    assert styles["/tsmc/markers/position_x_m/lost_control"]["SeriesLines:names"] == ["tsmc lost control 7.00 s"]
+    assert {n for n in names if _phase(path, n)[0][-1] == "lost"} == {"proposed"}
+
+
+LOSES_CONTROL = ["duration=14", "faults.onset=11", "faults.rotor_speed=[{rotor: 1, delta: -600.0}]"]
+
+
+def test_a_qsmc_run_that_loses_control_is_marked(tmp_path: Path) -> None:
+    """`qsmc run` (the .rrd streamed while it flies) marks the loss of control at the scenario's metrics.lost_time."""
+    from qsmc import metrics
+
+    sc = scn.load(HEX, LOSES_CONTROL)
+    path = tmp_path / "run.rrd"
+    result = sim.run(sc, str(path))
+    lost = metrics.lost_time(result.log, metrics.Settings.of(sc.cfg))
+    assert result.log.crash_time is None and 11.0 < lost < 14.0  # lost control, never crashed
+    assert f"world  —  proposed lost control at {lost:.2f} s" in _views(_nodes(path))
+    assert _phase(path, "proposed")[0] == ["nominal", "fault", "lost"]
+
+
+def test_a_sweeps_worst_flight_that_lost_control_is_named_and_marked(tmp_path: Path) -> None:
+    """The worst-flight .rrd of a sweep names each flight by its axis values and seed and says when it lost
+    control (#22.9: it named flights `proposed_1_flight14` and did not show 'lost control at 9.77 s')."""
+    import pyarrow.parquet as pq
+
+    from qsmc import cli
+
+    sweep_file = tmp_path / "s.yaml"
+    sweep_file.write_text(f"name: lost\nscenario: {HEX}\ncontrollers: [proposed]\nset:\n"
+                          + "".join(f"  {s.split('=')[0]}: {s.split('=', 1)[1]}\n" for s in LOSES_CONTROL)
+                          + "seeds: [3]\ngrid:\n  faults.rotor_speed[0].delta: [-100.0, -600.0]\nworst: {k: 1, by: max_post}\n")
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(sweep_file), "--jobs", "1", "--no-figures", "--out", str(out)]) in (0, 1)
+    row = next(r for r in pq.read_table(out / "rows.parquet").to_pylist() if r["faults.rotor_speed[0].delta"] == -600)
+    assert row["lost"] and not row["crashed"]
+    nodes = _nodes(out / "worst_proposed.rrd")
+    assert f"world  —  proposed_1_delta-600_seed3 lost control at {row['lost_time']:.2f} s" in _views(nodes)
