@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import inspect
 import statistics
 import subprocess
 import sys
@@ -39,6 +40,10 @@ def base_writer(rev: str):
     mod.__dict__["__package__"] = "qsmc"
     sys.modules[spec.name] = mod  # its dataclasses look their module up
     exec(compile(text, f"{rev}:qsmc/rerun_log.py", "exec"), mod.__dict__)  # noqa: S102 (a revision of qsmc's own)
+    close, write = mod.RrdWriter.close, mod.write_rrd
+    if "lost" not in inspect.signature(close).parameters:  # before round 7: no lost-control marks (sim passes them)
+        mod.RrdWriter.close = lambda self, flights, lost=None: close(self, flights)
+        mod.write_rrd = lambda *a, lost=None, **kw: write(*a, **kw)
     return mod
 
 

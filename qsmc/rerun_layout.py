@@ -34,7 +34,7 @@ def legend_fits(entries: int, plots_in_tab: int) -> bool:
 @dataclass
 class Plot:
     """One time-series view: its entity paths, the plotted values (time s, value) that set its y range, the
-    number of series its legend lists, and the flights whose fault onset and crash it marks."""
+    number of series its legend lists, and the flights whose fault onset, loss of control and crash it marks."""
 
     title: str
     paths: list[str]
