@@ -7,7 +7,7 @@ trajectory, shaping, controller and axis laws. Everything else flies in the Pyth
 stays the reference and says why (FlightLog.loop_note); tests/test_kernel.py flies both and
 compares every logged value. QSMC_LOOP=python in the environment forces the Python loop.
 
-The encoding below is the only contract with the C side: the scalar parameter block (`PARAMS`),
+The encoding below is the only contract with the C side (its layout: `kernel_layout`, re-exported here): the scalar parameter block (`PARAMS`),
 and one table of doubles holding the profile programs, the trajectory's parameters, the yaw steps, the
 inverse allocation matrix, the axis laws (parameters and states in the orders each law class declares),
 the telemetry picks and the fault records. Each kind of a part declares its own code and parameters
@@ -22,22 +22,24 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
-import importlib
 import numbers
 import os
-import pkgutil
 from pathlib import Path
 from typing import Callable
 
 import mujoco
 import numpy as np
 
-from . import _build, controllers, logstore, profiles, trajectories
+from . import _build, logstore, trajectories
+from .controllers import policy
 from .controllers.cascade import Cascade
 from .controllers.command_filter import CommandFilter
 from .controllers.shaping import AttitudeReference
-from .flightlog import EXTRA_LAYOUT, ROW_LAYOUT, ROW_WIDTH, ExitStatus, NumericError
+from .flightlog import ExitStatus, NumericError
+from .kernel_layout import (FATAL, HEADER, MAX_CODE, MAX_DELAY, MAX_FAULTS, PARAMS, PAUSE,  # noqa: F401 (re-exported)
+                            UNIMPLEMENTED, _c_name, _define, _encodables, _params_block, compiled_controller,
+                            compiled_controllers, compiled_laws, layout_digest, layout_header, profile_terms,
+                            trajectory_kinds)
 from .plant import Allocator, VehicleParams
 from .motor import MotorLag
 from .disturbance import Disturbance
@@ -67,8 +69,6 @@ ENCODED: dict[type, tuple[str, ...]] = {
     Wind: ("mean", "turbulent", "table"),
     Sensors: ("table", "delay"),
 }  # and every profile term and trajectory class that declares KERNEL_ID: its KERNEL_PARAMS + KERNEL_DERIVED
-MAX_FAULTS = 64  # rotor faults the compiled loop holds (their stuck speeds live in its state)
-MAX_DELAY = 1000  # sensors.delay_steps, as the schema bounds it
 # A Cascade controller's own fields besides its axis laws (Cascade.AXES), and sim.Setup's fields
 CASCADE_FIELDS = ("jx", "jy", "jz", "gx", "gy", "gz", "shaper", "hold_pos", "hold_att", "euler_ref", "telemetry")
 SETUP_FIELDS = ("model", "nominal", "plant", "allocator", "controller", "trajectory", "faults", "disturbance", "noise",
@@ -77,21 +77,6 @@ SETUP_FIELDS = ("model", "nominal", "plant", "allocator", "controller", "traject
                 "motors", "rotor_faults", "wind", "sensors", "detector", "rotor_effects")  # sim.EFFECTS: refused unless in _EFFECTS
 _SLOTS = Cascade.AXES
 
-# The C side's layout, generated from these declarations into qsmc/_kernel_layout.h (layout_header()):
-PARAMS = (  # the scalar parameter block, by name (offsets point into the table of doubles)
-    "n_steps", "every", "dt_ctrl", "takeoff", "cos_crash", "c_f", "body", "has_force", "has_torque",
-    "traj_kind", "traj_off", "yaw_n", "yaw_off",
-    "mass", "gravity", "tan_tilt", "min_lift", "wn2", "two_zeta_wn", "yaw0", "jx", "jy", "jz", "gx", "gy", "gz",
-    "hi", "t_max", "minv_off", "onset", "omega_max", "fault0", "fault1", "fault2", "fault3",
-    "force0", "force1", "force2", "torque0", "torque1", "torque2", "noisy", "noise_start", "noise0", "noise1", "noise2",
-    "axes_off", "tel_n", "tel_off",
-    "extra", "motor_on", "motor_decay", "motor_max_step", "motor_off", "fs_on", "fs_n", "fs_off",
-    "wind_on", "wind_off", "sens_on", "sens_off", "sens_delay",
-)
-UNIMPLEMENTED = 99  # ERR_UNIMPLEMENTED: a switch of _kernel.c met a code it does not implement (its default:)
-MAX_CODE = 64  # the codes implemented() probes: LAW_ID, KERNEL_ID and FaultKind.code stay below it
-FATAL = 100  # advance()'s code for a mju_error inside mj_step: raised as mujoco.FatalError, as the bindings do
-HEADER = Path(__file__).with_name("_kernel_layout.h")
 
 
 class Unsupported(Exception):
@@ -100,25 +85,6 @@ class Unsupported(Exception):
 
 class KernelError(RuntimeError):
     """The compiled loop met a code its C does not implement after all (implemented() said otherwise): a bug."""
-
-
-def _encodables(module) -> list[type]:
-    """The classes of `module` that declare KERNEL_ID themselves, by KERNEL_ID: the profile terms or the
-    trajectory kinds the compiled loop knows."""
-    found = {c for c in vars(module).values() if isinstance(c, type) and "KERNEL_ID" in vars(c)}
-    if module is profiles:  # terms defined elsewhere are not qsmc's
-        found = {c for c in found if issubclass(c, Profile)}
-    return sorted(found, key=lambda c: c.KERNEL_ID)
-
-
-def profile_terms() -> list[type]:
-    """The profile terms the compiled loop knows (PROFILE_<NAME>)."""
-    return _encodables(profiles)
-
-
-def trajectory_kinds() -> list[type]:
-    """The trajectory classes the compiled loop knows (TRAJ_<NAME>)."""
-    return _encodables(trajectories)
 
 
 def _known(kind: type) -> tuple[str, ...] | None:
@@ -175,86 +141,6 @@ def _load() -> tuple[object, str | None]:
     return module, why
 
 
-def _c_name(law: type) -> str:
-    return law.__name__.removesuffix("Axis").upper()
-
-
-def _define(name: str, value: object) -> str:
-    return f"#define {name} {value}"
-
-
-def _params_block(kind: type, size: bool = True) -> list[str]:
-    """X_P_name for each of a class's KERNEL_PARAMS, and (for what the C side walks past: a profile program, a fault
-    record) X_SIZE, their count; what follows them is the last one's items."""
-    c = kind.__name__.upper()
-    return [_define(f"{c}_P_{n}", i) for i, n in enumerate(kind.KERNEL_PARAMS)] + \
-        ([_define(f"{c}_SIZE", len(kind.KERNEL_PARAMS))] if size else [])
-
-
-def layout_header() -> str:
-    """The text of qsmc/_kernel_layout.h: the C side's names for qsmc's declared layout (see docs/loop.md)."""
-    laws = compiled_laws()
-    codes = [law.LAW_ID for law in laws] + [c.KERNEL_ID for c in profile_terms() + trajectory_kinds()] \
-        + [k.code for k in FAULTS.values()]
-    if not all(0 <= c < MAX_CODE for c in codes):  # implemented() probes only these
-        raise ValueError(f"a LAW_ID, KERNEL_ID or FaultKind.code outside [0, {MAX_CODE}): {sorted(codes)}")
-    out = ["/* Generated by `python -m qsmc.kernel --write-header` from qsmc's declarations: do not edit.",
-           " * tests/test_kernel.py checks that it is fresh; docs/loop.md says where each part comes from. */",
-           "#ifndef QSMC_KERNEL_LAYOUT_H", "#define QSMC_KERNEL_LAYOUT_H", "",
-           "/* the scalar parameter block, in order (kernel.PARAMS) */", "#define QSMC_PARAMS(X) \\"]
-    for i in range(0, len(PARAMS), 8):
-        end = " \\" if i + 8 < len(PARAMS) else ""
-        out.append("  " + " ".join(f"X({n})" for n in PARAMS[i:i + 8]) + end)
-    out += ["", "/* the columns of a log row (flightlog.ROW_LAYOUT); the controller's telemetry follows */"]
-    col = 0
-    for name, width in ROW_LAYOUT:
-        out.append(_define(f"COL_{name.upper()}", col) + (f" /* {width} values */" if width > 1 else ""))
-        col += width
-    out += [_define("COL_TELEMETRY", ROW_WIDTH), "",
-            "/* with an effect beyond the paper: these columns follow the telemetry (flightlog.EXTRA_LAYOUT) */"]
-    col = 0
-    for name, width in EXTRA_LAYOUT:
-        out.append(_define(f"XCOL_{name.upper()}", col) + (f" /* {width} values */" if width > 1 else ""))
-        col += width
-    out += ["", "/* rotor fault kinds (rotor_faults.FAULTS: FaultKind.code) and the fault record (RotorFault's "
-            "KERNEL_PARAMS) */"]
-    out += [_define(f"FAULT_{k.name.upper()}", k.code) for k in FAULTS.values()]
-    out += _params_block(RotorFault)
-    out += ["", "/* the compiled loop's limits; ERR_UNIMPLEMENTED: a code a switch does not implement (default:) */",
-            _define("MAX_FAULTS", MAX_FAULTS), _define("MAX_DELAY", MAX_DELAY), _define("MAX_CODE", MAX_CODE),
-            _define("ERR_UNIMPLEMENTED", UNIMPLEMENTED), "",
-            "/* how a flight ends (flightlog.ExitStatus); KERNEL_FATAL: mju_error inside mj_step */"]
-    out += [_define(f"EXIT_{e.name}", e.value) for e in ExitStatus] + [_define("KERNEL_FATAL", FATAL), ""]
-    out += ["/* numerical failures in the control loop, by kind (flightlog.NumericError) */", _define("ERR_NONE", 0)]
-    out += [_define(f"ERR_{e.name}", e.value) for e in NumericError] + [""]
-    out += ["/* profile terms (qsmc.profiles): PROFILE_X is the term's KERNEL_ID; X_P_name indexes its KERNEL_PARAMS "
-            "after the op, X_SIZE of them */"]
-    for c in profile_terms():
-        out += [_define(f"PROFILE_{c.__name__.upper()}", c.KERNEL_ID)] + _params_block(c)
-    out += ["", "/* trajectory kinds (qsmc.trajectories): TRAJ_X is the class's KERNEL_ID; X_P_name indexes its "
-            "KERNEL_PARAMS at traj_off */"]
-    for c in trajectory_kinds():
-        out += [_define(f"TRAJ_{c.__name__.upper()}", c.KERNEL_ID)] + _params_block(c, size=False)
-    out += [""]
-    out += ["/* axis laws: LAW_X is the class's LAW_ID; X_P_name and X_S_name index its PARAMS and STATE */",
-            _define("AXIS_P", max(len(law.PARAMS) for law in laws)),
-            _define("AXIS_S", max(len(law.STATE) for law in laws))]
-    for law in laws:
-        c = _c_name(law)
-        out += [f"/* {law.__module__}.{law.__qualname__} */", _define(f"LAW_{c}", law.LAW_ID)]
-        out += [_define(f"{c}_P_{n}", i) for i, n in enumerate(law.PARAMS)]
-        out += [_define(f"{c}_S_{n}", i) for i, n in enumerate(law.STATE)]
-    body = "\n".join(out) + "\n"
-    digest = hashlib.sha256(body.encode()).hexdigest()[:16]
-    return body + f'\n/* checked at import against the declarations (kernel.unavailable) */\n' \
-                  f'#define QSMC_LAYOUT "{digest}"\n\n#endif\n'
-
-
-@functools.lru_cache(maxsize=1)
-def layout_digest() -> str:
-    return layout_header().rsplit('QSMC_LAYOUT "', 1)[1].split('"', 1)[0]
-
-
 @functools.lru_cache(maxsize=1)
 def _mujoco_addresses() -> tuple[int, int, int, int]:
     """mj_step and the mju_user_error, mju_user_warning and mjcb_time hooks of the MuJoCo library the bindings
@@ -299,34 +185,6 @@ def law_of(axis: object) -> type:
         raise Unsupported(f"axis law {kind.__name__}")
     _check(axis, "axis law", kind.PARAMS + kind.STATE)
     return kind
-
-
-def compiled_controller(kind: type) -> bool:
-    """A controller class the compiled loop flies: one of qsmc's own Cascades that declares its LAWS and TELEMETRY
-    itself, with Cascade's update, applied and record (its position/attitude hooks only adapt the laws' signatures:
-    _kernel.c's position_law and attitude_law mirror them per law)."""
-    return (issubclass(kind, Cascade) and "LAWS" in vars(kind) and len(kind.LAWS) == len(Cascade.AXES)
-            and "TELEMETRY" in vars(kind) and kind.record is Cascade.record and kind.update is Cascade.update
-            and kind.applied is Cascade.applied and kind.__module__.startswith(controllers.__name__ + "."))
-
-
-def compiled_controllers() -> list[type]:
-    """Every controller class the compiled loop flies (importing every module of qsmc.controllers)."""
-    for mod in pkgutil.iter_modules(controllers.__path__):
-        importlib.import_module(f"{controllers.__name__}.{mod.name}")
-    found, todo = [], [Cascade]
-    while todo:
-        for sub in todo.pop().__subclasses__():
-            todo.append(sub)
-            if compiled_controller(sub) and sub not in found:
-                found.append(sub)
-    return sorted(found, key=lambda c: (c.__module__, c.__name__))
-
-
-def compiled_laws() -> list[type]:
-    """Every axis law class the compiled controllers run, by LAW_ID."""
-    laws = {law for c in compiled_controllers() for law in c.LAWS}
-    return sorted(laws, key=lambda law: law.LAW_ID)
 
 
 def _params(obj: object, convert: dict[str, Callable[[object], float]] | None = None) -> list[float]:
@@ -401,16 +259,13 @@ _EFFECT_NAMES = {"motors": "motor dynamics (vehicle.motor_tau)", "rotor_faults":
                  "rotor_effects": "spinning-flight physics (vehicle.rotor_inertia, rotational_drag, rotor_drag)"}
 
 
-def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
-            cos_crash: float) -> tuple[dict[str, float], _Table, np.ndarray | None]:
-    unknown = [e for e in s.effects if e not in _EFFECTS]
-    if unknown:
-        raise Unsupported(f"{', '.join(_EFFECT_NAMES.get(e, e) for e in unknown)}: not in the compiled loop yet")
-    ctrl, traj, tab = s.controller, s.trajectory, _Table()
+def _controller(s, p: dict[str, float], tab: "_Table") -> None:
+    """The compiled controller's part of the encoding (gains, states, shaping, telemetry picks), or Unsupported with
+    the reason the compiled loop cannot run this controller (it may still fly on the compiled plant: plantloop)."""
+    ctrl = s.controller
     if getattr(ctrl, "OUTPUT", "wrench") != "wrench" or getattr(ctrl, "INPUTS", ()) or hasattr(ctrl, "make_allocator"):
         raise Unsupported(f"controller {type(ctrl).__name__} uses the extended interface (per-rotor commands, its own "
-                          "allocator or extra inputs: controllers.base), which only the Python loop flies")
-    _check(s, "setup", SETUP_FIELDS)
+                          "allocator or extra inputs: controllers.base), which only a Python controller has")
     if not compiled_controller(type(ctrl)):
         raise Unsupported(f"controller {type(ctrl).__name__}")
     _check(ctrl, "controller", CASCADE_FIELDS + _SLOTS)
@@ -429,8 +284,108 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
         raise Unsupported("command filter state")
     if ctrl.hold_pos or ctrl.hold_att or ctrl.euler_ref != (0.0, 0.0, filters[2].x):
         raise Unsupported("a controller that has flown already")
+    f = filters[0]
+    p.update(mass=sh.m, gravity=sh.g, tan_tilt=sh.tan_tilt, min_lift=sh.min_lift, wn2=f.wn2, two_zeta_wn=f.two_zeta_wn,
+             yaw0=filters[2].x, jx=ctrl.jx, jy=ctrl.jy, jz=ctrl.jz, gx=ctrl.gx, gy=ctrl.gy, gz=ctrl.gz, py_ctrl=0.0)
+    axes: list[float] = []
+    for attr in _SLOTS:
+        axis = getattr(ctrl, attr)
+        law = type(axis)
+        params = [getattr(axis, n) for n in law.PARAMS]
+        states = [getattr(axis, n) for n in law.STATE]
+        axes += [float(law.LAW_ID)] + params + [0.0] * (_kernel.AXIS_P - len(params)) \
+            + states + [0.0] * (_kernel.AXIS_S - len(states))
+    p["axes_off"] = tab.add(axes)
+    picks = _telemetry_picks(ctrl)
+    p.update(tel_n=float(len(picks)), tel_off=tab.add([v for pick in picks for v in pick]))
 
-    p: dict[str, float] = {}
+
+# policy.ActionController's and PolicyController's fields (what the C side reads, or knows it may ignore)
+ACTION_FIELDS = ("space", "OUTPUT", "half_omega", "jx", "jy", "jz", "t_hover", "action", "ix", "iy", "iz", "telemetry",
+                 "euler_ref")
+POLICY_FIELDS = ACTION_FIELDS + ("_np", "_session", "_run", "_names", "_input", "path", "rate_hz", "hold", "_k")
+
+
+def action_hold(s, hold: int | None = None) -> int | None:
+    """Control steps per action when `s`'s controller is qsmc's action controller (policy.ActionController: the
+    environments' and `policy`'s) and the kernel runs its update: Python sets the action every that many control
+    steps (`hold`, the environment's; a PolicyController's from its rate; 1 otherwise). None: not one."""
+    ctrl, kind = s.controller, type(s.controller)
+    if kind not in (policy.ActionController, policy.PolicyController) or ctrl.space not in policy.ACTIONS \
+            or type(s.allocator) is not Allocator:
+        return None
+    try:
+        _check(ctrl, "controller", ACTION_FIELDS if kind is policy.ActionController else POLICY_FIELDS)
+        _check(s.allocator, "allocator")
+        if kind is policy.PolicyController:
+            if ctrl._k or ctrl.hold:
+                return None  # it has flown already
+            hold = policy.hold_steps(ctrl.rate_hz, s.model.opt.timestep * s.control_every)
+    except (Unsupported, policy.PolicyError):
+        return None
+    return hold or 1
+
+
+def _python_controller(s, p: dict[str, float], tab: "_Table", hold: int | None = None) -> None:
+    """A Python controller on the compiled plant (plantloop): no gains in C; its telemetry comes from Python, or, for
+    qsmc's action controller (`action_hold`), its update runs in C and Python sets the action every `hold` steps."""
+    p.update({name: 0.0 for name in ("mass", "gravity", "tan_tilt", "min_lift", "wn2", "two_zeta_wn", "yaw0",
+                                     "jx", "jy", "jz", "gx", "gy", "gz", "tel_off", "act_kind", "act_hold",
+                                     "act_t_hover", "act_half_omega", "act_rate_max", "act_kp", "act_ki", "act_i_lim",
+                                     "act_w_hi", "act_off")})
+    p.update(py_ctrl=1.0, tel_n=float(len(s.controller.telemetry_names)),
+             axes_off=tab.add([0.0] * (len(_SLOTS) * (1 + _kernel.AXIS_P + _kernel.AXIS_S))))
+    hold = action_hold(s, hold)
+    if hold is not None:
+        c = s.controller
+        p.update(act_kind=float(policy.ACTIONS.index(c.space) + 1), act_hold=float(hold), act_t_hover=c.t_hover,
+                 act_half_omega=c.half_omega, act_rate_max=policy.RATE_MAX, act_kp=policy.K_P, act_ki=policy.K_I,
+                 act_i_lim=policy._I_LIM, act_w_hi=s.nominal.omega_max, jx=c.jx, jy=c.jy, jz=c.jz,
+                 act_off=tab.add([*c.action, c.ix, c.iy, c.iz]))
+
+
+def compiled_allocation(s) -> bool:
+    """Whether the compiled plant allocates a Python controller's command itself: a wrench (OUTPUT) through qsmc's
+    own allocator, known exactly (not the controller's make_allocator)."""
+    if getattr(s.controller, "OUTPUT", "wrench") != "wrench" or type(s.allocator) is not Allocator:
+        return False
+    try:
+        _check(s.allocator, "allocator")
+    except Unsupported:
+        return False
+    return [len(row) for row in s.allocator.minv] == [4] * 4
+
+
+def _encode(s, model: mujoco.MjModel, body: int, takeoff: float, cos_crash: float,
+            python: bool | None = False, hold: int | None = None) -> tuple[dict[str, float], _Table, np.ndarray | None, str | None]:
+    """The flight `s` as the C side reads it: (parameters, table, noise samples, why the controller is Python's).
+
+    ``python``: False: the controller must be compiled (else Unsupported, its reason); None: a controller the
+    compiled loop cannot run flies as Python on the compiled plant, its reason the last item; True: the controller is
+    Python's whatever it is (its reason: "python controller forced"). ``hold``: the environment's control steps per
+    action, for qsmc's action controller (`action_hold`). Unsupported for any other part it does not
+    know: that flight flies the Python loop."""
+    unknown = [e for e in s.effects if e not in _EFFECTS]
+    if unknown:
+        raise Unsupported(f"{', '.join(_EFFECT_NAMES.get(e, e) for e in unknown)}: not in the compiled loop yet")
+    traj, tab = s.trajectory, _Table()
+    _check(s, "setup", SETUP_FIELDS)
+    p: dict[str, float] = {name: 0.0 for name in PARAMS if name.startswith("act_")}  # no action controller in C
+    note = None
+    if python:
+        note = "a Python controller on the compiled plant (loop=\"plant\")"
+    else:
+        try:
+            _controller(s, p, tab)
+        except Unsupported as e:
+            if python is False:
+                raise
+            note = str(e)
+    if note is not None:
+        p.clear()
+        _python_controller(s, p, tab, hold)
+    c_alloc = note is None or compiled_allocation(s) or p["act_kind"] != 0.0
+
     kind = type(traj)
     if kind in trajectory_kinds():
         _check(traj, "trajectory")
@@ -447,25 +402,25 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
     dist, faults, noise, alloc = s.disturbance, s.faults, s.noise, s.allocator
     _check(dist, "disturbance")
     _check(faults, "faults")
-    _check(alloc, "allocator")
+    if c_alloc:
+        _check(alloc, "allocator")
     _check(s.plant, "vehicle")
     if noise is not None:
         _check(noise, "noise")
     n_steps = int(round(s.duration / model.opt.timestep))
     n_samples = (n_steps - 1) // s.control_every + 1  # the noise rows the flight reads
     if len(faults.delta) != 4 or len(dist.force) != 3 or len(dist.torque) != 3 \
-            or [len(row) for row in alloc.minv] != [4] * 4 \
+            or c_alloc and [len(row) for row in alloc.minv] != [4] * 4 \
             or noise is not None and (len(noise.profile) != 3 or len(noise.samples) < n_samples):
         raise Unsupported("the sizes of faults, disturbance, allocator or noise")
     has_torque, has_force = dist.has_torque, dist.has_force
-    f = filters[0]
     p.update(
         n_steps=float(n_steps), every=float(s.control_every),
         dt_ctrl=model.opt.timestep * s.control_every, takeoff=takeoff, cos_crash=cos_crash,
         c_f=s.plant.c_f, body=float(body), has_force=float(has_force), has_torque=float(has_torque),
-        mass=sh.m, gravity=sh.g, tan_tilt=sh.tan_tilt, min_lift=sh.min_lift, wn2=f.wn2, two_zeta_wn=f.two_zeta_wn,
-        yaw0=filters[2].x, jx=ctrl.jx, jy=ctrl.jy, jz=ctrl.jz, gx=ctrl.gx, gy=ctrl.gy, gz=ctrl.gz,
-        hi=alloc.hi, t_max=alloc.t_max, minv_off=tab.add([v for row in alloc.minv for v in row]),
+        hi=alloc.hi if c_alloc else 0.0, t_max=alloc.t_max if c_alloc else 0.0,
+        minv_off=tab.add([v for row in alloc.minv for v in row]) if c_alloc else 0.0,
+        mc_off=tab.add([v for row in alloc.mc for v in row]) if c_alloc else 0.0,
         onset=faults.onset, omega_max=faults.omega_max,
         noisy=float(noise is not None), noise_start=noise.start if noise is not None else 0.0,
     )
@@ -478,20 +433,9 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float,
     for i in range(3):
         p[f"noise{i}"] = tab.add(_program(noise.profile[i])) if noise is not None else 0.0
 
-    axes: list[float] = []
-    for attr in _SLOTS:
-        axis = getattr(ctrl, attr)
-        law = type(axis)
-        params = [getattr(axis, n) for n in law.PARAMS]
-        states = [getattr(axis, n) for n in law.STATE]
-        axes += [float(law.LAW_ID)] + params + [0.0] * (_kernel.AXIS_P - len(params)) \
-            + states + [0.0] * (_kernel.AXIS_S - len(states))
-    p["axes_off"] = tab.add(axes)
-    picks = _telemetry_picks(ctrl)
-    p.update(tel_n=float(len(picks)), tel_off=tab.add([v for pick in picks for v in pick]))
     _encode_effects(s, p, tab, n_steps, n_samples)
     samples = np.ascontiguousarray(noise.samples, dtype=float) if noise is not None else None
-    return p, tab, samples
+    return p, tab, samples, note
 
 
 def _encode_effects(s, p: dict[str, float], tab: "_Table", n_steps: int, n_samples: int) -> None:
@@ -535,65 +479,90 @@ def _encode_effects(s, p: dict[str, float], tab: "_Table", n_steps: int, n_sampl
 STRIDE = 65_536  # steps per advance() without a progress line: Ctrl-C is seen within about 0.3 s
 
 
+class Flight:
+    """One flight set up in the C side (`_kernel.init`): its Flight struct and the arrays the kernel reads through raw
+    pointers (kept alive here), the encoded parameters and why its controller is Python's (None: compiled)."""
+
+    def __init__(self, encoded, model: mujoco.MjModel, data: mujoco.MjData, width: int, out: logstore.Rows) -> None:
+        params, tab, samples, self.python = encoded
+        assert set(params) == set(PARAMS), set(params) ^ set(PARAMS)
+        parts, off = [np.array(tab.values if tab.values else [0.0], dtype=float)], max(1, len(tab.values))
+        for name, arr in tab.arrays:  # the wind and sensor tables, as they are (no list of floats on the way)
+            params[name] = float(off)
+            parts.append(np.ascontiguousarray(arr, dtype=float).ravel())
+            off += arr.size
+        self.params = params
+        self.block = np.array([params[name] for name in PARAMS], dtype=float)
+        self.table = np.concatenate(parts) if len(parts) > 1 else parts[0]
+        self.samples = samples
+        self.n_steps = int(params["n_steps"])
+        self.buffer = np.zeros(_kernel.FLIGHT_SIZE, dtype=np.uint8)
+        self.address = self.buffer.ctypes.data
+        noise_addr = samples.ctypes.data if samples is not None else 0
+        step, on_error, self.on_warning, self.timer = _mujoco_addresses()
+        self.out = out
+        buf, k0, self.k_stop = out.start()
+        _kernel.init(self.address, self.block.ctypes.data, len(self.block), self.table.ctypes.data, noise_addr,
+                     buf.ctypes.data, width, model._address, data._address, step, on_error)
+        _kernel.set_out(self.address, buf.ctypes.data, k0)
+
+    def next_chunk(self, k: int) -> None:
+        """Row k ends the output chunk: the rows from k on go to the next one."""
+        buf, k0, self.k_stop = self.out.filled(k)
+        _kernel.set_out(self.address, buf.ctypes.data, k0)
+
+    def end(self, k: int, code: int, err: int, t: float, fatal: str):
+        """(rows, crash) of a flight that stopped at step k with `code` (0: flown to the end), as sim's loops return
+        them; a mju_error is raised as mujoco.FatalError, an unimplemented code as KernelError."""
+        out = self.out
+        if not code:
+            return out.finish(self.n_steps), None
+        if code == FATAL:  # as mujoco.mj_step raises it in the Python loop
+            out.abort()
+            raise mujoco.FatalError(fatal)
+        if err == UNIMPLEMENTED:  # implemented() vouched for every code of this flight: a bug, never a result
+            out.abort()
+            raise KernelError("the compiled loop met a code that _kernel.c does not implement")
+        status = ExitStatus(code)
+        n = k + 1 if status.after_step else k
+        return out.finish(n), (t, status, NumericError(err).text if status is ExitStatus.NUMERIC else "")
+
+
 def simulate(s, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_crash: float,
              progress: Callable[[float], None] | None,
-             out: logstore.Rows | None = None) -> tuple[np.ndarray | None, tuple[float, str, str] | None]:
+             out: logstore.Rows | None = None, encoded=None) -> tuple[np.ndarray | None, tuple[float, str, str] | None]:
     """Fly `s` on `data`; returns (log rows, crash) exactly as `sim._python_loop` does.
 
     `takeoff` (m above the start) and `cos_crash` (cosine of the tilt limit) are sim's crash limits. The rows go
     to `out` (by default all of them kept in memory), whose buffers the C side writes into directly; advance()
-    runs with the GIL released, so `out`'s consumer thread works meanwhile.
+    runs with the GIL released, so `out`'s consumer thread works meanwhile. `encoded`: `_encode`'s result, if the
+    caller has it (with a compiled controller).
     Raises Unsupported (before touching `data`) when the flight needs the Python loop.
     """
     model = s.model
-    params, tab, samples = _encode(s, model, body, takeoff, cos_crash)
-    assert set(params) == set(PARAMS), set(params) ^ set(PARAMS)
-    parts, off = [np.array(tab.values if tab.values else [0.0], dtype=float)], max(1, len(tab.values))
-    for name, arr in tab.arrays:  # the wind and sensor tables, as they are (no list of floats on the way)
-        params[name] = float(off)
-        parts.append(np.ascontiguousarray(arr, dtype=float).ravel())
-        off += arr.size
-    block = np.array([params[name] for name in PARAMS], dtype=float)
-    table = np.concatenate(parts) if len(parts) > 1 else parts[0]
-    n_steps = int(params["n_steps"])
+    encoded = encoded if encoded is not None else _encode(s, model, body, takeoff, cos_crash)
+    n_steps = int(encoded[0]["n_steps"])
     out = out if out is not None else logstore.Rows(n_steps, width)
-    flight = np.zeros(_kernel.FLIGHT_SIZE, dtype=np.uint8)
-    noise_addr = samples.ctypes.data if samples is not None else 0
-    step, on_error, on_warning, timer = _mujoco_addresses()
-    buf, k0, k_stop = out.start()
-    _kernel.init(flight.ctypes.data, block.ctypes.data, len(block), table.ctypes.data, noise_addr, buf.ctypes.data,
-                 width, model._address, data._address, step, on_error)
-    _kernel.set_out(flight.ctypes.data, buf.ctypes.data, k0)
-    _kernel.set_hooks(flight.ctypes.data, on_warning, timer)
+    f = Flight(encoded, model, data, width, out)
+    address = f.address
+    _kernel.set_hooks(address, f.on_warning, f.timer)
     # advance() returns to Python, which needs the GIL back from the consumer thread, at each chunk's end, and
     # between them every 1/200 of the flight for the progress line, or every STRIDE steps to see Ctrl-C
     every = max(1, n_steps // 200) if progress is not None else STRIDE
     k, code, err, t, fatal = 0, 0, 0, 0.0, ""
     try:
         while k < n_steps:
-            k, code, err, t, fatal = _kernel.advance(flight.ctypes.data, min(k_stop, k + every))
+            k, code, err, t, fatal = _kernel.advance(address, min(f.k_stop, k + every))
             if code:
                 break
-            if k == k_stop and k < n_steps:
-                buf, k0, k_stop = out.filled(k)
-                _kernel.set_out(flight.ctypes.data, buf.ctypes.data, k0)
+            if k == f.k_stop and k < n_steps:
+                f.next_chunk(k)
             if progress is not None:
                 progress(data.time)
     except BaseException:
         out.abort()
         raise
-    del samples, table, block  # kept alive until here: the kernel reads them through raw pointers
-    if not code:
-        return out.finish(n_steps), None
-    if code == FATAL:  # as mujoco.mj_step raises it in the Python loop
-        out.abort()
-        raise mujoco.FatalError(fatal)
-    if err == UNIMPLEMENTED:  # implemented() vouched for every code of this flight: a bug, never a result
-        out.abort()
-        raise KernelError("the compiled loop met a code that _kernel.c does not implement")
-    status = ExitStatus(code)
-    n = k + 1 if status.after_step else k
-    return out.finish(n), (t, status, NumericError(err).text if status is ExitStatus.NUMERIC else "")
+    return f.end(k, code, err, t, fatal)
 
 
 if __name__ != "__main__":  # (python -m qsmc.kernel --write-header needs no compiled loop)
