@@ -2,6 +2,8 @@
 so they pass from any working directory."""
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -82,3 +84,10 @@ def tiny_tmpfs(tmp_path: Path):
 
     with tmpfs(tmp_path / "full", 8192) as mnt:
         yield mnt
+
+
+def generated(code: str) -> str:
+    """What `code` writes to stdout in a fresh interpreter, as the generators run (``python -m qsmc.scenario
+    --update-docs``): no controller or trajectory kind that another test registered in this worker is in it."""
+    return subprocess.run([sys.executable, "-c", f"import sys\n{code}"], capture_output=True, text=True,
+                          check=True).stdout

@@ -14,6 +14,8 @@ import yaml
 from qsmc import scenario
 from qsmc.config import Section as Record
 
+from .conftest import generated
+
 ROOT = Path(__file__).resolve().parent.parent
 FAULT = ROOT / "scenarios" / "hexagon_fault.yaml"
 
@@ -55,7 +57,8 @@ def test_with_overrides_revalidates_like_the_command_line():
 
 def test_the_json_schema_is_current(root):
     text = (root / "docs" / "scenario.schema.json").read_text(encoding="utf-8")
-    assert text == scenario.json_schema_text(), "run: python -m qsmc.scenario --update-docs"
+    fresh = generated("from qsmc import scenario; sys.stdout.write(scenario.json_schema_text())")
+    assert text == fresh, "run: python -m qsmc.scenario --update-docs"
 
 
 def test_the_json_schema_accepts_the_shipped_scenarios_and_refuses_bad_ones():
