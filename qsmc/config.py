@@ -67,8 +67,9 @@ def key(default: Any = ..., doc: str = "", *, unit: str = "", **kw: Any) -> Any:
 
 
 def rule(message: str, **ctx: Any) -> PydanticCustomError:
-    """A cross-field rule's error: `message` is the one-line text (its key is where the error's location is)."""
-    return PydanticCustomError("rule", message.replace("{", "{{").replace("}", "}}"), ctx)
+    """A cross-field rule's error: `message` is the one-line text (its key is where the error's location is).
+    pydantic-core fills in only ``{name}`` of a `ctx` key, so other braces in `message` stay as they are."""
+    return PydanticCustomError("rule", message, ctx)
 
 
 def error_at(loc: tuple, err: PydanticCustomError, value: Any = None) -> ValidationError:
@@ -83,6 +84,7 @@ class Section(BaseModel):
                               protected_namespaces=())
 
     _NULL_IS_EMPTY: ClassVar[frozenset[str]] = frozenset()  # fields where YAML null means {} or []
+    NULL_IS_EMPTY: ClassVar[tuple[str, ...]] = ()  # lists where null is [] too, though required or None by default
 
     @model_validator(mode="before")
     @classmethod
@@ -107,7 +109,7 @@ class Section(BaseModel):
                 empty.add(name)
             elif isinstance(ann, type) and issubclass(ann, Section):
                 empty.add(name)
-        cls._NULL_IS_EMPTY = frozenset(empty)
+        cls._NULL_IS_EMPTY = frozenset(empty) | frozenset(cls.NULL_IS_EMPTY)
 
     # ----- the read-only mapping the sections were (scenario code reads them as dicts)
     def keys(self) -> list[str]:

@@ -213,9 +213,9 @@ def check(sw: Sweep, rows: list[dict]) -> list[Verdict]:
         for kind in kinds:
             sel = [r for r in rows if r["controller"] == kind]
             where = []
-            for key, (_, v) in a["where"].items():
+            for key, v in a["where"].items():
                 axis_vals = next(ax.values for ax in sw.axes if ax.path == key)
-                wanted = v.value if isinstance(v.value, list) and not isinstance(axis_vals[0], list) else [v.value]
+                wanted = v if isinstance(v, list) and not isinstance(axis_vals[0], list) else [v]
                 texts = {yaml_text(x) for x in wanted}
                 sel = [r for r in sel if yaml_text(r[key]) in texts]
                 where.append(f"{key} in {{{', '.join(sorted(texts))}}}" if len(texts) > 1 else f"{key} = {next(iter(texts))}")

@@ -20,74 +20,31 @@ import re
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, Union
 
-from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
+import annotated_types as at
+from pydantic import AfterValidator, Field, PlainValidator, RootModel, TypeAdapter, model_validator
+from pydantic_core import PydanticCustomError
+from yaml.nodes import MappingNode
 
+from . import config
 from . import scenario as scn
+from .config import Float, Int, Section, Str, Vec2
 from .controllers import KINDS
 from .scenario import ScenarioError, _parse_set
-from .spec import ListOf, Loc, Map, Num, Spec, Str, Vec, _Ctx, _fail, _join, _loc, _show
+from .scenario.validating import _node_at as _node_and_key
+from .scenario.validating import to_data, validate
+from .spec import Loc, _fail, _join, _loc
 
 STATS = ("success_rate", "success_low", "success_high", "failure_rate", "crash_rate", "lost_rate", "median", "p90")
 
 
-# --------------------------------------------------------------------------- schema pieces
-class AnyValue(Spec):
-    """Any YAML value; kept as its node (for error locations) and its safe Python value."""
-
-    what = "a value"
-
-    def __init__(self, default: Any = scn.MISSING) -> None:
-        self.default = default
-
-    def check(self, node, path, ctx):
-        return Value(node, ctx.loader.construct_object(node, deep=True), _loc(node, ctx.file))
-
-
-@dataclass(frozen=True)
-class Value:
-    node: Node = field(repr=False, compare=False)
-    value: Any
-    loc: Loc = field(compare=False)
-
-
-class Paths(Spec):
-    """A mapping from ``--set`` key paths (checked against the scenario schema) to values of `item`."""
-
-    what = "a mapping"
-
-    def __init__(self, item: Spec, doc: str = "") -> None:
-        self.item, self.default, self.doc = item, {}, doc
-
-    def check(self, node, path, ctx):
-        if scn._is_null(node):
-            return {}
-        if not isinstance(node, MappingNode):
-            raise _fail(_loc(node, ctx.file), path, f"expected a mapping of scenario key paths, got {_show(node)}")
-        out: dict[str, tuple[Loc, Any]] = {}
-        seen: dict[str, str] = {}
-        for knode, vnode in node.value:
-            if not isinstance(knode, ScalarNode) or knode.tag != "tag:yaml.org,2002:str":
-                raise _fail(_loc(knode, ctx.file), path, "keys must be scenario key paths like faults.onset")
-            key = knode.value
-            kpath = _join(path, key)
-            if key != key.strip():  # 'faults.onset ' would be another key of this mapping, yet the same path
-                raise _fail(_loc(knode, ctx.file), kpath, "the key has spaces around it; write it without them")
-            try:
-                parts, _ = _parse_set(f"{key}=")
-                _check_path(parts, key)
-            except ScenarioError as e:
-                msg = _strip_label(_strip_label(str(e), f"--set {key}=0"), f"--set {key}=")
-                raise _fail(_loc(knode, ctx.file), kpath if not msg.startswith(key) else path, msg) from None
-            norm = ".".join(map(str, parts))
-            if norm in NOT_AXES:
-                raise _fail(_loc(knode, ctx.file), kpath, NOT_AXES[norm])
-            if norm in seen:
-                raise _fail(_loc(knode, ctx.file), kpath, f"the same key path as {seen[norm]!r} above")
-            seen[norm] = key
-            out[key] = (_loc(knode, ctx.file), self.item.check(vnode, kpath, ctx))
-        return out
+# --------------------------------------------------------------------------- the file's models
+# pydantic models, validated through the scenario's adapter (scenario/validating.py): every error is one line at
+# its YAML node. A key path's checks (`_key_problem`) and a grid's values raise at the key or value they are about.
+def _expected(what: str) -> PydanticCustomError:
+    """A value of the wrong shape: "expected <what>, got <the value as written>"."""
+    return PydanticCustomError("expected", "expected {what}", {"what": what})
 
 
 # keys a sweep sets otherwise (its rows have columns of these names): refused in set:, grid: and random.draws
@@ -109,119 +66,212 @@ def _strip_label(msg: str, label: str) -> str:
     return msg[len(label) + 2:] if msg.startswith(label + ": ") else msg
 
 
-class Grid(Spec):
-    """A non-empty list of values."""
+def _key_problem(key: str, seen: dict[str, str]) -> PydanticCustomError | None:
+    """What is wrong with `key` as a key path of this mapping (None: nothing; `seen`: the paths above it)."""
+    if key != key.strip():  # 'faults.onset ' would be another key of this mapping, yet the same path
+        return config.rule("the key has spaces around it; write it without them", at_key=True)
+    try:
+        parts, _ = _parse_set(f"{key}=")
+        _check_path(parts, key)
+    except ScenarioError as e:
+        msg = _strip_label(_strip_label(str(e), f"--set {key}=0"), f"--set {key}=")
+        return config.rule(msg, at_key=True, name_up=int(msg.startswith(key)))  # "faults.onsett: no such key"
+    norm = ".".join(map(str, parts))
+    if norm in NOT_AXES:
+        return config.rule(NOT_AXES[norm], at_key=True)
+    if norm in seen:
+        return config.rule(f"the same key path as {seen[norm]!r} above", at_key=True)
+    seen[norm] = key
+    return None
 
-    what = "a list"
 
-    def check(self, node, path, ctx):
-        if not isinstance(node, SequenceNode) or not node.value:
-            raise _fail(_loc(node, ctx.file), path, f"expected a non-empty list of values, got "
-                        f"{'an empty list' if isinstance(node, SequenceNode) else _show(node)}")
-        values = [AnyValue().check(c, _join(path, i), ctx) for i, c in enumerate(node.value)]
-        seen = set()
-        for v in values:
-            x = v.value
-            text = yaml_text(float(x) if isinstance(x, int) and not isinstance(x, bool) else x)
-            if text in seen:
-                raise _fail(v.loc, path, f"the value {yaml_text(x)} is listed twice")
-            seen.add(text)
-        return values
+def paths(item: Any) -> Any:
+    """A mapping from ``--set`` key paths (checked against the scenario's models) to values of `item`; null is {}."""
+    values = TypeAdapter(dict[str, item])
+
+    def check(value: Any) -> dict[str, Any]:
+        if value is None:
+            return {}
+        if not isinstance(value, dict):
+            raise _expected("a mapping of scenario key paths")
+        seen: dict[str, str] = {}
+        keys = list(value)
+        for i, key in enumerate(keys):
+            problem = _key_problem(key, seen)
+            if problem is not None:
+                values.validate_python({k: value[k] for k in keys[:i]})  # a value above the key fails first
+                raise config.error_at((key,), problem, key)
+        return values.validate_python(value)
+
+    return Annotated[dict[str, item], PlainValidator(check)]
 
 
-class OneOf(Spec):
-    """A mapping with exactly one of `parts` (a distribution)."""
+def _grid(value: Any) -> list[Any]:
+    """A grid axis: a non-empty list of values, none listed twice (1 and 1.0 are the same value)."""
+    if not isinstance(value, list):
+        raise _expected("a non-empty list of values")
+    if not value:
+        raise config.rule("expected a non-empty list of values, got an empty list")
+    seen = set()
+    for i, x in enumerate(value):
+        text = yaml_text(float(x) if isinstance(x, int) and not isinstance(x, bool) else x)
+        if text in seen:
+            raise config.error_at((i,), config.rule(f"the value {yaml_text(x)} is listed twice", name_up=1), x)
+        seen.add(text)
+    return value
 
-    what = "a mapping"
 
-    def __init__(self, parts: dict[str, Spec]) -> None:
-        self.parts, self.default = parts, scn.MISSING
+Grid = Annotated[list, PlainValidator(_grid)]
 
-    def check(self, node, path, ctx):
-        if not isinstance(node, MappingNode) or len(node.value) != 1:
-            raise _fail(_loc(node, ctx.file), path, f"expected a mapping with exactly one of: {', '.join(self.parts)}")
-        knode, vnode = node.value[0]
-        kind = Str(choices=tuple(self.parts)).check(knode, path, ctx)
-        sub = _join(path, kind)
-        v = self.parts[kind].check(vnode, sub, ctx)
-        loc = _loc(vnode, ctx.file)
-        if kind == "uniform" and not v[0] < v[1]:
-            raise _fail(loc, sub, f"expected [low, high] with low < high, got [{v[0]:g}, {v[1]:g}]")
-        if kind == "integer" and not v[0] <= v[1]:
-            raise _fail(loc, sub, f"expected [low, high] with low <= high, got [{v[0]}, {v[1]}]")
-        if kind == "normal" and v["min"] is not None and v["max"] is not None and not v["min"] < v["max"]:
-            raise _fail(loc, sub, "min must be below max")
-        return Draw(kind, v, loc)
+
+# ----- distributions (random.draws; also the per-episode draws of the environments, qsmc.envs)
+def _low_below_high(v: tuple) -> tuple:
+    if not v[0] < v[1]:
+        raise config.rule(f"expected [low, high] with low < high, got [{v[0]:g}, {v[1]:g}]")
+    return v
+
+
+def _low_to_high(v: tuple) -> tuple:
+    if not v[0] <= v[1]:
+        raise config.rule(f"expected [low, high] with low <= high, got [{v[0]}, {v[1]}]")
+    return v
+
+
+class UniformDraw(Section):
+    uniform: Annotated[Vec2, AfterValidator(_low_below_high)] = config.key(doc="[low, high)")
+
+
+class IntegerDraw(Section):
+    integer: Annotated[tuple[Int, ...], at.Len(2, 2), AfterValidator(_low_to_high)] = config.key(
+        doc="[low, high], both in")
+
+
+class NormalConfig(Section):
+    mean: Float = config.key()
+    std: Float = config.key(gt=0.0)
+    min: Float | None = config.key(None, "the draw is clipped to it")
+    max: Float | None = config.key(None, "the draw is clipped to it")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "NormalConfig":
+        if self.min is not None and self.max is not None and not self.min < self.max:
+            raise config.rule("min must be below max")
+        return self
+
+
+class NormalDraw(Section):
+    normal: NormalConfig = config.key()
+
+
+class ChoiceDraw(Section):
+    NULL_IS_EMPTY = ("choice",)
+    choice: Annotated[tuple[Any, ...], at.MinLen(1)] = config.key(doc="values, each drawn as often")
 
 
 @dataclass(frozen=True)
 class Draw:
     kind: str  # uniform, normal, integer, choice
-    args: Any
-    loc: Loc
+    args: Any  # uniform, integer: (low, high); normal: its NormalConfig; choice: the values
 
 
-class Seeds(Spec):
+DISTRIBUTIONS: dict[str, type[Section]] = {"uniform": UniformDraw, "integer": IntegerDraw, "normal": NormalDraw,
+                                           "choice": ChoiceDraw}
+
+
+def _distribution(value: Any) -> Draw:
+    if not isinstance(value, dict) or len(value) != 1:
+        raise config.rule(f"expected a mapping with exactly one of: {', '.join(DISTRIBUTIONS)}")
+    (kind, _), = value.items()
+    if kind not in DISTRIBUTIONS:
+        raise config.error_at((), PydanticCustomError("choice", "unknown value {value!r}", {
+            "value": kind, "choices": tuple(DISTRIBUTIONS), "at_key": True}), kind)
+    return Draw(kind, DISTRIBUTIONS[kind].model_validate(value)[kind])
+
+
+Distribution = Annotated[Union[UniformDraw, IntegerDraw, NormalDraw, ChoiceDraw], PlainValidator(_distribution)]
+Draws = paths(Distribution)
+Values = paths(Any)  # set:, assertions' where:
+GridAxes = paths(Grid)
+
+
+class DrawsConfig(RootModel[Draws]):
+    """A file (or mapping) of draws only: the environments' per-episode draws (qsmc.envs)."""
+
+
+# ----- the sweep file
+class SeedRange(Section):
+    start: Int = config.key(0, ge=0)
+    count: Int = config.key(ge=1, le=100_000)
+
+
+_SEED_LIST = TypeAdapter(Annotated[tuple[Annotated[Int, Field(ge=0)], ...], at.MinLen(1)])
+
+
+def _seeds(value: Any) -> list[int]:
     """A list of seeds, or {start, count}."""
-
-    what = "a list of seeds"
-    default = None
-
-    def check(self, node, path, ctx):
-        if isinstance(node, MappingNode):
-            m = Map({"start": Num(0, integer=True, ge=0), "count": Num(integer=True, ge=1, le=100_000)})
-            v = m.check(node, path, ctx)
-            return list(range(v["start"], v["start"] + v["count"]))
-        seeds = ListOf(Num(integer=True, ge=0), min_len=1).check(node, path, ctx)
-        if len(set(seeds)) != len(seeds):
-            raise _fail(_loc(node, ctx.file), path, "a seed is listed twice")
-        return seeds
+    if isinstance(value, dict):
+        r = SeedRange.model_validate(value)
+        return list(range(r.start, r.start + r.count))
+    seeds = list(_SEED_LIST.validate_python([] if value is None else value))
+    if len(set(seeds)) != len(seeds):
+        raise config.rule("a seed is listed twice")
+    return seeds
 
 
-ASSERTION = Map({
-    "controller": Str(choices=KINDS + ("each",), doc="the controller, or each flown controller in turn"),
-    "stat": Str(choices=STATS, doc="success_low/high: the 95 % Wilson interval's bounds"),
-    "metric": Str(None, nullable=True, doc="for median and p90: a row metric"),
-    "at_least": Num(None, nullable=True), "at_most": Num(None, nullable=True),
-    "where": Paths(AnyValue(), doc="only the flights whose axis has this value (or one of a list of values)"),
-}, default_ok=False)
+class AssertionConfig(Section):
+    controller: Literal[KINDS + ("each",)] = config.key(doc="the controller, or each flown controller in turn")
+    stat: Literal[STATS] = config.key(doc="success_low/high: the 95 % Wilson interval's bounds")
+    metric: Str | None = config.key(None, "for median and p90: a row metric")
+    at_least: Float | None = config.key(None)
+    at_most: Float | None = config.key(None)
+    where: Values = config.key({}, "only the flights whose axis has this value (or one of a list of values)")
 
-FIGURE = Map({
-    "x": Str(doc="a grid axis"), "y": Str(None, nullable=True, doc="a second grid axis: a heat map; else a line"),
-    "stat": Str("failure_rate", choices=("failure_rate", "crash_rate", "lost_rate", "success_rate")),
-}, default_ok=False)
 
-# random.draws: {key path: one distribution}; also the per-episode fault draws of the environments (qsmc.envs)
-DRAWS = Paths(OneOf({
-    "uniform": Vec(2), "integer": Vec(2, elem=Num(integer=True)),
-    "normal": Map({"mean": Num(), "std": Num(gt=0.0), "min": Num(None, nullable=True),
-                   "max": Num(None, nullable=True)}),
-    "choice": ListOf(AnyValue(), min_len=1)}))
+class FigureConfig(Section):
+    x: Str = config.key(doc="a grid axis")
+    y: Str | None = config.key(None, "a second grid axis: a heat map; else a line")
+    stat: Literal["failure_rate", "crash_rate", "lost_rate", "success_rate"] = config.key("failure_rate")
 
-SWEEP = Map({
-    "name": Str(None, nullable=True, pattern=(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}", "a name of letters, digits, "
-                                              "'_', '-' and '.'"), doc="defaults to the file name"),
-    "description": Str(""),
-    "scenario": Str(doc="the base scenario, relative to this file"),
-    "controllers": ListOf(Str(choices=KINDS), default=None, min_len=1,
-                          doc="default: the base scenario's compare.controllers"),
-    "set": Paths(AnyValue(), doc="overrides of the base scenario for every flight"),
-    "seeds": Seeds(),
-    "grid": Paths(Grid(), doc="axes: every combination of their values is flown"),
-    "random": Map({
-        "samples": Num(1, integer=True, ge=1, le=1_000_000),
-        "seed": Num(0, integer=True, ge=0),
-        "draws": DRAWS,
-    }),
-    "summary": Map({
-        "metrics": ListOf(Str(), default=["rmse_post", "max_post", "recovery_time"],
-                          doc="the metrics summary.md shows (summary.csv has all)"),
-        "bins": Num(5, integer=True, ge=1, le=100, doc="random axes are summarized in this many bins"),
-    }),
-    "figures": ListOf(FIGURE, default=None),
-    "worst": Map({"k": Num(3, integer=True, ge=0, le=100), "by": Str("max_post")}),
-    "assertions": ListOf(ASSERTION, default=[]),
-})
+
+class RandomConfig(Section):
+    samples: Int = config.key(1, ge=1, le=1_000_000)
+    seed: Int = config.key(0, ge=0)
+    draws: Draws = config.key({})
+
+
+class SummaryConfig(Section):
+    metrics: tuple[Str, ...] = config.key(("rmse_post", "max_post", "recovery_time"),
+                                   "the metrics summary.md shows (summary.csv has all)")
+    bins: Int = config.key(5, "random axes are summarized in this many bins", ge=1, le=100)
+
+
+class WorstConfig(Section):
+    k: Int = config.key(3, ge=0, le=100)
+    by: Str = config.key("max_post")
+
+
+NAME_WHAT = "a name of letters, digits, '_', '-' and '.'"
+
+
+class SweepConfig(Section):
+    """A sweep file (`sweep.load(...).cfg`)."""
+
+    NULL_IS_EMPTY = ("controllers", "figures")
+    name: Annotated[Str, Field(pattern=config.NAME_PATTERN)] | None = config.key(
+        None, "defaults to the file name", json_schema_extra={"pattern_what": NAME_WHAT})
+    description: Str = config.key("")
+    scenario: Str = config.key(doc="the base scenario, relative to this file")
+    controllers: Annotated[tuple[Literal[KINDS], ...], at.MinLen(1)] = config.key(
+        None, "default: the base scenario's compare.controllers")
+    set: Values = config.key({}, "overrides of the base scenario for every flight")
+    seeds: Annotated[Union[SeedRange, tuple[Int, ...]], PlainValidator(_seeds)] = config.key(
+        None, "default: the base scenario's seed")
+    grid: GridAxes = config.key({}, "axes: every combination of their values is flown")
+    random: RandomConfig = config.key(RandomConfig)
+    summary: SummaryConfig = config.key(SummaryConfig)
+    figures: tuple[FigureConfig, ...] = config.key(None, "default: one per grid axis")
+    worst: WorstConfig = config.key(WorstConfig)
+    assertions: tuple[AssertionConfig, ...] = config.key(())
 
 
 # --------------------------------------------------------------------------- values as overrides
@@ -270,7 +320,7 @@ def draw_values(d: Draw, seed: int, path: str, n: int) -> list[Any]:
             lo, hi = d.args
             out.append(lo + min(int(u1 * (hi - lo + 1)), hi - lo))
         elif d.kind == "choice":
-            out.append(d.args[min(int(u1 * len(d.args)), len(d.args) - 1)].value)
+            out.append(d.args[min(int(u1 * len(d.args)), len(d.args) - 1)])
         else:  # normal by Box-Muller, clipped to [min, max]
             a = d.args
             x = a["mean"] + a["std"] * math.sqrt(-2.0 * math.log(1.0 - u1)) * math.cos(2.0 * math.pi * u2)
@@ -310,7 +360,7 @@ class Sweep:
     path: Path
     name: str
     text: str
-    cfg: dict
+    cfg: SweepConfig
     base_path: Path
     base_text: str
     base: Any  # composed base scenario
@@ -385,7 +435,15 @@ def load(path: str | Path, overrides: list[str] = ()) -> Sweep:
     file = str(path)
     text = scn.read_text(path, "sweep")
     root = scn.compose(text, file)
-    cfg = SWEEP.check(root, "", _Ctx(file, root.start_mark.line + 1))
+    cfg = validate(SweepConfig, to_data(root, file), root, file)
+
+    def key_loc(*parts: Any) -> Loc:  # where the key at `parts` is written
+        node, knode, _ = _node_and_key(root, parts)
+        return _loc(knode or node, file)
+
+    def value_loc(*parts: Any) -> Loc:  # where the value at `parts` is written
+        return _loc(_node_and_key(root, parts)[0], file)
+
     name = cfg["name"] or path.stem
     if not _NAME.fullmatch(name) or name in (".", ".."):  # runs/<name>/ must be a folder of its own
         raise ScenarioError(f"{file}: name: the sweep is named after its file, {name!r}, which is not a name of "
@@ -400,18 +458,19 @@ def load(path: str | Path, overrides: list[str] = ()) -> Sweep:
     base = scn.compose(base_text, str(base_path))
     labels: dict[str, tuple[Loc, str]] = {}
     fixed = []
-    for key, (loc, v) in cfg["set"].items():
-        item = f"{key}={yaml_text(_rebased(key, v.value, path))}"
+    for key, v in cfg["set"].items():
+        item = f"{key}={yaml_text(_rebased(key, v, path))}"
         fixed.append(item)
-        labels[f"--set {item}"] = (v.loc, _join("set", key))
+        labels[f"--set {item}"] = (value_loc("set", key), _join("set", key))
     fixed.extend(overrides)
     seen: dict[str, str] = {}
     r = cfg["random"]
     for where, keys in (("set", cfg["set"]), ("grid", cfg["grid"]), ("random.draws", r["draws"])):
-        for key, (loc, _) in keys.items():
+        for key in keys:
             norm = ".".join(map(str, _parse_set(f"{key}=")[0]))
             if norm in seen:
-                raise ScenarioError(f"{loc}: {_join(where, key)}: also in {seen[norm]}; a key is set in one place")
+                raise ScenarioError(f"{key_loc(*where.split('.'), key)}: {_join(where, key)}: also in {seen[norm]}; "
+                                    "a key is set in one place")
             seen[norm] = where
     if r["draws"] == {} and "random" in top:
         raise ScenarioError(f"{_loc(top['random'], file)}: random.draws: no draws given")
@@ -428,24 +487,26 @@ def load(path: str | Path, overrides: list[str] = ()) -> Sweep:
         if problem is not None:
             where = _loc(top["controllers"], file) if "controllers" in top else str(path)
             raise ScenarioError(f"{where}: controllers: {kind}: {problem[1]}")
-    sizes = [(len(values), f"values of {key}") for key, (_, values) in cfg["grid"].items()]
+    sizes = [(len(values), f"values of {key}") for key, values in cfg["grid"].items()]
     sizes += [(r["samples"], "random samples")] if r["draws"] else []
     sizes += [(len(sw.seeds), "seeds"), (len(sw.controllers), "controllers")]
     count = math.prod(n for n, _ in sizes)
     if count > MAX_FLIGHTS:  # before a single flight is built: 10^7 of them would never answer
         raise ScenarioError(f"{file}: {count:,} flights ({' × '.join(f'{n:,} {w}' for n, w in sizes)}) are more "
                             f"than a sweep may hold ({MAX_FLIGHTS:,}); split them into several sweep files")
-    for key, (loc, values) in cfg["grid"].items():
-        vals = [_rebased(key, v.value, path) for v in values]
-        sw.axes.append(Axis(key, "grid", vals, loc, locs=[v.loc for v in values]))
-        for i, (v, x) in enumerate(zip(values, vals)):
-            labels[f"--set {key}={yaml_text(x)}"] = (v.loc, f"{_join('grid', key)}[{i}]")
-    for key, (loc, d) in r["draws"].items():
+    for key, values in cfg["grid"].items():
+        vals = [_rebased(key, v, path) for v in values]
+        locs = [value_loc("grid", key, i) for i in range(len(values))]
+        sw.axes.append(Axis(key, "grid", vals, key_loc("grid", key), locs=locs))
+        for i, (at_i, x) in enumerate(zip(locs, vals)):
+            labels[f"--set {key}={yaml_text(x)}"] = (at_i, f"{_join('grid', key)}[{i}]")
+    for key, d in r["draws"].items():
         values = [_rebased(key, v, path) for v in draw_values(d, r["seed"], key, r["samples"])]
-        sw.axes.append(Axis(key, "random", values, loc, draw=d))
+        sw.axes.append(Axis(key, "random", values, key_loc("random", "draws", key), draw=d))
         for i, v in enumerate(values):
             labels.setdefault(f"--set {key}={yaml_text(v)}",
-                              (d.loc, f"{_join(_join('random', 'draws'), key)} (sample {i} = {yaml_text(v)})"))
+                              (value_loc("random", "draws", key, d.kind),
+                               f"{_join(_join('random', 'draws'), key)} (sample {i} = {yaml_text(v)})"))
     _check_report(sw, root, file)
     return sw
 
@@ -505,13 +566,15 @@ def _check_report(sw: Sweep, root: MappingNode, file: str) -> None:
         if a["controller"] != "each" and a["controller"] not in sw.controllers:
             raise err(["assertions", i, "controller"], f"{a['controller']} is not flown in this sweep "
                       f"(controllers: {', '.join(sw.controllers)})")
-        for key, (loc, v) in a["where"].items():
+        for key, v in a["where"].items():
             if key not in grid:
                 what = "a random axis: where takes grid axes" if key in axes_here else "not a grid axis of this sweep"
-                raise _fail(loc, _join(_join(_join("assertions", i), "where"), key), what)
-            wanted = v.value if isinstance(v.value, list) and not isinstance(grid[key].values[0], list) else [v.value]
+                raise _fail(_loc(_node_and_key(root, ("assertions", i, "where", key))[1], file),
+                            _join(_join(_join("assertions", i), "where"), key), what)
+            wanted = v if isinstance(v, list) and not isinstance(grid[key].values[0], list) else [v]
             known = {yaml_text(x) for x in grid[key].values}
             for w in wanted:
                 if yaml_text(w) not in known:
-                    raise _fail(v.loc, _join(_join(_join("assertions", i), "where"), key),
+                    raise _fail(_loc(_node_and_key(root, ("assertions", i, "where", key))[0], file),
+                                _join(_join(_join("assertions", i), "where"), key),
                                 f"{yaml_text(w)} is not one of the axis's values ({', '.join(sorted(known))})")

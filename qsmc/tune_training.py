@@ -11,12 +11,17 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
+from typing import Annotated, Iterable
 
+import annotated_types as at
+from pydantic import Field
+
+from . import config as c
 from . import scenario
+from .config import Int, Section, Str, Vec2
 from .controllers import registry
 from .scenario import Scenario, ScenarioError
-from .spec import ListOf, Map, Num, Str, Vec, _Ctx
+from .scenario.validating import to_data, validate
 
 OBJECTIVE_VERSION = 1  # part of a study's identity: change it when `flight_cost` changes meaning
 ENGINES = ("local", "ray")
@@ -26,28 +31,45 @@ class TuneError(Exception):
     """A problem with the tuning request; the message is one line."""
 
 
-TRAIN = Map({
-    "scenarios": ListOf(Str(), min_len=1, doc="training scenarios, relative to this file"),
-    "seeds": ListOf(Num(integer=True, ge=0), min_len=1, doc="each scenario flies once per seed"),
-    "draws": ListOf(Map({"key": Str(doc="a --set key path"),
-                         "uniform": Vec(2, elem=Num(), doc="[low, high]"),
-                         "only": ListOf(Str(), default=[], doc="the scenarios (as listed) it applies to; [] = all")},
-                        default_ok=False), default=[],
-                    doc="values drawn per seed (uniform), applied as --set overrides"),
-    "trials": Num(40, integer=True, ge=1, doc="the budget: finished trials"),
-    "sampler_seed": Num(0, integer=True, ge=0),
-    "batch": Num(4, integer=True, ge=1, doc="trials asked at once and flown in parallel"),
-    "startup_trials": Num(10, integer=True, ge=1, doc="TPE's random trials before it models the objective"),
-    "unseeded": ListOf(Str(), default=[], doc="scenarios (as listed) in which a seed changes nothing (no noise, "
-                       "no draw): flown once per trial, at the first seed, and counted once per seed"),
-    "held_out": ListOf(Str(), default=[], doc="scenarios the tuned gains are judged on; never trained on"),
-})
+class TrainDrawConfig(Section):
+    """A value drawn per seed (uniform), applied as a ``--set`` override."""
+
+    key: Str = c.key(doc="a --set key path")
+    uniform: Vec2 = c.key(doc="[low, high]")
+    only: tuple[Str, ...] = c.key((), "the scenarios (as listed) it applies to; [] = all")
+
+
+class TrainConfig(Section):
+    """A training file (`load_training(...).cfg`)."""
+
+    NULL_IS_EMPTY = ("scenarios", "seeds")
+    scenarios: Annotated[tuple[Str, ...], at.MinLen(1)] = c.key(doc="training scenarios, relative to this file")
+    seeds: Annotated[tuple[Annotated[Int, Field(ge=0)], ...], at.MinLen(1)] = c.key(
+        doc="each scenario flies once per seed")
+    draws: tuple[TrainDrawConfig, ...] = c.key((), "values drawn per seed (uniform), applied as --set overrides")
+    trials: Int = c.key(40, "the budget: finished trials", ge=1)
+    sampler_seed: Int = c.key(0, ge=0)
+    batch: Int = c.key(4, "trials asked at once and flown in parallel", ge=1)
+    startup_trials: Int = c.key(10, "TPE's random trials before it models the objective", ge=1)
+    unseeded: tuple[Str, ...] = c.key((), "scenarios (as listed) in which a seed changes nothing (no noise, no "
+                                      "draw): flown once per trial, at the first seed, and counted once per seed")
+    held_out: tuple[Str, ...] = c.key((), "scenarios the tuned gains are judged on; never trained on")
+
+
+TRAIN = TrainConfig
+
+
+def _read(path: Path) -> TrainConfig:
+    """The checked training file at `path` (a one-line ScenarioError on bad input)."""
+    text = scenario.read_text(path, "training")  # the scenario loader's checks: no FIFO, device, huge file
+    root = scenario.compose(text, str(path))
+    return validate(TrainConfig, to_data(root, str(path)), root, str(path))
 
 
 @dataclass
 class Training:
     path: Path
-    cfg: dict
+    cfg: TrainConfig
     flights: list[Scenario]  # one per (scenario, seed), in that order; controller: the file's own
     labels: list[str]  # "<scenario name> seed <s>"
     held_out: list[Path]
@@ -59,9 +81,7 @@ def load_training(path: str | Path, overrides: list[str] = ()) -> Training:
     import numpy as np
 
     path = Path(path)
-    text = scenario.read_text(path, "training")  # the scenario loader's checks: no FIFO, device, huge file
-    root = scenario.compose(text, str(path))
-    cfg = TRAIN.check(root, "", _Ctx(str(path), root.start_mark.line + 1))
+    cfg = _read(path)
     base = path.parent
     flights, labels = [], []
     for i, d in enumerate(cfg["draws"]):
@@ -102,8 +122,7 @@ def load_training(path: str | Path, overrides: list[str] = ()) -> Training:
 def training_files(path: str | Path) -> set[Path]:
     """The training scenario files a training file names (resolved), without building its flights."""
     path = Path(path)
-    root = scenario.compose(scenario.read_text(path, "training"), str(path))
-    cfg = TRAIN.check(root, "", _Ctx(str(path), root.start_mark.line + 1))
+    cfg = _read(path)
     return {(path.parent / p).resolve() for p in cfg["scenarios"]}
 
 

@@ -11,7 +11,7 @@ take-off, tilt > 80°, divergence). `policy.PolicyController` flies an ONNX poli
 
 Episodes: each `reset` draws an episode seed from the environment's generator; from it, the flight's seed
 (noise, wind, sensors) and one value per declared draw (`draws`, the sweep files' ``random.draws`` syntax, parsed
-by `sweep.DRAWS`, drawn by `sweep.draw_values`), applied as ``--set`` overrides of the scenario.
+by `sweep.DrawsConfig`, drawn by `sweep.draw_values`), applied as ``--set`` overrides of the scenario.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from ..controllers import policy
 from ..flightlog import EXTRA_WIDTH, ROW_WIDTH
 from ..logstore import Rows
 from ..plant import BODY
-from ..spec import _Ctx
+from ..scenario.validating import to_data, validate
 
 SCENARIOS = resources.SCENARIOS  # scenarios/ of a checkout, or its copy in an installed wheel
 
@@ -46,8 +46,9 @@ OBSERVE = ("measured", "true")
 
 
 def _draws(draws: dict | str | None) -> tuple[dict[str, sweep.Draw], str]:
-    """The declared draws, parsed by the sweep files' own spec: a mapping {key path: {uniform: [lo, hi]} | ...},
-    or the path of a YAML file holding one. Raises ScenarioError (one line: file, line, key)."""
+    """The declared draws, parsed by the sweep files' own model (`sweep.DrawsConfig`): a mapping
+    {key path: {uniform: [lo, hi]} | ...}, or the path of a YAML file holding one. Raises ScenarioError (one
+    line: file, line, key)."""
     if not draws:
         return {}, ""
     if isinstance(draws, (str, os.PathLike)):
@@ -57,8 +58,8 @@ def _draws(draws: dict | str | None) -> tuple[dict[str, sweep.Draw], str]:
         file = "<draws>"
         text = "".join(f"{sweep.yaml_text(str(k))}: {sweep.yaml_text(v)}\n" for k, v in dict(draws).items())
     root = scn.compose(text, file)
-    parsed = sweep.DRAWS.check(root, "draws", _Ctx(file, root.start_mark.line + 1))
-    return {key: d for key, (_loc, d) in parsed.items()}, file
+    parsed = validate(sweep.DrawsConfig, to_data(root, file), root, file, prefix=("draws",))
+    return dict(parsed.root), file
 
 
 class QuadrotorEnv(gym.Env):

@@ -12,9 +12,8 @@ tables); the YAML rules are `qsmc.spec`. Everything is importable from here, as 
 
 from __future__ import annotations
 
-from ..spec import (  # noqa: F401  (scenario.ScenarioError, ... as before; the specs sweep and tune files use)
-    _NULL_TAG, _STD_TAGS, MAX_DEPTH, MISSING, ListOf, Loc, Map, Num, Record, ScenarioError, Spec, Str, Vec, _Ctx,
-    _fail, _is_null, _join, _loc, _Refused, _show, freeze, one_line,
+from ..spec import (  # noqa: F401  (scenario.ScenarioError, ... as before)
+    _NULL_TAG, _STD_TAGS, MAX_DEPTH, Loc, ScenarioError, _fail, _is_null, _join, _loc, _Refused, _show, one_line,
 )
 from .docs import DOC_BEGIN, DOC_END, json_schema, json_schema_text, reference_table, update_doc  # noqa: F401
 from .loading import *  # noqa: F401,F403

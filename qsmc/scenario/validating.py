@@ -5,11 +5,12 @@ back to the YAML node at its location: one line, ``file:line:col: key.path: mess
 from __future__ import annotations
 
 import difflib
+import math
 import re
 from typing import Any
 
 import yaml
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, RootModel, ValidationError
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from .. import config
@@ -63,7 +64,9 @@ def error_of(e: ValidationError, root: Node, file: str, model: type[BaseModel] =
 
     def where(err: dict) -> tuple:
         node, knode, n = _node_at(root, tuple(err["loc"]))
-        m = (knode or node).start_mark
+        # a missing key is reported after everything written in its mapping (an unknown key there is likelier the
+        # cause: `trails:` for `trials:`)
+        m = node.end_mark if err["type"] == "missing" and n < len(err["loc"]) else (knode or node).start_mark
         return (m.name.startswith("--set"), m.line, m.column)
 
     locs = [tuple(x["loc"]) for x in errors]  # an item's error, not its list's follow-on length error
@@ -86,9 +89,18 @@ def _field(model: type[BaseModel], loc: tuple, data_root: Node) -> Any:
     cls: Any = model
     info = None
     node: Node | None = data_root
+    keyed = None  # the annotation of a mapping's values, when the last field was a {key: value} mapping
+    here: Any = model  # the annotation `cls` came from
+    if issubclass(model, RootModel):  # a file that is one {key path: value} mapping (the environments' draws)
+        here = model.model_fields["root"].annotation
+        cls, keyed = _model_in(here), _mapping_values(here)
     for i, part in enumerate(loc):
         if isinstance(part, int):
             node = node.value[part] if isinstance(node, SequenceNode) and part < len(node.value) else None
+            continue
+        if keyed is not None:  # `part` is a key of a mapping (a sweep file's key paths): on to its value
+            cls, here, keyed, info = _model_in(keyed), keyed, None, None
+            node = _node_at(node, (part,))[0] if isinstance(node, MappingNode) else None
             continue
         if not (isinstance(cls, type) and issubclass(cls, BaseModel)):
             return None
@@ -98,16 +110,42 @@ def _field(model: type[BaseModel], loc: tuple, data_root: Node) -> Any:
             kind = kind_node.value if isinstance(kind_node, ScalarNode) and kind_node is not node else default
             cls = (trajectory_model if cls is config.TrajectoryConfig else controller_model)(kind) or cls
         elif cls is config.CompareGainsConfig:
-            cls = controller_model(part)
+            cls = here = controller_model(part)
             info = None
             node = _node_at(node, (part,))[0] if isinstance(node, MappingNode) else None
             continue
+        if part not in cls.model_fields:  # one of a union's models (a distribution, a profile): the one with `part`
+            cls = next((m for m in _models_in(here) if part in m.model_fields), cls)
         info = cls.model_fields.get(part)
         if info is None:
             return None
-        cls = _model_in(info.annotation)
+        cls, here = _model_in(info.annotation), info.annotation
+        keyed = _mapping_values(info.annotation)
         node = _node_at(node, (part,))[0] if isinstance(node, MappingNode) else None
     return info
+
+
+def _models_in(ann: Any) -> list:
+    """Every model class inside an annotation (the members of a union), in order."""
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return [ann]
+    out = [m for a in getattr(ann, "__args__", ()) or () for m in _models_in(a)]
+    origin = getattr(ann, "__origin__", None)
+    if origin is not None and hasattr(ann, "__metadata__"):
+        out += [m for m in _models_in(origin) if m not in out]
+    return out
+
+
+def _mapping_values(ann: Any) -> Any:
+    """The value annotation of a ``dict[str, X]`` annotation (inside Annotated / Optional), else None."""
+    while hasattr(ann, "__metadata__"):
+        ann = ann.__origin__
+    if getattr(ann, "__origin__", None) is dict:
+        return ann.__args__[1]
+    for a in getattr(ann, "__args__", ()) or ():
+        if a is not type(None) and getattr(a, "__origin__", None) is dict:
+            return a.__args__[1]
+    return None
 
 
 def _model_in(ann: Any) -> Any:
@@ -163,7 +201,7 @@ def message(err: dict, root: Node, file: str, model: type[BaseModel] = config.Sc
     ctx = err.get("ctx") or {}
     node, knode, n = _node_at(root, loc)
     found = n == len(loc)
-    path = _path(prefix + loc)
+    path = _path(prefix + loc[:len(loc) - int(ctx.get("name_up", 0))])  # name_up: named by its container's path
     show = _show(node) if found else repr(err.get("input"))
     at = _loc(node, file)
 
@@ -199,8 +237,14 @@ def message(err: dict, root: Node, file: str, model: type[BaseModel] = config.Sc
         return fail(f"expected {err['msg']}")
     if kind == "refused":
         return fail(str(err["msg"]), at_key=True)
+    if kind == "rule" and ctx.get("at_key"):  # a problem of a mapping's key (a sweep file's key path)
+        return fail(str(err["msg"]), at_key=True)
+    if kind == "expected":  # a value of the wrong shape, said in its own words
+        return fail(f"expected {ctx['what']}, got {show}")
     if kind in ("int_type", "int_parsing", "int_from_float"):
-        return fail(f"expected an integer, got {show}")
+        v = err.get("input")
+        infinite = isinstance(v, float) and not math.isfinite(v)  # .inf, .nan, 1e400 where an integer belongs
+        return fail(f"expected a finite number, got {show}" if infinite else f"expected an integer, got {show}")
     if kind == "finite_number":
         return fail(f"expected a finite number, got {show}")
     if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
