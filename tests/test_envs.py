@@ -148,6 +148,9 @@ def test_draws_use_the_sweep_syntax_and_stay_in_their_ranges() -> None:
                                                       "[low, high] with low < high"),
     ({"faults.rotorz[0].k": {"uniform": [0.0, 0.1]}}, "<draws>:1:1: draws"),
     ({"faults.onset": {"beta": [1, 2]}}, "draws.'faults.onset': unknown value 'beta'"),
+    ({"faults.onset": {"normal": {"mean": 1, "std": 1, "mx": 2}}},
+     "<draws>:1:50: draws.'faults.onset'.normal.mx: unknown key; did you mean 'max'?"),
+    ({"seed": {"uniform": [1, 2]}}, "<draws>:1:1: draws.seed: use the sweep's seeds: for this key"),
 ])
 def test_a_bad_draw_is_one_line_naming_its_key(draws: dict, expect: str) -> None:
     with pytest.raises(scenario.ScenarioError) as e:

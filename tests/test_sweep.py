@@ -205,6 +205,35 @@ BAD = [
     ("grid: {vehicle.mass: [0.41, 3.0]}\n", "s.yaml: flight 4 (vehicle.mass = 3.0): "),
     ("bogus: 1\n", "s.yaml:2:1: bogus: unknown key"),
     ("grid: {faults.onset: !!python/object:os.system [1]}\n", "is not allowed"),
+    # the sweep file's models (sweep.SweepConfig) through the scenario's error adapter: the same lines as the
+    # hand-built specs gave before them
+    ("seeds: {start: 1, cont: 3}\n", "s.yaml:2:19: seeds.cont: unknown key; did you mean 'count'?"),
+    ("seeds: null\n", "s.yaml:2:8: seeds: expected at least 1 items, got 0"),
+    ("controllers: null\n", "s.yaml:2:14: controllers: expected at least 1 items, got 0"),
+    ("random:\n  draws:\n    faults.onset: {normal: {mean: 1, std: 1, mni: 0}}\n",
+     "s.yaml:4:46: random.draws.'faults.onset'.normal.mni: unknown key; did you mean 'min'?"),
+    ("random:\n  draws:\n    faults.onset: {normal: {mean: 1, std: 1, min: 3, max: 2}}\n",
+     "s.yaml:4:28: random.draws.'faults.onset'.normal: min must be below max"),
+    ("random:\n  draws:\n    faults.onset: {integer: [5, 1]}\n",
+     "s.yaml:4:29: random.draws.'faults.onset'.integer: expected [low, high] with low <= high, got [5, 1]"),
+    ("random:\n  draws:\n    faults.onset: {choice: null}\n",
+     "s.yaml:4:28: random.draws.'faults.onset'.choice: expected at least 1 items, got 0"),
+    ("random:\n  draws:\n    faults.onset: {uniform: [1, 2], normal: {mean: 1, std: 1}}\n",
+     "s.yaml:4:19: random.draws.'faults.onset': expected a mapping with exactly one of: uniform, integer, normal, choice"),
+    ("random: {sed: 1}\n", "s.yaml:2:10: random.sed: unknown key; did you mean 'seed'?"),
+    ("random: {samples: .inf}\n", "s.yaml:2:19: random.samples: expected a finite number, got '.inf'"),
+    ("grid: {'faults.onset ': [1]}\n", "s.yaml:2:8: grid.'faults.onset ': the key has spaces around it"),
+    ("grid: {controller: [1]}\n", "s.yaml:2:8: grid.controller: the whole controller block is not an axis"),
+    ("grid: {faults.onset: []}\n", "s.yaml:2:22: grid.'faults.onset': expected a non-empty list of values, got an empty list"),
+    ("grid: {faults.onset: [1, {a: 1}, {a: 1}]}\n", 's.yaml:2:34: grid.\'faults.onset\': the value {"a": 1} is listed twice'),
+    ("set: 3\n", "s.yaml:2:6: set: expected a mapping of scenario key paths, got '3'"),
+    ("name: 'a b'\n", "s.yaml:2:7: name: expected a name of letters, digits, '_', '-' and '.', got 'a b'"),
+    ("summary: {bins: 101}\n", "s.yaml:2:17: summary.bins: must be <= 100, got 101"),
+    ("figures: [{x: a, stat: median}]\n", "s.yaml:2:24: figures[0].stat: unknown value 'median', expected one of "
+     "failure_rate, crash_rate, lost_rate, success_rate"),
+    ("assertions: [{stat: success_rate, at_least: 1}]\n", "s.yaml:2:14: assertions[0].controller: required key is missing"),
+    ("assertions: [{controller: proposed, stat: success_rate, at_least: 1, where: 3}]\n",
+     "s.yaml:2:77: assertions[0].where: expected a mapping of scenario key paths, got '3'"),
 ]
 
 
@@ -220,6 +249,22 @@ def test_bad_sweep_file_is_one_line_exit_2_and_nothing_flown(body: str, message:
     assert err.count("\n") == 1 and err.startswith("qsmc: ") and "Traceback" not in err
     assert message in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_sweep_file_is_a_frozen_pydantic_model(tmp_path: Path) -> None:
+    """The sweep file's keys are pydantic models (issue 21), read as attributes or items, never changed in place;
+    spec.py keeps only the safe loader and its errors."""
+    from pydantic import BaseModel
+
+    from qsmc import spec
+
+    sw = sweep.load(write(tmp_path, SMALL))
+    assert isinstance(sw.cfg, sweep.SweepConfig) and isinstance(sw.cfg, BaseModel)
+    assert sw.cfg.worst.k == sw.cfg["worst"]["k"] == 1 and sw.cfg.seeds == [1, 2] and sw.cfg.random.samples == 1
+    assert sw.cfg.controllers == ("proposed", "tsmc") and sw.cfg.figures is None
+    with pytest.raises(TypeError):
+        sw.cfg.worst["k"] = 5
+    assert not [n for n in ("Spec", "Num", "Str", "Vec", "ListOf", "Map", "Record", "_Ctx") if hasattr(spec, n)]
 
 
 def test_missing_base_scenario_and_bad_command_line(tmp_path: Path, capsys) -> None:

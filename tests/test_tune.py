@@ -183,6 +183,43 @@ def test_bad_training_file_is_one_line_exit_2(tmp_path):
     assert r.stderr.strip().count("\n") == 0 and "train.yaml:10:1: trails: unknown key" in r.stderr
 
 
+TRAIN_BAD = [  # a training file's model (tune_training.TrainConfig) through the scenario's error adapter
+    ("trails: 3\n", "train.yaml:1:1: trails: unknown key; did you mean 'trials'?"),  # before "scenarios is missing"
+    ("seeds: [1]\n", "train.yaml:1:1: scenarios: required key is missing"),
+    ("scenarios: null\nseeds: [1]\n", "train.yaml:1:12: scenarios: expected at least 1 items, got 0"),
+    ("scenarios: [3]\nseeds: [1]\n", "train.yaml:1:13: scenarios[0]: expected a string, got '3'"),
+    ("scenarios: [{B}]\nseeds: [-1]\n", "train.yaml:2:9: seeds[0]: must be >= 0, got -1"),
+    ("scenarios: [{B}]\nseeds: null\n", "train.yaml:2:8: seeds: expected at least 1 items, got 0"),
+    ("scenarios: [{B}]\nseeds: [1]\nbatch: 1.5\n", "train.yaml:3:8: batch: expected an integer, got '1.5'"),
+    ("scenarios: [{B}]\nseeds: [1]\ntrials: .inf\n", "train.yaml:3:9: trials: expected a finite number, got '.inf'"),
+    ("scenarios: [{B}]\nseeds: [1]\nstartup_trials: 0\n", "train.yaml:3:17: startup_trials: must be >= 1, got 0"),
+    ("scenarios: [{B}]\nseeds: [1]\ndraws: [3]\n", "train.yaml:3:9: draws[0]: expected a mapping, got '3'"),
+    ("scenarios: [{B}]\nseeds: [1]\ndraws: [{uniform: [1, 2]}]\n", "train.yaml:3:9: draws[0].key: required key is missing"),
+    ("scenarios: [{B}]\nseeds: [1]\ndraws: [{key: faults.onset, uniform: [1]}]\n",
+     "train.yaml:3:38: draws[0].uniform: expected a list of 2 numbers, got 1 items"),
+    ("scenarios: [{B}]\nseeds: [1]\ndraws: [{key: faults.onset, uniform: [1, 2], bogus: 1}]\n",
+     "train.yaml:3:46: draws[0].bogus: unknown key; allowed: key, uniform, only"),
+    ("scenarios: [{B}]\nseeds: [1]\nheld_out: 3\n", "train.yaml:3:11: held_out: expected a list, got '3'"),
+]
+
+
+@pytest.mark.parametrize("body,message", TRAIN_BAD)
+def test_bad_training_file_names_file_line_and_key(body: str, message: str, tmp_path) -> None:
+    p = tmp_path / "train.yaml"
+    p.write_text(body.replace("{B}", str(TRAIN_SC)), encoding="utf-8")
+    with pytest.raises(ScenarioError) as e:
+        tune.load_training(p)
+    assert message in str(e.value) and "\n" not in str(e.value), str(e.value)
+
+
+def test_training_file_is_a_frozen_pydantic_model(tmp_path) -> None:
+    t = tune.load_training(_train_file(tmp_path))
+    assert isinstance(t.cfg, tune.TRAIN) and t.cfg.trials == t.cfg["trials"] == 6 and t.cfg.seeds == (1, 2)
+    assert t.cfg.draws[0].key == "disturbance.force.x.sine.phase" and t.cfg.draws[0].only == ()
+    with pytest.raises(TypeError):
+        t.cfg["trials"] = 7
+
+
 # --------------------------------------------------------------------------- gains files
 def _gains(tmp: Path, text: str, name: str = "g.yaml") -> Path:
     p = tmp / name
