@@ -2,8 +2,10 @@
 
 Every axis is a ``--set`` path (``faults.rotor_speed[0].delta``) and each of its values becomes exactly
 the override ``--set path=value`` of `scenario.load`, so any scenario key can be swept and every value is
-checked as a scenario value would be. The file itself is checked with the scenario schema's machinery:
-every problem is one line naming the file, line, column and key, and nothing is flown.
+checked as a scenario value would be. The file itself is a pydantic model (`SweepConfig`; its draws, also
+the environments' per-episode draws, `DrawsConfig`), validated through the scenario's error adapter
+(`scenario.validating.validate`): every problem is one line naming the file, line, column and key, and
+nothing is flown.
 
 Flights: every grid point (the product of the ``grid`` axes, in file order, the last fastest) × every
 random sample × every seed × every controller. Random samples are drawn here, before anything flies,

@@ -1,6 +1,11 @@
-"""From a composed YAML tree to a validated `ScenarioConfig`: the tree becomes plain data (scalars constructed by
-PyYAML's safe loader only), pydantic validates it against `qsmc.config`'s models, and each pydantic error is mapped
-back to the YAML node at its location: one line, ``file:line:col: key.path: message``."""
+"""From a composed YAML tree to a validated model: the tree becomes plain data (scalars constructed by PyYAML's safe
+loader only), pydantic validates it against a model, and each pydantic error is mapped back to the YAML node at its
+location: one line, ``file:line:col: key.path: message``.
+
+The models: a scenario's `ScenarioConfig` (qsmc/config.py), a sweep file's `SweepConfig` and the environments'
+draws `DrawsConfig` (qsmc/sweep.py), a training file's `TrainConfig` (qsmc/tune_training.py). Errors the models
+raise themselves: `config.rule` (ctx ``at_key``: at the key's node; ``name_up``: named by the container's path),
+``expected`` (``expected <what>, got <the value as written>``), ``choice``, ``refused``, ``profile``."""
 
 from __future__ import annotations
 
