@@ -29,9 +29,9 @@ from pydantic import AfterValidator, Field, PlainValidator, RootModel, TypeAdapt
 from pydantic_core import PydanticCustomError
 from yaml.nodes import MappingNode
 
-from . import config
+from . import sections
 from . import scenario as scn
-from .config import Float, Int, Section, Str, Vec2
+from .sections import Float, Int, Section, Str, Vec2
 from .controllers import KINDS
 from .scenario import ScenarioError, _parse_set
 from .scenario.validating import _node_at as _node_and_key
@@ -71,18 +71,18 @@ def _strip_label(msg: str, label: str) -> str:
 def _key_problem(key: str, seen: dict[str, str]) -> PydanticCustomError | None:
     """What is wrong with `key` as a key path of this mapping (None: nothing; `seen`: the paths above it)."""
     if key != key.strip():  # 'faults.onset ' would be another key of this mapping, yet the same path
-        return config.rule("the key has spaces around it; write it without them", at_key=True)
+        return sections.rule("the key has spaces around it; write it without them", at_key=True)
     try:
         parts, _ = _parse_set(f"{key}=")
         _check_path(parts, key)
     except ScenarioError as e:
         msg = _strip_label(_strip_label(str(e), f"--set {key}=0"), f"--set {key}=")
-        return config.rule(msg, at_key=True, name_up=int(msg.startswith(key)))  # "faults.onsett: no such key"
+        return sections.rule(msg, at_key=True, name_up=int(msg.startswith(key)))  # "faults.onsett: no such key"
     norm = ".".join(map(str, parts))
     if norm in NOT_AXES:
-        return config.rule(NOT_AXES[norm], at_key=True)
+        return sections.rule(NOT_AXES[norm], at_key=True)
     if norm in seen:
-        return config.rule(f"the same key path as {seen[norm]!r} above", at_key=True)
+        return sections.rule(f"the same key path as {seen[norm]!r} above", at_key=True)
     seen[norm] = key
     return None
 
@@ -102,7 +102,7 @@ def paths(item: Any) -> Any:
             problem = _key_problem(key, seen)
             if problem is not None:
                 values.validate_python({k: value[k] for k in keys[:i]})  # a value above the key fails first
-                raise config.error_at((key,), problem, key)
+                raise sections.error_at((key,), problem, key)
         return values.validate_python(value)
 
     return Annotated[dict[str, item], PlainValidator(check)]
@@ -113,12 +113,12 @@ def _grid(value: Any) -> list[Any]:
     if not isinstance(value, list):
         raise _expected("a non-empty list of values")
     if not value:
-        raise config.rule("expected a non-empty list of values, got an empty list")
+        raise sections.rule("expected a non-empty list of values, got an empty list")
     seen = set()
     for i, x in enumerate(value):
         text = yaml_text(float(x) if isinstance(x, int) and not isinstance(x, bool) else x)
         if text in seen:
-            raise config.error_at((i,), config.rule(f"the value {yaml_text(x)} is listed twice", name_up=1), x)
+            raise sections.error_at((i,), sections.rule(f"the value {yaml_text(x)} is listed twice", name_up=1), x)
         seen.add(text)
     return value
 
@@ -129,45 +129,45 @@ Grid = Annotated[list, PlainValidator(_grid)]
 # ----- distributions (random.draws; also the per-episode draws of the environments, qsmc.envs)
 def _low_below_high(v: tuple) -> tuple:
     if not v[0] < v[1]:
-        raise config.rule(f"expected [low, high] with low < high, got [{v[0]:g}, {v[1]:g}]")
+        raise sections.rule(f"expected [low, high] with low < high, got [{v[0]:g}, {v[1]:g}]")
     return v
 
 
 def _low_to_high(v: tuple) -> tuple:
     if not v[0] <= v[1]:
-        raise config.rule(f"expected [low, high] with low <= high, got [{v[0]}, {v[1]}]")
+        raise sections.rule(f"expected [low, high] with low <= high, got [{v[0]}, {v[1]}]")
     return v
 
 
 class UniformDraw(Section):
-    uniform: Annotated[Vec2, AfterValidator(_low_below_high)] = config.key(doc="[low, high)")
+    uniform: Annotated[Vec2, AfterValidator(_low_below_high)] = sections.key(doc="[low, high)")
 
 
 class IntegerDraw(Section):
-    integer: Annotated[tuple[Int, ...], at.Len(2, 2), AfterValidator(_low_to_high)] = config.key(
+    integer: Annotated[tuple[Int, ...], at.Len(2, 2), AfterValidator(_low_to_high)] = sections.key(
         doc="[low, high], both in")
 
 
 class NormalConfig(Section):
-    mean: Float = config.key()
-    std: Float = config.key(gt=0.0)
-    min: Float | None = config.key(None, "the draw is clipped to it")
-    max: Float | None = config.key(None, "the draw is clipped to it")
+    mean: Float = sections.key()
+    std: Float = sections.key(gt=0.0)
+    min: Float | None = sections.key(None, "the draw is clipped to it")
+    max: Float | None = sections.key(None, "the draw is clipped to it")
 
     @model_validator(mode="after")
     def _ordered(self) -> "NormalConfig":
         if self.min is not None and self.max is not None and not self.min < self.max:
-            raise config.rule("min must be below max")
+            raise sections.rule("min must be below max")
         return self
 
 
 class NormalDraw(Section):
-    normal: NormalConfig = config.key()
+    normal: NormalConfig = sections.key()
 
 
 class ChoiceDraw(Section):
     NULL_IS_EMPTY = ("choice",)
-    choice: Annotated[tuple[Any, ...], at.MinLen(1)] = config.key(doc="values, each drawn as often")
+    choice: Annotated[tuple[Any, ...], at.MinLen(1)] = sections.key(doc="values, each drawn as often")
 
 
 @dataclass(frozen=True)
@@ -182,10 +182,10 @@ DISTRIBUTIONS: dict[str, type[Section]] = {"uniform": UniformDraw, "integer": In
 
 def _distribution(value: Any) -> Draw:
     if not isinstance(value, dict) or len(value) != 1:
-        raise config.rule(f"expected a mapping with exactly one of: {', '.join(DISTRIBUTIONS)}")
+        raise sections.rule(f"expected a mapping with exactly one of: {', '.join(DISTRIBUTIONS)}")
     (kind, _), = value.items()
     if kind not in DISTRIBUTIONS:
-        raise config.error_at((), PydanticCustomError("choice", "unknown value {value!r}", {
+        raise sections.error_at((), PydanticCustomError("choice", "unknown value {value!r}", {
             "value": kind, "choices": tuple(DISTRIBUTIONS), "at_key": True}), kind)
     return Draw(kind, DISTRIBUTIONS[kind].model_validate(value)[kind])
 
@@ -202,8 +202,8 @@ class DrawsConfig(RootModel[Draws]):
 
 # ----- the sweep file
 class SeedRange(Section):
-    start: Int = config.key(0, ge=0)
-    count: Int = config.key(ge=1, le=100_000)
+    start: Int = sections.key(0, ge=0)
+    count: Int = sections.key(ge=1, le=100_000)
 
 
 _SEED_LIST = TypeAdapter(Annotated[tuple[Annotated[Int, Field(ge=0)], ...], at.MinLen(1)])
@@ -216,40 +216,40 @@ def _seeds(value: Any) -> list[int]:
         return list(range(r.start, r.start + r.count))
     seeds = list(_SEED_LIST.validate_python([] if value is None else value))
     if len(set(seeds)) != len(seeds):
-        raise config.rule("a seed is listed twice")
+        raise sections.rule("a seed is listed twice")
     return seeds
 
 
 class AssertionConfig(Section):
-    controller: Literal[KINDS + ("each",)] = config.key(doc="the controller, or each flown controller in turn")
-    stat: Literal[STATS] = config.key(doc="success_low/high: the 95 % Wilson interval's bounds")
-    metric: Str | None = config.key(None, "for median and p90: a row metric")
-    at_least: Float | None = config.key(None)
-    at_most: Float | None = config.key(None)
-    where: Values = config.key({}, "only the flights whose axis has this value (or one of a list of values)")
+    controller: Literal[KINDS + ("each",)] = sections.key(doc="the controller, or each flown controller in turn")
+    stat: Literal[STATS] = sections.key(doc="success_low/high: the 95 % Wilson interval's bounds")
+    metric: Str | None = sections.key(None, "for median and p90: a row metric")
+    at_least: Float | None = sections.key(None)
+    at_most: Float | None = sections.key(None)
+    where: Values = sections.key({}, "only the flights whose axis has this value (or one of a list of values)")
 
 
 class FigureConfig(Section):
-    x: Str = config.key(doc="a grid axis")
-    y: Str | None = config.key(None, "a second grid axis: a heat map; else a line")
-    stat: Literal["failure_rate", "crash_rate", "lost_rate", "success_rate"] = config.key("failure_rate")
+    x: Str = sections.key(doc="a grid axis")
+    y: Str | None = sections.key(None, "a second grid axis: a heat map; else a line")
+    stat: Literal["failure_rate", "crash_rate", "lost_rate", "success_rate"] = sections.key("failure_rate")
 
 
 class RandomConfig(Section):
-    samples: Int = config.key(1, ge=1, le=1_000_000)
-    seed: Int = config.key(0, ge=0)
-    draws: Draws = config.key({})
+    samples: Int = sections.key(1, ge=1, le=1_000_000)
+    seed: Int = sections.key(0, ge=0)
+    draws: Draws = sections.key({})
 
 
 class SummaryConfig(Section):
-    metrics: tuple[Str, ...] = config.key(("rmse_post", "max_post", "recovery_time"),
+    metrics: tuple[Str, ...] = sections.key(("rmse_post", "max_post", "recovery_time"),
                                    "the metrics summary.md shows (summary.csv has all)")
-    bins: Int = config.key(5, "random axes are summarized in this many bins", ge=1, le=100)
+    bins: Int = sections.key(5, "random axes are summarized in this many bins", ge=1, le=100)
 
 
 class WorstConfig(Section):
-    k: Int = config.key(3, ge=0, le=100)
-    by: Str = config.key("max_post")
+    k: Int = sections.key(3, ge=0, le=100)
+    by: Str = sections.key("max_post")
 
 
 NAME_WHAT = "a name of letters, digits, '_', '-' and '.'"
@@ -259,21 +259,21 @@ class SweepConfig(Section):
     """A sweep file (`sweep.load(...).cfg`)."""
 
     NULL_IS_EMPTY = ("controllers", "figures")
-    name: Annotated[Str, Field(pattern=config.NAME_PATTERN)] | None = config.key(
+    name: Annotated[Str, Field(pattern=sections.NAME_PATTERN)] | None = sections.key(
         None, "defaults to the file name", json_schema_extra={"pattern_what": NAME_WHAT})
-    description: Str = config.key("")
-    scenario: Str = config.key(doc="the base scenario, relative to this file")
-    controllers: Annotated[tuple[Literal[KINDS], ...], at.MinLen(1)] = config.key(
+    description: Str = sections.key("")
+    scenario: Str = sections.key(doc="the base scenario, relative to this file")
+    controllers: Annotated[tuple[Literal[KINDS], ...], at.MinLen(1)] = sections.key(
         None, "default: the base scenario's compare.controllers")
-    set: Values = config.key({}, "overrides of the base scenario for every flight")
-    seeds: Annotated[Union[SeedRange, tuple[Int, ...]], PlainValidator(_seeds)] = config.key(
+    set: Values = sections.key({}, "overrides of the base scenario for every flight")
+    seeds: Annotated[Union[SeedRange, tuple[Int, ...]], PlainValidator(_seeds)] = sections.key(
         None, "default: the base scenario's seed")
-    grid: GridAxes = config.key({}, "axes: every combination of their values is flown")
-    random: RandomConfig = config.key(RandomConfig)
-    summary: SummaryConfig = config.key(SummaryConfig)
-    figures: tuple[FigureConfig, ...] = config.key(None, "default: one per grid axis")
-    worst: WorstConfig = config.key(WorstConfig)
-    assertions: tuple[AssertionConfig, ...] = config.key(())
+    grid: GridAxes = sections.key({}, "axes: every combination of their values is flown")
+    random: RandomConfig = sections.key(RandomConfig)
+    summary: SummaryConfig = sections.key(SummaryConfig)
+    figures: tuple[FigureConfig, ...] = sections.key(None, "default: one per grid axis")
+    worst: WorstConfig = sections.key(WorstConfig)
+    assertions: tuple[AssertionConfig, ...] = sections.key(())
 
 
 # --------------------------------------------------------------------------- values as overrides

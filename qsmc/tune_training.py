@@ -16,12 +16,11 @@ from typing import Annotated, Iterable
 import annotated_types as at
 from pydantic import Field
 
-from . import config as c
-from . import scenario
-from .config import Int, Section, Str, Vec2
+from . import scenario, sections
 from .controllers import registry
 from .scenario import Scenario, ScenarioError
 from .scenario.validating import to_data, validate
+from .sections import Int, Section, Str, Vec2
 
 OBJECTIVE_VERSION = 1  # part of a study's identity: change it when `flight_cost` changes meaning
 ENGINES = ("local", "ray")
@@ -34,26 +33,26 @@ class TuneError(Exception):
 class TrainDrawConfig(Section):
     """A value drawn per seed (uniform), applied as a ``--set`` override."""
 
-    key: Str = c.key(doc="a --set key path")
-    uniform: Vec2 = c.key(doc="[low, high]")
-    only: tuple[Str, ...] = c.key((), "the scenarios (as listed) it applies to; [] = all")
+    key: Str = sections.key(doc="a --set key path")
+    uniform: Vec2 = sections.key(doc="[low, high]")
+    only: tuple[Str, ...] = sections.key((), "the scenarios (as listed) it applies to; [] = all")
 
 
 class TrainConfig(Section):
     """A training file (`load_training(...).cfg`)."""
 
     NULL_IS_EMPTY = ("scenarios", "seeds")
-    scenarios: Annotated[tuple[Str, ...], at.MinLen(1)] = c.key(doc="training scenarios, relative to this file")
-    seeds: Annotated[tuple[Annotated[Int, Field(ge=0)], ...], at.MinLen(1)] = c.key(
+    scenarios: Annotated[tuple[Str, ...], at.MinLen(1)] = sections.key(doc="training scenarios, relative to this file")
+    seeds: Annotated[tuple[Annotated[Int, Field(ge=0)], ...], at.MinLen(1)] = sections.key(
         doc="each scenario flies once per seed")
-    draws: tuple[TrainDrawConfig, ...] = c.key((), "values drawn per seed (uniform), applied as --set overrides")
-    trials: Int = c.key(40, "the budget: finished trials", ge=1)
-    sampler_seed: Int = c.key(0, ge=0)
-    batch: Int = c.key(4, "trials asked at once and flown in parallel", ge=1)
-    startup_trials: Int = c.key(10, "TPE's random trials before it models the objective", ge=1)
-    unseeded: tuple[Str, ...] = c.key((), "scenarios (as listed) in which a seed changes nothing (no noise, no "
+    draws: tuple[TrainDrawConfig, ...] = sections.key((), "values drawn per seed (uniform), applied as --set overrides")
+    trials: Int = sections.key(40, "the budget: finished trials", ge=1)
+    sampler_seed: Int = sections.key(0, ge=0)
+    batch: Int = sections.key(4, "trials asked at once and flown in parallel", ge=1)
+    startup_trials: Int = sections.key(10, "TPE's random trials before it models the objective", ge=1)
+    unseeded: tuple[Str, ...] = sections.key((), "scenarios (as listed) in which a seed changes nothing (no noise, no "
                                       "draw): flown once per trial, at the first seed, and counted once per seed")
-    held_out: tuple[Str, ...] = c.key((), "scenarios the tuned gains are judged on; never trained on")
+    held_out: tuple[Str, ...] = sections.key((), "scenarios the tuned gains are judged on; never trained on")
 
 
 TRAIN = TrainConfig
