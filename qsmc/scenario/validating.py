@@ -3,7 +3,7 @@ loader only), pydantic validates it against a model, and each pydantic error is 
 location: one line, ``file:line:col: key.path: message``.
 
 The models: a scenario's `ScenarioConfig` (qsmc/config.py), a sweep file's `SweepConfig` and the environments'
-draws `DrawsConfig` (qsmc/sweep.py), a training file's `TrainConfig` (qsmc/tune_training.py). Errors the models
+draws `DrawsConfig` (qsmc/sweep_file.py), a training file's `TrainConfig` (qsmc/tune_training.py). Errors the models
 raise themselves: `config.rule` (ctx ``at_key``: at the key's node; ``name_up``: named by the container's path),
 ``expected`` (``expected <what>, got <the value as written>``), ``choice``, ``refused``, ``profile``."""
 
