@@ -2,8 +2,10 @@
 
 Every axis is a ``--set`` path (``faults.rotor_speed[0].delta``) and each of its values becomes exactly
 the override ``--set path=value`` of `scenario.load`, so any scenario key can be swept and every value is
-checked as a scenario value would be. The file itself is checked with the scenario schema's machinery:
-every problem is one line naming the file, line, column and key, and nothing is flown.
+checked as a scenario value would be. The file itself is a pydantic model (`sweep_file.SweepConfig`; its draws,
+also the environments' per-episode draws, `sweep_file.DrawsConfig`), validated through the scenario's error adapter
+(`scenario.validating.validate`): every problem is one line naming the file, line, column and key, and
+nothing is flown.
 
 Flights: every grid point (the product of the ``grid`` axes, in file order, the last fastest) × every
 random sample × every seed × every controller. Random samples are drawn here, before anything flies,
@@ -14,7 +16,6 @@ values, and raising ``samples`` keeps the first ones.
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import re
 import zlib
@@ -22,231 +23,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
+from yaml.nodes import MappingNode
 
 from . import scenario as scn
-from .controllers import KINDS
 from .scenario import ScenarioError, _parse_set
-from .spec import ListOf, Loc, Map, Num, Spec, Str, Vec, _Ctx, _fail, _join, _loc, _show
-
-STATS = ("success_rate", "success_low", "success_high", "failure_rate", "crash_rate", "lost_rate", "median", "p90")
-
-
-# --------------------------------------------------------------------------- schema pieces
-class AnyValue(Spec):
-    """Any YAML value; kept as its node (for error locations) and its safe Python value."""
-
-    what = "a value"
-
-    def __init__(self, default: Any = scn.MISSING) -> None:
-        self.default = default
-
-    def check(self, node, path, ctx):
-        return Value(node, ctx.loader.construct_object(node, deep=True), _loc(node, ctx.file))
-
-
-@dataclass(frozen=True)
-class Value:
-    node: Node = field(repr=False, compare=False)
-    value: Any
-    loc: Loc = field(compare=False)
-
-
-class Paths(Spec):
-    """A mapping from ``--set`` key paths (checked against the scenario schema) to values of `item`."""
-
-    what = "a mapping"
-
-    def __init__(self, item: Spec, doc: str = "") -> None:
-        self.item, self.default, self.doc = item, {}, doc
-
-    def check(self, node, path, ctx):
-        if scn._is_null(node):
-            return {}
-        if not isinstance(node, MappingNode):
-            raise _fail(_loc(node, ctx.file), path, f"expected a mapping of scenario key paths, got {_show(node)}")
-        out: dict[str, tuple[Loc, Any]] = {}
-        seen: dict[str, str] = {}
-        for knode, vnode in node.value:
-            if not isinstance(knode, ScalarNode) or knode.tag != "tag:yaml.org,2002:str":
-                raise _fail(_loc(knode, ctx.file), path, "keys must be scenario key paths like faults.onset")
-            key = knode.value
-            kpath = _join(path, key)
-            if key != key.strip():  # 'faults.onset ' would be another key of this mapping, yet the same path
-                raise _fail(_loc(knode, ctx.file), kpath, "the key has spaces around it; write it without them")
-            try:
-                parts, _ = _parse_set(f"{key}=")
-                _check_path(parts, key)
-            except ScenarioError as e:
-                msg = _strip_label(_strip_label(str(e), f"--set {key}=0"), f"--set {key}=")
-                raise _fail(_loc(knode, ctx.file), kpath if not msg.startswith(key) else path, msg) from None
-            norm = ".".join(map(str, parts))
-            if norm in NOT_AXES:
-                raise _fail(_loc(knode, ctx.file), kpath, NOT_AXES[norm])
-            if norm in seen:
-                raise _fail(_loc(knode, ctx.file), kpath, f"the same key path as {seen[norm]!r} above")
-            seen[norm] = key
-            out[key] = (_loc(knode, ctx.file), self.item.check(vnode, kpath, ctx))
-        return out
-
-
-# keys a sweep sets otherwise (its rows have columns of these names): refused in set:, grid: and random.draws
-NOT_AXES = {
-    "seed": "use the sweep's seeds: for this key",
-    "controller.kind": "use the sweep's controllers: for this key",
-    "controller": "the whole controller block is not an axis (its kind is the sweep's controllers:); "
-                  "sweep its gains one key at a time, e.g. controller.attitude.K",
-}
-
-
-def _check_path(parts: list, key: str) -> None:
-    """Raise the scenario's own one-line error if `key` is not a key path of the scenario schema (any list
-    item: whether item [n] exists is checked per flight, against the scenario it edits)."""
-    scn.schema_at(parts, f"--set {key}=")
-
-
-def _strip_label(msg: str, label: str) -> str:
-    return msg[len(label) + 2:] if msg.startswith(label + ": ") else msg
-
-
-class Grid(Spec):
-    """A non-empty list of values."""
-
-    what = "a list"
-
-    def check(self, node, path, ctx):
-        if not isinstance(node, SequenceNode) or not node.value:
-            raise _fail(_loc(node, ctx.file), path, f"expected a non-empty list of values, got "
-                        f"{'an empty list' if isinstance(node, SequenceNode) else _show(node)}")
-        values = [AnyValue().check(c, _join(path, i), ctx) for i, c in enumerate(node.value)]
-        seen = set()
-        for v in values:
-            x = v.value
-            text = yaml_text(float(x) if isinstance(x, int) and not isinstance(x, bool) else x)
-            if text in seen:
-                raise _fail(v.loc, path, f"the value {yaml_text(x)} is listed twice")
-            seen.add(text)
-        return values
-
-
-class OneOf(Spec):
-    """A mapping with exactly one of `parts` (a distribution)."""
-
-    what = "a mapping"
-
-    def __init__(self, parts: dict[str, Spec]) -> None:
-        self.parts, self.default = parts, scn.MISSING
-
-    def check(self, node, path, ctx):
-        if not isinstance(node, MappingNode) or len(node.value) != 1:
-            raise _fail(_loc(node, ctx.file), path, f"expected a mapping with exactly one of: {', '.join(self.parts)}")
-        knode, vnode = node.value[0]
-        kind = Str(choices=tuple(self.parts)).check(knode, path, ctx)
-        sub = _join(path, kind)
-        v = self.parts[kind].check(vnode, sub, ctx)
-        loc = _loc(vnode, ctx.file)
-        if kind == "uniform" and not v[0] < v[1]:
-            raise _fail(loc, sub, f"expected [low, high] with low < high, got [{v[0]:g}, {v[1]:g}]")
-        if kind == "integer" and not v[0] <= v[1]:
-            raise _fail(loc, sub, f"expected [low, high] with low <= high, got [{v[0]}, {v[1]}]")
-        if kind == "normal" and v["min"] is not None and v["max"] is not None and not v["min"] < v["max"]:
-            raise _fail(loc, sub, "min must be below max")
-        return Draw(kind, v, loc)
-
-
-@dataclass(frozen=True)
-class Draw:
-    kind: str  # uniform, normal, integer, choice
-    args: Any
-    loc: Loc
-
-
-class Seeds(Spec):
-    """A list of seeds, or {start, count}."""
-
-    what = "a list of seeds"
-    default = None
-
-    def check(self, node, path, ctx):
-        if isinstance(node, MappingNode):
-            m = Map({"start": Num(0, integer=True, ge=0), "count": Num(integer=True, ge=1, le=100_000)})
-            v = m.check(node, path, ctx)
-            return list(range(v["start"], v["start"] + v["count"]))
-        seeds = ListOf(Num(integer=True, ge=0), min_len=1).check(node, path, ctx)
-        if len(set(seeds)) != len(seeds):
-            raise _fail(_loc(node, ctx.file), path, "a seed is listed twice")
-        return seeds
-
-
-ASSERTION = Map({
-    "controller": Str(choices=KINDS + ("each",), doc="the controller, or each flown controller in turn"),
-    "stat": Str(choices=STATS, doc="success_low/high: the 95 % Wilson interval's bounds"),
-    "metric": Str(None, nullable=True, doc="for median and p90: a row metric"),
-    "at_least": Num(None, nullable=True), "at_most": Num(None, nullable=True),
-    "where": Paths(AnyValue(), doc="only the flights whose axis has this value (or one of a list of values)"),
-}, default_ok=False)
-
-FIGURE = Map({
-    "x": Str(doc="a grid axis"), "y": Str(None, nullable=True, doc="a second grid axis: a heat map; else a line"),
-    "stat": Str("failure_rate", choices=("failure_rate", "crash_rate", "lost_rate", "success_rate")),
-}, default_ok=False)
-
-# random.draws: {key path: one distribution}; also the per-episode fault draws of the environments (qsmc.envs)
-DRAWS = Paths(OneOf({
-    "uniform": Vec(2), "integer": Vec(2, elem=Num(integer=True)),
-    "normal": Map({"mean": Num(), "std": Num(gt=0.0), "min": Num(None, nullable=True),
-                   "max": Num(None, nullable=True)}),
-    "choice": ListOf(AnyValue(), min_len=1)}))
-
-SWEEP = Map({
-    "name": Str(None, nullable=True, pattern=(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}", "a name of letters, digits, "
-                                              "'_', '-' and '.'"), doc="defaults to the file name"),
-    "description": Str(""),
-    "scenario": Str(doc="the base scenario, relative to this file"),
-    "controllers": ListOf(Str(choices=KINDS), default=None, min_len=1,
-                          doc="default: the base scenario's compare.controllers"),
-    "set": Paths(AnyValue(), doc="overrides of the base scenario for every flight"),
-    "seeds": Seeds(),
-    "grid": Paths(Grid(), doc="axes: every combination of their values is flown"),
-    "random": Map({
-        "samples": Num(1, integer=True, ge=1, le=1_000_000),
-        "seed": Num(0, integer=True, ge=0),
-        "draws": DRAWS,
-    }),
-    "summary": Map({
-        "metrics": ListOf(Str(), default=["rmse_post", "max_post", "recovery_time"],
-                          doc="the metrics summary.md shows (summary.csv has all)"),
-        "bins": Num(5, integer=True, ge=1, le=100, doc="random axes are summarized in this many bins"),
-    }),
-    "figures": ListOf(FIGURE, default=None),
-    "worst": Map({"k": Num(3, integer=True, ge=0, le=100), "by": Str("max_post")}),
-    "assertions": ListOf(ASSERTION, default=[]),
-})
-
-
-# --------------------------------------------------------------------------- values as overrides
-def yaml_text(v: Any) -> str:
-    """`v` as YAML flow text that the scenario loader reads back as exactly `v` (floats round-trip)."""
-    if v is None:
-        return "null"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return ".nan"
-        if math.isinf(v):
-            return ".inf" if v > 0 else "-.inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(yaml_text(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{json.dumps(str(k))}: {yaml_text(x)}" for k, x in v.items()) + "}"
-    raise TypeError(f"cannot write {type(v).__name__} as YAML")
-
+from .scenario.validating import _node_at as _node_and_key
+from .scenario.validating import to_data, validate
+from .spec import Loc, _fail, _join, _loc
+from .sweep_file import Draw, DrawsConfig, SweepConfig, yaml_text  # noqa: F401  (sweep.DrawsConfig as before)
 
 # --------------------------------------------------------------------------- random draws
 def _uniforms(seed: int, path: str, n: int) -> list[tuple[float, float]]:
@@ -270,7 +54,7 @@ def draw_values(d: Draw, seed: int, path: str, n: int) -> list[Any]:
             lo, hi = d.args
             out.append(lo + min(int(u1 * (hi - lo + 1)), hi - lo))
         elif d.kind == "choice":
-            out.append(d.args[min(int(u1 * len(d.args)), len(d.args) - 1)].value)
+            out.append(d.args[min(int(u1 * len(d.args)), len(d.args) - 1)])
         else:  # normal by Box-Muller, clipped to [min, max]
             a = d.args
             x = a["mean"] + a["std"] * math.sqrt(-2.0 * math.log(1.0 - u1)) * math.cos(2.0 * math.pi * u2)
@@ -310,7 +94,7 @@ class Sweep:
     path: Path
     name: str
     text: str
-    cfg: dict
+    cfg: SweepConfig
     base_path: Path
     base_text: str
     base: Any  # composed base scenario
@@ -385,7 +169,15 @@ def load(path: str | Path, overrides: list[str] = ()) -> Sweep:
     file = str(path)
     text = scn.read_text(path, "sweep")
     root = scn.compose(text, file)
-    cfg = SWEEP.check(root, "", _Ctx(file, root.start_mark.line + 1))
+    cfg = validate(SweepConfig, to_data(root, file), root, file)
+
+    def key_loc(*parts: Any) -> Loc:  # where the key at `parts` is written
+        node, knode, _ = _node_and_key(root, parts)
+        return _loc(knode or node, file)
+
+    def value_loc(*parts: Any) -> Loc:  # where the value at `parts` is written
+        return _loc(_node_and_key(root, parts)[0], file)
+
     name = cfg["name"] or path.stem
     if not _NAME.fullmatch(name) or name in (".", ".."):  # runs/<name>/ must be a folder of its own
         raise ScenarioError(f"{file}: name: the sweep is named after its file, {name!r}, which is not a name of "
@@ -400,18 +192,19 @@ def load(path: str | Path, overrides: list[str] = ()) -> Sweep:
     base = scn.compose(base_text, str(base_path))
     labels: dict[str, tuple[Loc, str]] = {}
     fixed = []
-    for key, (loc, v) in cfg["set"].items():
-        item = f"{key}={yaml_text(_rebased(key, v.value, path))}"
+    for key, v in cfg["set"].items():
+        item = f"{key}={yaml_text(_rebased(key, v, path))}"
         fixed.append(item)
-        labels[f"--set {item}"] = (v.loc, _join("set", key))
+        labels[f"--set {item}"] = (value_loc("set", key), _join("set", key))
     fixed.extend(overrides)
     seen: dict[str, str] = {}
     r = cfg["random"]
     for where, keys in (("set", cfg["set"]), ("grid", cfg["grid"]), ("random.draws", r["draws"])):
-        for key, (loc, _) in keys.items():
+        for key in keys:
             norm = ".".join(map(str, _parse_set(f"{key}=")[0]))
             if norm in seen:
-                raise ScenarioError(f"{loc}: {_join(where, key)}: also in {seen[norm]}; a key is set in one place")
+                raise ScenarioError(f"{key_loc(*where.split('.'), key)}: {_join(where, key)}: also in {seen[norm]}; "
+                                    "a key is set in one place")
             seen[norm] = where
     if r["draws"] == {} and "random" in top:
         raise ScenarioError(f"{_loc(top['random'], file)}: random.draws: no draws given")
@@ -428,24 +221,26 @@ def load(path: str | Path, overrides: list[str] = ()) -> Sweep:
         if problem is not None:
             where = _loc(top["controllers"], file) if "controllers" in top else str(path)
             raise ScenarioError(f"{where}: controllers: {kind}: {problem[1]}")
-    sizes = [(len(values), f"values of {key}") for key, (_, values) in cfg["grid"].items()]
+    sizes = [(len(values), f"values of {key}") for key, values in cfg["grid"].items()]
     sizes += [(r["samples"], "random samples")] if r["draws"] else []
     sizes += [(len(sw.seeds), "seeds"), (len(sw.controllers), "controllers")]
     count = math.prod(n for n, _ in sizes)
     if count > MAX_FLIGHTS:  # before a single flight is built: 10^7 of them would never answer
         raise ScenarioError(f"{file}: {count:,} flights ({' × '.join(f'{n:,} {w}' for n, w in sizes)}) are more "
                             f"than a sweep may hold ({MAX_FLIGHTS:,}); split them into several sweep files")
-    for key, (loc, values) in cfg["grid"].items():
-        vals = [_rebased(key, v.value, path) for v in values]
-        sw.axes.append(Axis(key, "grid", vals, loc, locs=[v.loc for v in values]))
-        for i, (v, x) in enumerate(zip(values, vals)):
-            labels[f"--set {key}={yaml_text(x)}"] = (v.loc, f"{_join('grid', key)}[{i}]")
-    for key, (loc, d) in r["draws"].items():
+    for key, values in cfg["grid"].items():
+        vals = [_rebased(key, v, path) for v in values]
+        locs = [value_loc("grid", key, i) for i in range(len(values))]
+        sw.axes.append(Axis(key, "grid", vals, key_loc("grid", key), locs=locs))
+        for i, (at_i, x) in enumerate(zip(locs, vals)):
+            labels[f"--set {key}={yaml_text(x)}"] = (at_i, f"{_join('grid', key)}[{i}]")
+    for key, d in r["draws"].items():
         values = [_rebased(key, v, path) for v in draw_values(d, r["seed"], key, r["samples"])]
-        sw.axes.append(Axis(key, "random", values, loc, draw=d))
+        sw.axes.append(Axis(key, "random", values, key_loc("random", "draws", key), draw=d))
         for i, v in enumerate(values):
             labels.setdefault(f"--set {key}={yaml_text(v)}",
-                              (d.loc, f"{_join(_join('random', 'draws'), key)} (sample {i} = {yaml_text(v)})"))
+                              (value_loc("random", "draws", key, d.kind),
+                               f"{_join(_join('random', 'draws'), key)} (sample {i} = {yaml_text(v)})"))
     _check_report(sw, root, file)
     return sw
 
@@ -505,13 +300,15 @@ def _check_report(sw: Sweep, root: MappingNode, file: str) -> None:
         if a["controller"] != "each" and a["controller"] not in sw.controllers:
             raise err(["assertions", i, "controller"], f"{a['controller']} is not flown in this sweep "
                       f"(controllers: {', '.join(sw.controllers)})")
-        for key, (loc, v) in a["where"].items():
+        for key, v in a["where"].items():
             if key not in grid:
                 what = "a random axis: where takes grid axes" if key in axes_here else "not a grid axis of this sweep"
-                raise _fail(loc, _join(_join(_join("assertions", i), "where"), key), what)
-            wanted = v.value if isinstance(v.value, list) and not isinstance(grid[key].values[0], list) else [v.value]
+                raise _fail(_loc(_node_and_key(root, ("assertions", i, "where", key))[1], file),
+                            _join(_join(_join("assertions", i), "where"), key), what)
+            wanted = v if isinstance(v, list) and not isinstance(grid[key].values[0], list) else [v]
             known = {yaml_text(x) for x in grid[key].values}
             for w in wanted:
                 if yaml_text(w) not in known:
-                    raise _fail(v.loc, _join(_join(_join("assertions", i), "where"), key),
+                    raise _fail(_loc(_node_and_key(root, ("assertions", i, "where", key))[0], file),
+                                _join(_join(_join("assertions", i), "where"), key),
                                 f"{yaml_text(w)} is not one of the axis's values ({', '.join(sorted(known))})")
