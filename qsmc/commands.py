@@ -103,15 +103,7 @@ def _output_path(arg: str | None, cfg_rrd: str | None, name: str, rrd_from_cli: 
         if why:
             raise BadInput(f"{where}: {why}; a scenario file writes only .rrd files below the current directory "
                            "(give --out on the command line to write elsewhere)")
-    if arg is None and not path.is_dir():
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise BadInput(f"{where}: cannot create the output directory {path.parent}: {e.strerror}") from None
-    try:
-        output.check_target(path, where, example=str(path / f"{name}.rrd"))
-    except output.OutputError as e:
-        raise BadInput(str(e)) from None
+    _ready(path, where, str(path / f"{name}.rrd"), create=arg is None and not path.is_dir())
     return path
 
 
@@ -321,15 +313,7 @@ def _export_path(arg: str | None, default: Path, fmt: str | None, kind: str, for
         what = KIND_NAMES[found] if found else "not a qsmc export"
         raise BadInput(f"{where}: exists and is {what}; this would replace it by {KIND_NAMES[kind]}: "
                        f"give another --out, or --force to replace it")
-    if arg is None:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise BadInput(f"{where}: cannot create the output directory {path.parent}: {e.strerror}") from None
-    try:
-        output.check_target(path, where, example=str(path / f"flight.{fmt}"))
-    except output.OutputError as e:
-        raise BadInput(str(e)) from None
+    _ready(path, where, str(path / f"flight.{fmt}"), create=arg is None)
     return path, fmt
 
 
@@ -366,4 +350,18 @@ def cmd_tune(args: argparse.Namespace) -> int:
     try:
         return tune.main_tune(args)
     except tune.TuneError as e:
+        raise BadInput(str(e)) from None
+
+
+def _ready(path: Path, where: str, example: str, create: bool) -> None:
+    """An output file's folder made (when `create`: the default path) and the target checked (output.check_target):
+    BadInput naming `where` otherwise."""
+    if create:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise BadInput(f"{where}: cannot create the output directory {path.parent}: {e.strerror}") from None
+    try:
+        output.check_target(path, where, example=example)
+    except output.OutputError as e:
         raise BadInput(str(e)) from None
