@@ -37,8 +37,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import mujoco  # noqa: E402
-from run import raw_floor  # noqa: E402  (benchmarks/run.py: (a) and (a0), the same floor)
+import mujoco  # noqa: E402,F401  (imported before qsmc, as in run.py)
+from run import python_loop_floor, raw_floor  # noqa: E402  (benchmarks/run.py: (a), (a0) and (a2), the same floors)
 
 from qsmc import scenario, sim  # noqa: E402
 
@@ -85,18 +85,8 @@ def main() -> int:
     floor0, *_ = raw_floor(sc, timer=False)
 
     def python_floor() -> None:
-        """(a2), as benchmarks/run.py's: what any per-step Python loop pays, state in, ctrl out, mj_step."""
-        data = mujoco.MjData(model)
-        data.qpos[2] = 0.5
-        xfrc = data.xfrc_applied[1]
-        step = mujoco.mj_step
-        u = [hover] * 4
-        for _ in range(n_floor):
-            x, y, z, qw, qx, qy, qz = data.qpos.tolist()
-            vx, vy, vz, p, q, r = data.qvel.tolist()
-            data.ctrl[:] = u
-            xfrc[:] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-            step(model, data)
+        """(a2), benchmarks/run.py's: what any per-step Python loop pays, state in, ctrl out, mj_step."""
+        python_loop_floor(model, hover, n_floor)
 
     n_steps = int(round(sc.cfg.duration / sc.cfg.sim.timestep))
     every = sim.setup(sc).control_every

@@ -78,6 +78,21 @@ def timer_hook_off():
         hook.value = saved
 
 
+def python_loop_floor(model, hover: float, n_steps: int) -> None:
+    """What any per-step Python loop pays: read the state, write ctrl and xfrc_applied, mj_step (n_steps times)."""
+    data = mujoco.MjData(model)
+    data.qpos[2] = 0.5
+    xfrc = data.xfrc_applied[1]
+    step = mujoco.mj_step
+    u = [hover] * 4
+    for _ in range(n_steps):
+        x, y, z, qw, qx, qy, qz = data.qpos.tolist()  # noqa: F841  (read, as a loop reads the state)
+        vx, vy, vz, p, q, r = data.qvel.tolist()  # noqa: F841
+        data.ctrl[:] = u
+        xfrc[:] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        step(model, data)
+
+
 def raw_floor(sc, timer: bool = True):
     """(a): raw mj_step of the scenario's plant at hover for its duration, as the bindings step it (timer=False:
     their timer hook off); returns (floor, model, plant, hover, n)."""
@@ -149,18 +164,7 @@ def main() -> int:
     floor_no_timer = raw_floor(sc, timer=False)[0]
 
     def python_floor() -> None:
-        """What any per-step Python loop pays: read the state, write ctrl and xfrc_applied, mj_step."""
-        data = mujoco.MjData(model)
-        data.qpos[2] = 0.5
-        xfrc = data.xfrc_applied[1]
-        step = mujoco.mj_step
-        u = [hover] * 4
-        for _ in range(n_steps):
-            x, y, z, qw, qx, qy, qz = data.qpos.tolist()
-            vx, vy, vz, p, q, r = data.qvel.tolist()
-            data.ctrl[:] = u
-            xfrc[:] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-            step(model, data)
+        python_loop_floor(model, hover, n_steps)
 
     loops = set()
 

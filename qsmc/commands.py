@@ -15,15 +15,7 @@ from .exitcodes import BadInput, Exit, output_dir
 EXIT_OK, EXIT_FAILED, EXIT_NO_ASSERTIONS = Exit.OK, Exit.FAILED, Exit.NO_ASSERTIONS
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from . import scenario as scn
-
-    sc = scn.load(resources.scenario_path(args.scenario), args.overrides)
-    if args.controller is not None:
-        try:
-            _check_flyable(sc, [args.controller], f"--controller {args.controller}")
-            sc = scn.for_controller(sc, args.controller)
-        except KeyError as e:
-            raise BadInput(f"--controller {args.controller}: {e.args[0]}") from None
+    sc = _scenario(args.scenario, args.overrides, args.controller)
     from_cli = any(o.split("=", 1)[0].strip() in ("output", "output.rrd") for o in args.overrides)
     out = None if args.no_rrd else _output_path(args.out, sc.cfg.output.rrd, sc.name, from_cli)
     from . import sim  # MuJoCo and NumPy load only once the input is known to be good
@@ -274,15 +266,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     else:
         if args.flight is not None:
             raise BadInput(f"--flight: only for an .rrd; {src} is a scenario")
-        from . import scenario as scn
-
-        sc = scn.load(resources.scenario_path(args.source), args.overrides)
-        if args.controller is not None:
-            try:
-                _check_flyable(sc, [args.controller], f"--controller {args.controller}")
-                sc = scn.for_controller(sc, args.controller)
-            except KeyError as e:
-                raise BadInput(f"--controller {args.controller}: {e.args[0]}") from None
+        sc = _scenario(args.source, args.overrides, args.controller)
         out, fmt = _export_path(args.out, Path("runs") / sc.name, args.format, "log", args.force)
         from . import sim
 
@@ -365,3 +349,18 @@ def _ready(path: Path, where: str, example: str, create: bool) -> None:
         output.check_target(path, where, example=example)
     except output.OutputError as e:
         raise BadInput(str(e)) from None
+
+
+def _scenario(source: str, overrides: list[str], controller: str | None):
+    """The scenario of qsmc run / export (a file, or a shipped one by name), flown by `controller` when given:
+    BadInput (one line) when that controller is unknown or cannot fly it."""
+    from . import scenario as scn
+
+    sc = scn.load(resources.scenario_path(source), overrides)
+    if controller is not None:
+        try:
+            _check_flyable(sc, [controller], f"--controller {controller}")
+            sc = scn.for_controller(sc, controller)
+        except KeyError as e:
+            raise BadInput(f"--controller {controller}: {e.args[0]}") from None
+    return sc
