@@ -29,7 +29,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 def shipped_files() -> list[str]:
     """The files of the top-level folders qsmc reads (qsmc/resources.py's SHIPPED: the MJCF models/, scenarios/,
-    tuned/, policies/), relative to the repository; a folder that is missing is an error, not an empty wheel
+    tuned/, policies/, sweeps/), relative to the repository; a folder that is missing is an error, not an empty wheel
     (MANIFEST.in grafts them into the sdist, so that a wheel built from it has them too)."""
     out = []
     for folder, suffixes in _module("resources").SHIPPED.items():

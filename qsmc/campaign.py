@@ -23,8 +23,8 @@ import sys
 import time
 from pathlib import Path
 
+from . import output, resources
 from . import sweep as sweep_mod
-from . import output
 from .journal import Journal, JournalBusy
 from .journal import read as read_journal
 
@@ -103,7 +103,7 @@ def cmd_sweep(args) -> int:
         raise BadInput(f"--jobs {args.jobs}: must be at least 1")
     if args.address is not None and args.engine != "ray":
         raise BadInput("--address is for --engine ray")
-    sw = sweep_mod.load(args.sweep, args.overrides)
+    sw = sweep_mod.load(resources.sweep_path(args.sweep), args.overrides)  # a file, or a shipped sweep by name
     flights = sw.flights()
     sw.resolve(flights)  # every flight's scenario checked before anything flies
     out = Path(args.out) if args.out else Path("runs") / sw.name

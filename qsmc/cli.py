@@ -118,7 +118,8 @@ def _parser() -> argparse.ArgumentParser:
                                    "envelope figures and an .rrd of the worst flights. Exit 0 if every assertion "
                                    "holds, 1 if one fails or a flight raised, 2 on bad input (nothing flown), 3 if an "
                                    "output file cannot be written.")
-    w.add_argument("sweep", help="sweep YAML file, e.g. sweeps/fault_envelope.yaml")
+    w.add_argument("sweep", help="sweep YAML file, e.g. sweeps/fault_envelope.yaml, or a shipped sweep's name "
+                                 "(loe_envelope_policy)")
     w.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override a value of the base scenario for every flight, e.g. --set duration=5 (repeatable)")
     w.add_argument("--out", metavar="DIR", help="output directory (default: runs/<sweep name>/)")

@@ -25,6 +25,7 @@ from typing import Any
 
 from yaml.nodes import MappingNode
 
+from . import resources
 from . import scenario as scn
 from .scenario import ScenarioError, _parse_set
 from .scenario.validating import _node_at as _node_and_key
@@ -245,13 +246,43 @@ def load(path: str | Path, overrides: list[str] = ()) -> Sweep:
     return sw
 
 
+def _file_field(key: str) -> tuple[bool, str | None]:
+    """(is `key` a file, the kind of shipped file a bare name may name): ``gains_file``, and every controller option
+    whose field says ``file`` (``compare.gains.policy.path``; ``controller.path`` if any registered controller's
+    option of that name is a file), as `scenario.loading` reads them in a scenario file."""
+    from .scenario.registered import controller_model, controller_models
+
+    parts = [p for p in _parse_set(f"{key}=")[0] if isinstance(p, str)]
+    if parts and parts[-1] == "gains_file":
+        return True, None
+    if len(parts) == 4 and parts[:2] == ["compare", "gains"]:
+        models = [controller_model(parts[2])]
+    elif len(parts) == 2 and parts[0] == "controller":
+        models = list(controller_models().values())
+    else:
+        return False, None
+    for m in models:
+        f = m.model_fields.get(parts[-1]) if m is not None else None
+        extra = f.json_schema_extra if f is not None else None
+        if isinstance(extra, dict) and extra.get("file"):
+            return True, extra.get("shipped")
+    return False, None
+
+
 def _rebased(key: str, value: Any, sweep_path: Path) -> Any:
-    """A ``gains_file`` named in the sweep file is relative to the sweep file, as its ``scenario:`` is (a
-    scenario's own gains_file is relative to the scenario; one from the command line's --set to the current
-    directory): the value flown is that path as seen from here."""
-    if key.rsplit(".", 1)[-1] == "gains_file" and isinstance(value, str) and value and not Path(value).is_absolute():
-        return str(sweep_path.parent / value)
-    return value
+    """A file named in the sweep file (a ``gains_file``, a controller's file option such as the policy's ``path``)
+    is relative to the sweep file, as its ``scenario:`` is (a scenario's own files are relative to the scenario;
+    those of the command line's --set to the current directory): the value flown is that path as seen from here.
+    Where no such file is, a bare name names a shipped one as in a scenario (``path: hover_loe_ppo``)."""
+    if not isinstance(value, str) or not value or Path(value).is_absolute():
+        return value
+    is_file, shipped = _file_field(key)
+    if not is_file:
+        return value
+    full = sweep_path.parent / value
+    if shipped and not full.exists():
+        return resources.shipped(shipped, value) or str(full)
+    return str(full)
 
 
 def _check_report(sw: Sweep, root: MappingNode, file: str) -> None:

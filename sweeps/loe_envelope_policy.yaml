@@ -2,8 +2,11 @@
 # (docs/learning.md): one rotor (each of the four in turn) loses k of its thrust and drag torque at an onset
 # drawn in [1, 5] s, from none to beyond the training range (k <= 0.5), on scenarios/hover_loe.yaml (hover at
 # 1 m with the Table 4 model error).
-#   qsmc sweep sweeps/loe_envelope_policy.yaml          (run from the repository root: the policy's path below is
-#                                                 relative to the working directory, as every --set path is)
+#   qsmc sweep loe_envelope_policy          (from any directory, in a checkout or from a wheel: the shipped sweep by
+#                                            name; or its path, sweeps/loe_envelope_policy.yaml)
+# The files this sweep names are relative to it (scenario: ../scenarios/...), as a scenario's own are; the policy is
+# the shipped one by name (policies/hover_loe_ppo.onnx). A --set on the command line is relative to the current
+# directory: qsmc sweep loe_envelope_policy --set compare.gains.policy.path=my_policy.onnx
 name: loe_envelope_policy
 description: >-
   Hover at 1 m (Table 4 model error); rotor 1, 2, 3 or 4 loses k = 0 to 0.8 of its effectiveness at an onset
@@ -13,7 +16,7 @@ description: >-
 scenario: ../scenarios/hover_loe.yaml
 controllers: [proposed, aibs, policy]
 set:
-  compare.gains.policy.path: policies/hover_loe_ppo.onnx
+  compare.gains.policy.path: hover_loe_ppo     # the shipped policy, policies/hover_loe_ppo.onnx
 grid:
   faults.rotors[0].k: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
   faults.rotors[0].rotor: [1, 2, 3, 4]

@@ -493,3 +493,49 @@ def test_a_gains_file_in_a_sweeps_set_is_relative_to_the_sweep_file(tmp_path: Pa
     finally:
         os.chdir(cwd)
     assert [f.spec.scenario.cfg.controller.attitude.k for f in flights] == [321.0, 321.0]
+def _policy_paths(sw: sweep.Sweep) -> set[str]:
+    flights = [f for f in sw.flights() if f.controller == "policy"]
+    sw.resolve(flights)
+    return {f.spec.scenario.cfg.compare.gains["policy"].path for f in flights}
+
+
+def test_a_policy_in_a_sweeps_set_is_relative_to_the_sweep_file_and_a_set_to_the_cwd(tmp_path: Path,
+                                                                                     monkeypatch) -> None:
+    """Issue 25: the policy's path in a sweep's set: resolved against the current directory (only gains_file was
+    rebased); it is relative to the sweep file, as in a scenario, and --set's stays relative to the current one."""
+    from qsmc import resources
+
+    (tmp_path / "sw").mkdir()
+    (tmp_path / "p").mkdir()
+    policy = resources.POLICIES / "hover_loe_ppo.onnx"
+    (tmp_path / "p" / "pol.onnx").write_bytes(policy.read_bytes())
+    p = tmp_path / "sw" / "s.yaml"
+    p.write_text(f"scenario: {ROOT / 'scenarios' / 'hover_loe.yaml'}\ncontrollers: [policy]\n"
+                 "set:\n  compare.gains.policy.path: ../p/pol.onnx\ngrid:\n  faults.onset: [1.0, 2.0]\n")
+    elsewhere = tmp_path / "elsewhere" / "deeper"  # where ../p/pol.onnx is no file
+    elsewhere.mkdir(parents=True)
+    monkeypatch.chdir(elsewhere)
+    rel = Path("..") / ".." / "sw" / "s.yaml"
+    assert {Path(x).resolve() for x in _policy_paths(sweep.load(rel))} == {(tmp_path / "p" / "pol.onnx").resolve()}
+    with pytest.raises(sweep.ScenarioError, match=r"--set compare.gains.policy.path=../p/pol.onnx: .*no such file"):
+        sweep.load(rel, ["compare.gains.policy.path=../p/pol.onnx"])  # the command line's: relative to here, no file
+    monkeypatch.chdir(tmp_path / "p")
+    got = _policy_paths(sweep.load(Path("..") / "sw" / "s.yaml", ["compare.gains.policy.path=pol.onnx"]))
+    assert {Path(x).resolve() for x in got} == {(tmp_path / "p" / "pol.onnx").resolve()}
+
+
+def test_the_shipped_policy_sweep_flies_from_any_directory_by_name(tmp_path: Path, monkeypatch) -> None:
+    """Issue 25: sweeps/loe_envelope_policy.yaml named policies/hover_loe_ppo.onnx relative to the current
+    directory (it only loaded from the repository root); `qsmc sweep NAME` takes a shipped sweep by name."""
+    from qsmc import resources
+
+    monkeypatch.chdir(tmp_path)
+    path = resources.sweep_path("loe_envelope_policy")
+    assert Path(path) == resources.SWEEPS / "loe_envelope_policy.yaml"
+    assert resources.sweep_path("no_such_sweep") == "no_such_sweep"  # the loader then says "no such file"
+    assert _policy_paths(sweep.load(path)) == {str(resources.POLICIES / "hover_loe_ppo.onnx")}
+    assert "loe_envelope_policy" in resources.shipped_sweeps()
+    r = qsmc("sweep", "no_such_sweep", "--dry-run", cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.strip() == "qsmc: no_such_sweep: no such file", r.stderr
+
+

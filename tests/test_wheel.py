@@ -1,7 +1,8 @@
 """Issue 25: an installed wheel (not editable, run from another directory) finds what qsmc ships: the MJCF, the
 default scenarios (the environments', ``qsmc run hexagon_fault`` by name, the report's cases), the presets' tuned
-gains and the trained policy; qsmc/resources.py resolves each from the package, where setup.py copied them from
-the repository's top-level folders (the one copy in git)."""
+gains, the trained policy and the sweep files (``qsmc sweep loe_envelope_policy`` by name, its policy by name);
+qsmc/resources.py resolves each from the package, where setup.py copied them from the repository's top-level
+folders (the one copy in git)."""
 
 from __future__ import annotations
 
@@ -24,16 +25,21 @@ CHECKS = r"""
 import json, sys
 import gymnasium
 import qsmc, qsmc.envs
-from qsmc import airframes, report, resources, scenario, tune
+from qsmc import airframes, report, resources, scenario, sweep, tune
 env = gymnasium.make("qsmc/Hover-v0")
 obs, _ = env.reset(seed=1)
 cf = scenario.loads("vehicle: {preset: crazyflie2}\nduration: 1\n", "p.yaml")
 training = tune.load_training(resources.TUNED / "train.yaml")
+sw = sweep.load(resources.sweep_path("loe_envelope_policy"))  # a shipped sweep by name; its policy by name too
+policy_flights = [f for f in sw.flights() if f.controller == "policy"][:1]
+sw.resolve(policy_flights)
 print(json.dumps({
     "qsmc": qsmc.__file__, "checkout": str(resources.CHECKOUT), "env": str(env.unwrapped.scenario.path),
     "obs": len(obs), "crazyflie2": cf.cfg["controller"]["gains_file"], "train": len(training.flights),
     "cases": all((report.ROOT / c.scenario).is_file() for c in report.CASES),
     "docs": str(report.default_docs()), "policy": str(resources.POLICIES / "hover_loe_ppo.onnx"),
+    "sweep": str(sw.path), "sweep_base": str(sw.base_path.resolve()),
+    "sweep_policy": policy_flights[0].spec.scenario.cfg.compare.gains["policy"].path,
 }))
 """
 
@@ -87,4 +93,9 @@ def test_a_wheel_installed_elsewhere_finds_the_shipped_files(tmp_path: Path) -> 
                        capture_output=True, text=True, cwd=here, env=env, timeout=300)
     assert r.returncode in (0, 1, 5) and "hover_loe: policy, 0.50 s flown" in r.stdout, r.stdout + r.stderr
     assert Path(got["policy"]).is_file() and Path(got["policy"]).is_relative_to(pkg), got
+    assert Path(got["sweep"]) == pkg / "sweeps" / "loe_envelope_policy.yaml", got  # the sweeps ship beside scenarios/
+    assert Path(got["sweep_base"]) == pkg / "scenarios" / "hover_loe.yaml" and got["sweep_policy"] == got["policy"], got
+    r = subprocess.run([qsmc, "sweep", "loe_envelope_policy", "--dry-run"], capture_output=True, text=True, cwd=here,
+                       env=env, timeout=300)  # by name, as qsmc run takes a scenario
+    assert r.returncode == 0 and "loe_envelope_policy: 216 flights" in r.stdout, r.stdout + r.stderr
     assert not any(here.iterdir())  # nothing written but where asked
