@@ -7,17 +7,23 @@
                    action), per policy period
   (c) env.step:    `QuadrotorEnv.step` with a constant action, per step (resets excluded; (r) is the reset): the
                    compiled plant with the action controller in C, pausing once per step (`QuadrotorEnv.loop`)
-  (v) vector:      `gymnasium.vector.AsyncVectorEnv` with 1 and with 2 worker processes, total steps per second
+  (v) vector:      total env steps per second of the in-process env.step, Gymnasium's `SyncVectorEnv` (2 envs) and
+                   `AsyncVectorEnv` (1 and 2 worker processes, one env each), and `qsmc.envs.QuadrotorVectorEnv`
+                   (1 env on 1 worker, 2 on 2; --plants envs in this process, on 1 worker, on 2 workers), one of
+                   each per round, interleaved; ratios are medians of per-round ratios, each naming what "one
+                   worker" is; (z) 1 and 2 processes stepping their own env with no messages at all, the ceiling
+                   the shared machine gives 2 workers in that round (others' work takes cores)
 
 (a), (b), (c) run interleaved, one of each per round; the ratios are the medians of the per-round ratios (on a
 shared machine whose speed drifts within seconds, ratios of separately measured medians are not reliable).
-Usage: python benchmarks/envs.py [--repeat 5] [--steps 300] [--timestep 0.001] [--no-vector]
+Usage: python benchmarks/envs.py [--repeat 5] [--steps 300] [--timestep 0.001] [--plants 8] [--no-vector]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import multiprocessing as mp
 import statistics
 import time
 import warnings
@@ -26,11 +32,42 @@ import mujoco
 import numpy as np
 
 
+def _alone(overrides: list[str], steps: int, barrier, out) -> None:
+    """One process stepping its own env, no messages: (z), what the machine gives k processes at this moment."""
+    from qsmc.envs import QuadrotorEnv
+
+    warnings.filterwarnings("ignore")
+    env = QuadrotorEnv(None, overrides=overrides, terminate_lost=False)
+    env.reset(seed=0)
+    action = np.array([0.065, 0.0, 0.0, 0.0], np.float32)
+    for _ in range(20):
+        env.step(action)
+    barrier.wait()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(action)
+    out.put(steps / (time.perf_counter() - t0))
+
+
+def alone(k: int, overrides: list[str], steps: int) -> float:
+    """(z): k processes each stepping its own env at once, no messages: total env steps/s (the ceiling of any
+    vector env of k workers on this machine, now; others' work takes cores)."""
+    barrier, out = mp.Barrier(k), mp.Queue()
+    procs = [mp.Process(target=_alone, args=(overrides, steps, barrier, out)) for _ in range(k)]
+    for p in procs:
+        p.start()
+    total = sum(out.get() for _ in procs)
+    for p in procs:
+        p.join()
+    return total
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--steps", type=int, default=300, help="env steps per timing (policy steps at 100 Hz)")
     ap.add_argument("--timestep", type=float, default=0.001, help="physics step, s (the control rate follows)")
+    ap.add_argument("--plants", type=int, default=8, help="plants of the QuadrotorVectorEnv rows (v)")
     ap.add_argument("--no-vector", action="store_true")
     a = ap.parse_args()
     warnings.filterwarnings("ignore")
@@ -39,7 +76,7 @@ def main() -> None:
     import qsmc.envs
     from qsmc import sim
     from qsmc.controllers import policy
-    from qsmc.envs import QuadrotorEnv
+    from qsmc.envs import QuadrotorEnv, QuadrotorVectorEnv
     from qsmc.flightlog import EXTRA_WIDTH, ROW_WIDTH
     from qsmc.logstore import Rows
     from qsmc.plant import BODY
@@ -105,24 +142,70 @@ def main() -> None:
     print(f"  (r) reset:                 {t_reset * 1e3:8.1f} ms")
     if a.no_vector:
         return
-    fns = lambda k: [lambda: gymnasium.make("qsmc/Hover-v0", overrides=overrides, draws=None, terminate_lost=False)  # noqa: E731
-                     for _ in range(k)]
-    rates = {}
-    for k in (1, 2, 1, 2):
-        venv = gymnasium.vector.AsyncVectorEnv(fns(k))
+    make = lambda: gymnasium.make("qsmc/Hover-v0", overrides=overrides, draws=None, terminate_lost=False)  # noqa: E731
+    kw = dict(overrides=overrides, draws=None, terminate_lost=False)
+    venvs = {  # name: (vector env, plants); every one made once, its workers idle (blocked on a pipe) between timings
+        "sync2": (gymnasium.vector.SyncVectorEnv([make, make]), 2),
+        "async1": (gymnasium.vector.AsyncVectorEnv([make]), 1),
+        "async2": (gymnasium.vector.AsyncVectorEnv([make, make]), 2),
+        "q1w1": (QuadrotorVectorEnv(1, workers=1, **kw), 1),
+        "q2w2": (QuadrotorVectorEnv(2, workers=2, **kw), 2),
+        f"q{a.plants}w0": (QuadrotorVectorEnv(a.plants, workers=0, **kw), a.plants),
+        f"q{a.plants}w1": (QuadrotorVectorEnv(a.plants, workers=1, **kw), a.plants),
+        f"q{a.plants}w2": (QuadrotorVectorEnv(a.plants, workers=2, **kw), a.plants),
+    }
+    for venv, k in venvs.values():
         venv.reset(seed=list(range(k)))
-        acts = np.tile(action, (k, 1))
         for _ in range(20):
-            venv.step(acts)
+            venv.step(np.tile(action, (k, 1)))
+
+    def t_vec(name: str) -> float:  # total env steps per second
+        venv, k = venvs[name]
+        acts = np.tile(action, (k, 1))
         t0 = time.perf_counter()
         for _ in range(a.steps):
             venv.step(acts)
-        rates.setdefault(k, []).append(k * a.steps / (time.perf_counter() - t0))
-        venv.close()
-    r1, r2 = max(rates[1]), max(rates[2])
-    print(f"  (v) AsyncVectorEnv: 1 worker {r1:7.0f} steps/s, 2 workers {r2:7.0f} steps/s: x{r2 / r1:.2f} "
-          f"(best of 2 each; target >= 1.6: {'met' if r2 / r1 >= 1.6 else 'NOT met'})")
+        return k * a.steps / (time.perf_counter() - t0)
 
+    rates: dict[str, list[float]] = {"env": [], "alone1": [], "alone2": []}
+    for _ in range(a.repeat):  # one of each per round, interleaved
+        rates["env"].append(1.0 / t_env())
+        for name in venvs:
+            rates.setdefault(name, []).append(t_vec(name))
+        rates["alone1"].append(alone(1, overrides, a.plants * a.steps // 2))
+        rates["alone2"].append(alone(2, overrides, a.plants * a.steps // 2))
+    for venv, _ in venvs.values():
+        venv.close()
+
+    def ratio(x: str, y: str) -> float:  # the median of the per-round ratios
+        return statistics.median(p / q for p, q in zip(rates[x], rates[y]))
+
+    m = {k: statistics.median(v) for k, v in rates.items()}
+    n = a.plants
+    print(f"  (v) vector envs, total env steps/s (medians of {a.repeat} interleaved rounds):")
+    print(f"      in-process env.step              {m['env']:7.0f}")
+    print(f"      SyncVectorEnv, 2 envs            {m['sync2']:7.0f}")
+    print(f"      AsyncVectorEnv, 1 worker         {m['async1']:7.0f}")
+    print(f"      AsyncVectorEnv, 2 workers        {m['async2']:7.0f}")
+    print(f"      QuadrotorVectorEnv 1 env, 1 worker   {m['q1w1']:7.0f}")
+    print(f"      QuadrotorVectorEnv 2 envs, 2 workers {m['q2w2']:7.0f}")
+    print(f"      QuadrotorVectorEnv {n} envs, in this process {m[f'q{n}w0']:7.0f}")
+    print(f"      QuadrotorVectorEnv {n} envs, 1 worker   {m[f'q{n}w1']:7.0f}")
+    print(f"      QuadrotorVectorEnv {n} envs, 2 workers  {m[f'q{n}w2']:7.0f}")
+    print(f"      (z) 1 process alone, no messages     {m['alone1']:7.0f}")
+    print(f"      (z) 2 processes alone, no messages   {m['alone2']:7.0f}   (the machine's ceiling now: "
+          f"x{ratio('alone2', 'alone1'):.2f})")
+    verdict = lambda r: "met" if r >= 1.6 else "NOT met"  # noqa: E731
+    for label, x, y in (("AsyncVectorEnv, 2 workers / 1 (a worker: one process, one env)", "async2", "async1"),
+                        ("QuadrotorVectorEnv, 2 workers / 1 (a worker: one process, one env)", "q2w2", "q1w1"),
+                        (f"QuadrotorVectorEnv, {n} envs, 2 workers / 1 (a worker: one process, all {n} envs)",
+                         f"q{n}w2", f"q{n}w1"),
+                        (f"QuadrotorVectorEnv, {n} envs, 2 workers / this process alone", f"q{n}w2", f"q{n}w0"),
+                        (f"QuadrotorVectorEnv, {n} envs, 2 workers / one in-process env.step", f"q{n}w2", "env")):
+        r = ratio(x, y)
+        print(f"      {label}: x{r:.2f} (target >= 1.6: {verdict(r)})")
+    print(f"      one async worker's round trip: {1e6 / m['async1'] - 1e6 / m['env']:.0f} us beyond the step; "
+          f"QuadrotorVectorEnv's: {1e6 / m['q1w1'] - 1e6 / m['env']:.0f} us")
 
 if __name__ == "__main__":
     main()

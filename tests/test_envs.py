@@ -250,6 +250,48 @@ def test_vector_envs_step_what_single_envs_step(vector: str) -> None:
         assert np.array_equal(o, obs[i]) and r == rewards[i]
 
 
+def _flown(venv, steps: int = 12) -> list:
+    """Everything a vector env returns over `steps` random actions from reset(seed=5), infos as text."""
+    rng = np.random.default_rng(0)
+    try:
+        obs, infos = venv.reset(seed=5)
+        out = [obs, repr(infos)]
+        for _ in range(steps):
+            o, r, te, tu, inf = venv.step(rng.uniform(-0.3, 0.3, (venv.num_envs, 4)).astype(np.float32))
+            out += [o, r, te, tu, repr(inf)]
+    finally:
+        venv.close()
+    return out
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_the_qsmc_vector_env_is_a_sync_vector_env_bit_for_bit(workers: int) -> None:
+    """Issue 25 (round 8): `QuadrotorVectorEnv` (N plants in this process, or split over worker processes, one
+    message per worker and step) returns what Gymnasium's SyncVectorEnv of the same envs does, through episodes that
+    end (0.05 s: 5 steps) and autoreset on the next step, infos included."""
+    short = {"overrides": ["duration=0.05"]}
+    sync = gymnasium.vector.SyncVectorEnv([lambda: gymnasium.make("qsmc/Hover-v0", **short) for _ in range(3)])
+    want = _flown(sync)
+    venv = gymnasium.make_vec("qsmc/Hover-v0", 3, workers=workers, **short)  # the registered vector_entry_point
+    assert isinstance(venv.unwrapped, qsmc.envs.QuadrotorVectorEnv) and venv.metadata["autoreset_mode"].value == \
+        "NextStep"
+    procs = list(venv.unwrapped._procs)
+    assert len(procs) == workers
+    got = _flown(venv)
+    assert any(x.any() for x in want[5::5]), "no episode was truncated: the autoreset was not exercised"
+    assert len(got) == len(want) and all(np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b
+                                         for a, b in zip(want, got))
+    assert not any(p.is_alive() for p in procs)  # close() ended the workers
+
+
+def test_the_qsmc_vector_env_refuses_bad_input_in_the_callers_process() -> None:
+    with pytest.raises(scenario.ScenarioError, match="no_such_key"):
+        qsmc.envs.QuadrotorVectorEnv(2, workers=2, overrides=["no_such_key=1"])
+    with pytest.raises(ValueError, match="workers must be"):
+        qsmc.envs.QuadrotorVectorEnv(2, workers=3)
+    assert gymnasium.make_vec("qsmc/Hover-v0", 2, vectorization_mode="async").num_envs == 2  # Gymnasium's, still
+
+
 # --------------------------------------------------------------------------- a policy is a controller
 def test_a_tiny_onnx_policy_flies_in_qsmc_run(tmp_path: Path) -> None:
     p = linear_policy(tmp_path / "hover.onnx")

@@ -6,6 +6,7 @@ Importing this module registers them with Gymnasium, each with its `entry_point`
     env = gymnasium.make("qsmc/Hover-v0")                     # scenarios/hover_loe.yaml, LoE drawn per episode
     env = gymnasium.make("qsmc/Track-v0", action="rates")     # scenarios/hexagon_fault.yaml
     env = gymnasium.make("qsmc.envs:qsmc/Hover-v0")           # the same, importing this module on the way
+    venv = gymnasium.make_vec("qsmc/Hover-v0", num_envs=8, workers=2)   # QuadrotorVectorEnv: 8 plants, 2 processes
 
 Every keyword of `QuadrotorEnv` passes through `gymnasium.make`.
 """
@@ -15,8 +16,9 @@ from __future__ import annotations
 import gymnasium
 
 from .quadrotor import OBSERVE, REWARD, QuadrotorEnv
+from .vector import QuadrotorVectorEnv
 
-__all__ = ["QuadrotorEnv", "REWARD", "OBSERVE", "HOVER_DRAWS", "register"]
+__all__ = ["QuadrotorEnv", "QuadrotorVectorEnv", "REWARD", "OBSERVE", "HOVER_DRAWS", "register"]
 
 # Hover-v0's default faults: one rotor, chosen per episode, loses k of its effectiveness at a random onset
 HOVER_DRAWS = {
@@ -32,7 +34,7 @@ def register() -> None:
                            ("qsmc/Track-v0", {"default_scenario": "hexagon_fault.yaml"})):
         if env_id not in gymnasium.registry:
             gymnasium.register(env_id, entry_point="qsmc.envs.quadrotor:QuadrotorEnv", kwargs=kwargs,
-                               disable_env_checker=False)
+                               vector_entry_point="qsmc.envs.vector:QuadrotorVectorEnv", disable_env_checker=False)
 
 
 register()
