@@ -9,7 +9,8 @@
                    compiled plant with the action controller in C, pausing once per step (`QuadrotorEnv.loop`)
   (v) vector:      total env steps per second of the in-process env.step, Gymnasium's `SyncVectorEnv` (2 envs) and
                    `AsyncVectorEnv` (1 and 2 worker processes, one env each), and `qsmc.envs.QuadrotorVectorEnv`
-                   (1 env on 1 worker, 2 on 2; --plants envs in this process, on 1 worker, on 2 workers), one of
+                   (1 env on 1 worker, 2 on 2; --plants envs in this process, on 1 worker, on 2 workers, and in
+                   this process and 1 worker at once, `local=True`), one of
                    each per round, interleaved; ratios are medians of per-round ratios, each naming what "one
                    worker" is; (z) 1 and 2 processes stepping their own env with no messages at all, the ceiling
                    the shared machine gives 2 workers in that round (others' work takes cores)
@@ -153,6 +154,7 @@ def main() -> None:
         f"q{a.plants}w0": (QuadrotorVectorEnv(a.plants, workers=0, **kw), a.plants),
         f"q{a.plants}w1": (QuadrotorVectorEnv(a.plants, workers=1, **kw), a.plants),
         f"q{a.plants}w2": (QuadrotorVectorEnv(a.plants, workers=2, **kw), a.plants),
+        f"q{a.plants}w1l": (QuadrotorVectorEnv(a.plants, workers=1, local=True, **kw), a.plants),
     }
     for venv, k in venvs.values():
         venv.reset(seed=list(range(k)))
@@ -192,6 +194,7 @@ def main() -> None:
     print(f"      QuadrotorVectorEnv {n} envs, in this process {m[f'q{n}w0']:7.0f}")
     print(f"      QuadrotorVectorEnv {n} envs, 1 worker   {m[f'q{n}w1']:7.0f}")
     print(f"      QuadrotorVectorEnv {n} envs, 2 workers  {m[f'q{n}w2']:7.0f}")
+    print(f"      QuadrotorVectorEnv {n} envs, this process + 1 worker  {m[f'q{n}w1l']:7.0f}")
     print(f"      (z) 1 process alone, no messages     {m['alone1']:7.0f}")
     print(f"      (z) 2 processes alone, no messages   {m['alone2']:7.0f}   (the machine's ceiling now: "
           f"x{ratio('alone2', 'alone1'):.2f})")
@@ -201,6 +204,8 @@ def main() -> None:
                         (f"QuadrotorVectorEnv, {n} envs, 2 workers / 1 (a worker: one process, all {n} envs)",
                          f"q{n}w2", f"q{n}w1"),
                         (f"QuadrotorVectorEnv, {n} envs, 2 workers / this process alone", f"q{n}w2", f"q{n}w0"),
+                        (f"QuadrotorVectorEnv, {n} envs, this process + 1 worker / this process alone",
+                         f"q{n}w1l", f"q{n}w0"),
                         (f"QuadrotorVectorEnv, {n} envs, 2 workers / one in-process env.step", f"q{n}w2", "env")):
         r = ratio(x, y)
         print(f"      {label}: x{r:.2f} (target >= 1.6: {verdict(r)})")

@@ -264,15 +264,15 @@ def _flown(venv, steps: int = 12) -> list:
     return out
 
 
-@pytest.mark.parametrize("workers", [0, 2])
-def test_the_qsmc_vector_env_is_a_sync_vector_env_bit_for_bit(workers: int) -> None:
+@pytest.mark.parametrize("workers, local", [(0, False), (2, False), (1, True)])
+def test_the_qsmc_vector_env_is_a_sync_vector_env_bit_for_bit(workers: int, local: bool) -> None:
     """Issue 25 (round 8): `QuadrotorVectorEnv` (N plants in this process, or split over worker processes, one
     message per worker and step) returns what Gymnasium's SyncVectorEnv of the same envs does, through episodes that
     end (0.05 s: 5 steps) and autoreset on the next step, infos included."""
     short = {"overrides": ["duration=0.05"]}
     sync = gymnasium.vector.SyncVectorEnv([lambda: gymnasium.make("qsmc/Hover-v0", **short) for _ in range(3)])
     want = _flown(sync)
-    venv = gymnasium.make_vec("qsmc/Hover-v0", 3, workers=workers, **short)  # the registered vector_entry_point
+    venv = gymnasium.make_vec("qsmc/Hover-v0", 3, workers=workers, local=local, **short)  # the vector_entry_point
     assert isinstance(venv.unwrapped, qsmc.envs.QuadrotorVectorEnv) and venv.metadata["autoreset_mode"].value == \
         "NextStep"
     procs = list(venv.unwrapped._procs)
@@ -289,6 +289,8 @@ def test_the_qsmc_vector_env_refuses_bad_input_in_the_callers_process() -> None:
         qsmc.envs.QuadrotorVectorEnv(2, workers=2, overrides=["no_such_key=1"])
     with pytest.raises(ValueError, match="workers must be"):
         qsmc.envs.QuadrotorVectorEnv(2, workers=3)
+    with pytest.raises(ValueError, match="workers must be 0 .in this process. to 1 for 2 envs with local=True"):
+        qsmc.envs.QuadrotorVectorEnv(2, workers=2, local=True)
     assert gymnasium.make_vec("qsmc/Hover-v0", 2, vectorization_mode="async").num_envs == 2  # Gymnasium's, still
 
 

@@ -79,7 +79,12 @@ def _windup(i: float) -> float:
 class ActionController:
     """A controller that flies a given action (`self.action`, set before each update): the environment sets it
     from the agent, `PolicyController` from its policy. Its OUTPUT is a wrench (action `rates`) or the rotor speeds
-    (action `rotors`), by the controller interface of `controllers.base`."""
+    (action `rotors`), by the controller interface of `controllers.base`.
+
+    On the compiled plant (`plantloop.plant_steps`, the environment's `loop == "plant"`) its rate loop runs in C
+    from this object's action and integrals as constructed: the flight (its log, the environment's observations) is
+    bit-identical to the Python loop's, but this object's own ``ix``, ``iy``, ``iz`` and ``telemetry`` are not
+    updated as it flies (the log's ``a_0..a_3`` columns hold the telemetry; docs/learning.md)."""
 
     name = "policy"
     telemetry_names = ("a_0", "a_1", "a_2", "a_3")  # the clipped action of the last update

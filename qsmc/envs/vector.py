@@ -110,17 +110,22 @@ def _worker(conn, lo: int, hi: int, n: int, raw: tuple, env_kwargs: dict[str, An
 
 class QuadrotorVectorEnv(VectorEnv):
     """`num_envs` plants of `QuadrotorEnv(**env_kwargs)`: in this process (``workers=0``) or over ``workers``
-    processes, each stepping a contiguous block of them per message (`context`: the multiprocessing start method;
-    None: the platform's default). Registered as the ``vector_entry_point`` of qsmc/Hover-v0 and qsmc/Track-v0."""
+    processes, each stepping a contiguous block of them per message; with ``local=True`` this process steps a block
+    too, while the workers step theirs (``workers=1, local=True``: two processes, as many as 2 cores; this process
+    would otherwise wait idle). `context`: the multiprocessing start method (None: the platform's default).
+    Registered as the ``vector_entry_point`` of qsmc/Hover-v0 and qsmc/Track-v0."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, *, workers: int = 0, context: str | None = None,
+    def __init__(self, num_envs: int = 1, *, workers: int = 0, local: bool = False, context: str | None = None,
                  **env_kwargs: Any) -> None:
+        local = local or workers == 0
+        blocks = workers + (1 if local else 0)
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, not {num_envs}")
-        if not 0 <= workers <= num_envs:
-            raise ValueError(f"workers must be 0 (in this process) to num_envs ({num_envs}), not {workers}")
+        if workers < 0 or blocks > num_envs:
+            raise ValueError(f"workers must be 0 (in this process) to {num_envs - (local and workers > 0)} for "
+                             f"{num_envs} envs{' with local=True' if local and workers else ''}, not {workers}")
         env_kwargs.pop("max_episode_steps", None)  # gymnasium.make_vec passes the spec's (None): truncation is ours
         self.num_envs, self.workers = num_envs, workers
         probe = QuadrotorEnv(**env_kwargs)  # bad input raises here, in the caller's process
@@ -128,20 +133,21 @@ class QuadrotorVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.dt, self.max_steps = probe.dt, probe.max_steps  # s per step, steps per episode
-        edges = np.cumsum([0, *(len(b) for b in np.array_split(np.arange(num_envs), max(workers, 1)))]).tolist()
-        self._blocks = list(zip(edges[:-1], edges[1:]))  # [lo, hi) of each worker (one block in this process)
-        self._local: _Block | None = None
+        edges = np.cumsum([0, *(len(b) for b in np.array_split(np.arange(num_envs), blocks))]).tolist()
+        spans = list(zip(edges[:-1], edges[1:]))  # [lo, hi) of each block: this process's first, if local
+        self._blocks = spans[1:] if local else spans  # the workers'
         self._pipes, self._procs = [], []
         if workers == 0:
             out = (np.zeros((num_envs, OBS_DIM), np.float32), np.zeros((num_envs, ACT_DIM), np.float32),
                    np.zeros(num_envs), np.zeros(num_envs, bool), np.zeros(num_envs, bool))
-            self._obs, self._act, self._rew, self._term, self._trunc = out
-            self._local = _Block(0, num_envs, env_kwargs, out, first=probe)
-            return
-        probe.close()
-        ctx = mp.get_context(context)
-        raw = _buffers(ctx, num_envs)
-        self._obs, self._act, self._rew, self._term, self._trunc = _arrays(raw, num_envs)
+        else:
+            ctx = mp.get_context(context)
+            raw = _buffers(ctx, num_envs)
+            out = _arrays(raw, num_envs)
+        self._obs, self._act, self._rew, self._term, self._trunc = out
+        self._local = _Block(*spans[0], env_kwargs, out, first=probe) if local else None
+        if not local:
+            probe.close()
         for lo, hi in self._blocks:
             parent, child = ctx.Pipe()
             p = ctx.Process(target=_worker, args=(child, lo, hi, num_envs, raw, env_kwargs), daemon=True)
@@ -180,21 +186,21 @@ class QuadrotorVectorEnv(VectorEnv):
             [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
         if len(seeds) != self.num_envs:
             raise ValueError(f"reset: {len(seeds)} seeds for {self.num_envs} envs")
-        if self._local is not None:
-            infos = [self._local.reset(seeds, options)]
-        else:
-            for pipe, (lo, hi) in zip(self._pipes, self._blocks):
-                pipe.send(("reset", (seeds[lo:hi], options)))
-            infos = self._gather()
-        return self._obs.copy(), self._infos(infos)
+        for pipe, (lo, hi) in zip(self._pipes, self._blocks):
+            pipe.send(("reset", (seeds[lo:hi], options)))
+        infos = [self._local.reset(seeds[self._local.lo:self._local.hi], options)] if self._local else []
+        return self._obs.copy(), self._infos(infos + self._gather())
 
     def step(self, actions):
         self._act[:] = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, ACT_DIM)
-        if self._local is not None:
-            return self._results([self._local.step()])
-        for pipe in self._pipes:
+        for pipe in self._pipes:  # the workers step their blocks while this process steps its own
             pipe.send(("step", None))
-        return self._results(self._gather())
+        try:
+            infos = [self._local.step()] if self._local else []
+        except Exception:
+            self.close(terminate=True)  # the workers' answers would be read as the next step's
+            raise
+        return self._results(infos + self._gather())
 
     def close_extras(self, terminate: bool = False, **kwargs: Any) -> None:
         """The plants' flights closed; the workers asked to end (`terminate`: ended), then joined."""
