@@ -29,8 +29,23 @@ import statistics
 import time
 import warnings
 
+import gymnasium
 import mujoco
 import numpy as np
+
+
+class _Idle(gymnasium.Env):
+    """An env that does nothing, with qsmc's spaces and a 1-key info: `AsyncVectorEnv`'s own cost per step."""
+
+    observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (18,), np.float32)
+    action_space = gymnasium.spaces.Box(-1.0, 1.0, (4,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(18, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(18, np.float32), 1.0, False, False, {"t": 0.0}
 
 
 def _alone(overrides: list[str], steps: int, barrier, out) -> None:
@@ -72,8 +87,6 @@ def main() -> None:
     ap.add_argument("--no-vector", action="store_true")
     a = ap.parse_args()
     warnings.filterwarnings("ignore")
-    import gymnasium
-
     import qsmc.envs
     from qsmc import sim
     from qsmc.controllers import policy
@@ -148,6 +161,7 @@ def main() -> None:
     venvs = {  # name: (vector env, plants); every one made once, its workers idle (blocked on a pipe) between timings
         "sync2": (gymnasium.vector.SyncVectorEnv([make, make]), 2),
         "async1": (gymnasium.vector.AsyncVectorEnv([make]), 1),
+        "idle1": (gymnasium.vector.AsyncVectorEnv([_Idle]), 1),
         "async2": (gymnasium.vector.AsyncVectorEnv([make, make]), 2),
         "q1w1": (QuadrotorVectorEnv(1, workers=1, **kw), 1),
         "q2w2": (QuadrotorVectorEnv(2, workers=2, **kw), 2),
@@ -188,6 +202,7 @@ def main() -> None:
     print(f"      in-process env.step              {m['env']:7.0f}")
     print(f"      SyncVectorEnv, 2 envs            {m['sync2']:7.0f}")
     print(f"      AsyncVectorEnv, 1 worker         {m['async1']:7.0f}")
+    print(f"      AsyncVectorEnv, 1 worker, an env that does nothing {m['idle1']:7.0f}")
     print(f"      AsyncVectorEnv, 2 workers        {m['async2']:7.0f}")
     print(f"      QuadrotorVectorEnv 1 env, 1 worker   {m['q1w1']:7.0f}")
     print(f"      QuadrotorVectorEnv 2 envs, 2 workers {m['q2w2']:7.0f}")
@@ -209,8 +224,9 @@ def main() -> None:
                         (f"QuadrotorVectorEnv, {n} envs, 2 workers / one in-process env.step", f"q{n}w2", "env")):
         r = ratio(x, y)
         print(f"      {label}: x{r:.2f} (target >= 1.6: {verdict(r)})")
-    print(f"      one async worker's round trip: {1e6 / m['async1'] - 1e6 / m['env']:.0f} us beyond the step; "
-          f"QuadrotorVectorEnv's: {1e6 / m['q1w1'] - 1e6 / m['env']:.0f} us")
+    print(f"      one async worker's step: {1e6 / m['async1']:.0f} us = {1e6 / m['env']:.0f} us in-process + "
+          f"{1e6 / m['async1'] - 1e6 / m['env']:.0f} us, of which AsyncVectorEnv's own (an env that does nothing): "
+          f"{1e6 / m['idle1']:.0f} us; QuadrotorVectorEnv's, 1 env on 1 worker: {1e6 / m['q1w1']:.0f} us")
 
 if __name__ == "__main__":
     main()
