@@ -127,30 +127,46 @@ def _matvec(mat: np.ndarray, v: np.ndarray) -> np.ndarray:
     return out
 
 
+def _dot(v: list[float], row: list[float]) -> float:
+    """v[0] row[0] + v[1] row[1] + ..., summed left to right in Python floats: one `_matvec` output element."""
+    acc = v[0] * row[0]
+    for j in range(1, len(v)):
+        acc += v[j] * row[j]
+    return acc
+
+
 def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256) -> np.ndarray:
     """x_0 = x0, x_{k+1} = Φ x_k + w_k, in blocks: inside one, x_{s+i+1} = Φ^{i+1} x_s + Σ_{j<=i} Φ^{i-j} w_{s+j}.
 
     The sums of every block come from a doubling scan (after the pass for d, each row holds the sum over its last
     2d inputs: y_i += Φ^d y_{i-d}), all blocks at once; only the block starts x_s run in sequence. Elementwise
-    ufuncs throughout (`_matvec`): no BLAS, so the table is the same on every machine and thread count."""
+    ufuncs (`_matvec`) for the scan, Python floats (`_dot`, the same products and sums) for the powers of Φ and the
+    block starts: no BLAS, so the table is the same on every machine and thread count."""
     m = len(x0)
     n = len(w) + 1
     nb = -(-(n - 1) // block)
-    powers = np.empty((block + 1, m, m))
-    powers[0] = np.eye(m)
-    for i in range(1, block + 1):
-        powers[i] = _matvec(phi, powers[i - 1].T).T
+    # Φ^0 .. Φ^block, and below the block starts, in Python floats: a few hundred tiny products, which as ufunc calls
+    # on 2x2 arrays cost more than the whole scan (the same IEEE products and sums in the same order as `_matvec`)
+    f = phi.tolist()
+    p = [[1.0 if r == c else 0.0 for c in range(m)] for r in range(m)]
+    plist = [p]
+    for _ in range(block):
+        p = [[_dot([f[r][j] for j in range(m)], [p[j][c] for j in range(m)]) for c in range(m)] for r in range(m)]
+        plist.append(p)
+    powers = np.array(plist)
     conv = np.zeros((nb, block, m))
     conv.reshape(nb * block, m)[: n - 1] = w
     d = 1
     while d < block:
         conv[:, d:] += _matvec(powers[d], conv[:, :-d])  # the right side is computed before the sum
         d *= 2
-    starts = np.empty((nb, m))
-    x = np.asarray(x0, dtype=float)
+    last, pb = conv[:, -1].tolist(), plist[block]
+    x = np.asarray(x0, dtype=float).tolist()
+    rows = []
     for b in range(nb):
-        starts[b] = x
-        x = conv[b, -1] + _matvec(powers[block], x)
+        rows.append(x)
+        x = [last[b][i] + _dot(x, pb[i]) for i in range(m)]
+    starts = np.array(rows)
     for i in range(m):  # states = conv + Φ^{i+1} x_s, for every row i of every block
         for j in range(m):
             conv[..., i] += powers[1:, i, j][None, :] * starts[:, j][:, None]
