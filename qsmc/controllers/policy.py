@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from ..vehicle import VehicleParams
 from .base import ROTOR_SPEEDS, WRENCH, Meas, Wrench
 from .command_filter import wrap_near
-from .registry import Entry, register
+from .registry import Entry, LazyOptions, register
 
 OBSERVATION = ("e_x", "e_y", "e_z", "e_vx", "e_vy", "e_vz", "roll", "pitch", "e_yaw", "p", "q", "r",
                "vx_ref", "vy_ref", "vz_ref", "ax_ref", "ay_ref", "az_ref")
@@ -316,5 +316,5 @@ def _validate(cfg, block) -> tuple[str, str] | None:
 
 ENTRY = register(Entry(
     name="policy", title="a learned policy (ONNX, docs/learning.md)", factory=_factory, gains={},
-    options={"path": _path_key()}, validate=_validate, doc="an ONNX policy trained in qsmc.envs, flown through onnxruntime",
+    options=LazyOptions(lambda: {"path": _path_key()}), validate=_validate, doc="an ONNX policy trained in qsmc.envs, flown through onnxruntime",
 ))

@@ -85,6 +85,28 @@ class Gain:
 Block = Mapping[str, Gain]
 
 
+class LazyOptions(Mapping):
+    """An entry's ``options`` built by ``make()`` when first read: their pydantic fields need `qsmc.config` (and
+    pydantic), which listing the controllers (``qsmc run --help``) should not import."""
+
+    def __init__(self, make: Callable[[], Mapping[str, Any]]) -> None:
+        self._make, self._options = make, None
+
+    def _get(self) -> Mapping[str, Any]:
+        if self._options is None:
+            self._options = dict(self._make())
+        return self._options
+
+    def __getitem__(self, name: str) -> Any:
+        return self._get()[name]
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self) -> int:
+        return len(self._get())
+
+
 def block(**gains: Gain) -> dict[str, Gain]:
     """A named group of gains (e.g. position_xy); keeps declaration order."""
     return dict(gains)
@@ -103,7 +125,7 @@ class Entry:
     report fly by default (`paper_names`).
     ``options``: keys of the controller block beside its gain blocks, as pydantic fields {name: (annotation,
     `qsmc.config.key(...)`)} ({"path": (str | None, key(None, ...))}: the ONNX file of the `policy` controller; a key
-    whose field says ``json_schema_extra={"file": True}`` is a path relative to the scenario file); the factory gets them with the gain blocks. ``validate(cfg, block)``
+    whose field says ``json_schema_extra={"file": True}`` is a path relative to the scenario file; a `LazyOptions` builds them when first read); the factory gets them with the gain blocks. ``validate(cfg, block)``
     checks a block against its scenario when the scenario is read: None, or (key, message) for a one-line error.
     """
 
