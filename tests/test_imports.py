@@ -37,3 +37,29 @@ def test_the_policy_option_is_still_a_scenario_key() -> None:
 
     options = registry.get("policy").options
     assert list(options) == ["path"] and options["path"][1].default is None
+
+
+def test_a_run_writing_its_rrd_does_not_import_pandas(tmp_path) -> None:
+    # pyarrow would import pandas (about 47 MB resident) at Rerun's first column; qsmc.arrow_pandas holds it back
+    rrd = tmp_path / "r.rrd"
+    code = ("from qsmc import sim, scenario\n"
+            f"sim.run(scenario.load('scenarios/hexagon_fault.yaml', ['duration=2']), {str(rrd)!r})")
+    loaded = _loaded(code)
+    assert rrd.stat().st_size > 0 and "rerun" in loaded and "pyarrow" in loaded
+    assert "pandas" not in {m.split(".")[0] for m in _modules(code)}
+
+
+def _modules(code: str) -> list[str]:
+    probe = f"{code}\nimport json, sys\nprint(json.dumps(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, check=True,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_pandas_imported_later_converts_as_if_pyarrow_had_found_it_at_first() -> None:
+    # a Series with a None converts to a null (pandas' rules), not to NaN (a generic sequence's), after hold_back
+    code = ("from qsmc import arrow_pandas\nimport numpy as np, pyarrow as pa\narrow_pandas.hold_back()\n"
+            "import sys\nassert 'pandas' not in sys.modules\nimport pandas as pd\n"
+            "a = pa.array(pd.Series([1.0, 2.0, None]))\nassert a.null_count == 1, a\n"
+            "assert pa.Table.from_pandas(pd.DataFrame({'x': [1, 2]})).num_rows == 2")
+    _modules(code)
