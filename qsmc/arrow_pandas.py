@@ -1,4 +1,4 @@
-"""pyarrow without pandas until something uses pandas.
+"""pyarrow without pandas until something uses pandas; Ray's workers without pyarrow.
 
 pyarrow imports pandas, when it is installed, the first time it converts any numpy array (`pa.array` asks whether the
 array is a pandas object): about 47 MB resident and 0.3 s here, in every process that writes an .rrd (Rerun builds
@@ -6,10 +6,16 @@ its columns with `pa.array`), although no qsmc array is a pandas object. `hold_b
 pandas unimportable, so that pyarrow notes it absent, and watches for pandas being imported later (by
 `FlightLog.to_pandas`, a notebook, a plug-in): pyarrow is then told, as if it had found pandas at first, so pandas
 objects convert exactly as they would have. Nothing else changes: pyarrow's numpy conversions do not read pandas.
+
+Ray's workers import pyarrow (about 30 MB resident) when they build their serialization context, to register
+reducers for pyarrow tables, which no qsmc task sends; without pyarrow Ray skips them. `ray_worker_setup` (Ray's
+``worker_process_setup_hook``, set by `engines.RayEngine`) builds that context with pyarrow held back; a worker that
+later writes an .rrd imports pyarrow then.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib.abc
 import importlib.machinery
 import sys
@@ -20,16 +26,26 @@ _done = False
 
 
 class _Unimportable(importlib.abc.MetaPathFinder):
-    """pandas cannot be imported while pyarrow first looks for it (only in the thread that asks)."""
+    """Module `name` cannot be imported (only in the thread that made this)."""
 
-    def __init__(self) -> None:
-        self.thread = threading.get_ident()
+    def __init__(self, name: str) -> None:
+        self.name, self.thread = name, threading.get_ident()
 
     def find_spec(self, name, path=None, target=None):
-        if name == "pandas" and threading.get_ident() == self.thread:
-            raise ModuleNotFoundError("pandas held back while pyarrow first looks for it (qsmc.arrow_pandas)",
-                                      name=name)
+        if name == self.name and threading.get_ident() == self.thread:
+            raise ModuleNotFoundError(f"{name} held back for a moment (qsmc.arrow_pandas)", name=name)
         return None
+
+
+@contextlib.contextmanager
+def _without(name: str):
+    """`name` unimportable in this thread inside the block (if it is not imported already)."""
+    guard = _Unimportable(name)
+    sys.meta_path.insert(0, guard)
+    try:
+        yield
+    finally:
+        sys.meta_path.remove(guard)
 
 
 class _Loader(importlib.abc.Loader):
@@ -74,11 +90,16 @@ def hold_back() -> None:
         import numpy as np
         import pyarrow as pa
 
-        guard = _Unimportable()
-        sys.meta_path.insert(0, guard)
-        try:
+        with _without("pandas"):
             pa.array(np.zeros(0))
-        finally:
-            sys.meta_path.remove(guard)
         if "pandas" not in sys.modules:
             sys.meta_path.insert(0, _Watch())
+
+
+def ray_worker_setup() -> None:
+    """Ray's ``worker_process_setup_hook`` for qsmc's tasks: the worker's serialization context made now, before its
+    first task, without pyarrow (see the module docstring)."""
+    from ray._private import worker
+
+    with _without("pyarrow"):
+        worker.global_worker.get_serialization_context()

@@ -92,6 +92,7 @@ class _RrdStream:
     def close(self, log: FlightLog, lost: float | None = None) -> None:
         if self.error is not None:
             raise self.error
+        _release_freed()  # the chunks' buffers, freed in the consumer thread, go back before the file's end is made
         w = self._writer()
         if self.last is not None:
             w.add(self.name, self.last)
@@ -100,6 +101,30 @@ class _RrdStream:
     def abort(self) -> None:
         if self.writer is not None:
             self.writer.abort()
+
+
+def _release_freed() -> None:
+    """Give the memory freed so far back to the OS (glibc's malloc_trim; nothing elsewhere). The consumer thread's
+    malloc arena keeps what a flight's chunks freed (about 20 MB of an 80 s flight), and the file's end (the
+    blueprint, the markers, the summary beside it) would come on top of it: a run's peak RSS, 1-3 ms."""
+    trim = _MALLOC_TRIM[0] if _MALLOC_TRIM else _malloc_trim()
+    if trim is not None:
+        trim(0)
+
+
+def _malloc_trim():
+    import ctypes
+
+    try:
+        trim = ctypes.CDLL(None).malloc_trim
+        trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
+    except (AttributeError, OSError):  # not glibc
+        trim = None
+    _MALLOC_TRIM.append(trim)
+    return trim
+
+
+_MALLOC_TRIM: list = []
 
 
 def write_rrd(result: RunResult, rrd_path: str) -> None:

@@ -63,3 +63,24 @@ def test_pandas_imported_later_converts_as_if_pyarrow_had_found_it_at_first() ->
             "a = pa.array(pd.Series([1.0, 2.0, None]))\nassert a.null_count == 1, a\n"
             "assert pa.Table.from_pandas(pd.DataFrame({'x': [1, 2]})).num_rows == 2")
     _modules(code)
+
+
+def test_a_ray_sweep_worker_does_not_import_pyarrow() -> None:
+    # Ray's serialization context imports pyarrow (about 30 MB) for reducers of pyarrow tables, which no qsmc task
+    # sends; RayEngine's worker_process_setup_hook (arrow_pandas.ray_worker_setup) builds it without
+    pytest = __import__("pytest")
+    pytest.importorskip("ray", reason="Ray is not installed (pip install 'qsmc[cluster]')")
+    code = ("import os\nos.environ['RAY_USAGE_STATS_ENABLED'] = '0'\nimport ray\nfrom qsmc import engines, scenario\n"
+            "eng = engines.RayEngine(None, 1)\n"
+            "sc = scenario.load('scenarios/hexagon_fault.yaml', ['duration=0.5'])\n"
+            "spec = engines.FlightSpec.of(sc, 'tsmc')\n"
+            "def mods(spec):\n    import sys\n    from qsmc import engines\n    row = engines.fly(spec)\n"
+            "    return row['error'], sorted({m.split('.')[0] for m in sys.modules})\n"
+            "err, worker = ray.get(ray.remote(num_cpus=1)(mods).remote(spec))\neng.close()\n"
+            "assert err is None, err\nprint('WORKER', ' '.join(worker))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert out.returncode == 0, out.stderr[-2000:]
+    worker = set(next(line for line in out.stdout.splitlines() if line.startswith("WORKER")).split()[1:])
+    assert "mujoco" in worker and "pydantic" in worker  # it flew
+    assert "pyarrow" not in worker and "pandas" not in worker
