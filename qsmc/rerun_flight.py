@@ -4,9 +4,11 @@ Under /{flight}/: every scalar series (position, attitude, rotors, wrench, distu
 plant effects beyond the paper) on the "sim_time" duration timeline (s), min/max-thinned per bucket as
 `decimate.Series` plans it; the drone's pose, geometry and path in the 3-D world; the status lanes (phase: nominal /
 fault / lost control / crashed; saturation; a fault lane per rotor) and the events. Every column goes through
-`rr.send_columns` with the archetypes' own `.columns(...)` (`rr.Scalars`, `rr.SeriesLines`, `rr.Transform3D`,
-`rr.StateChange`, `rr.TextLog`, `rr.Arrows3D`) and `rr.TimeColumn`; scalars are Float64, Rerun's declared type of
-`Scalars:scalars` (`rerun rrd verify` checks it). The viewer's layout over these entities is `rerun_layout`'s; the
+`rr.send_columns` with the archetypes' own `.columns(...)` (`rr.SeriesLines`, `rr.Transform3D`, `rr.StateChange`,
+`rr.TextLog`, `rr.Arrows3D`); the scalar series, most of the calls, as `rr.ComponentColumn`s of
+`rr.Scalars.descriptor_scalars()` over their Float64 values (Rerun's declared type of `Scalars:scalars`, which
+`rerun rrd verify` checks) and a sim_time `TimeColumnLike`: the same Arrow arrays as `rr.Scalars.columns` and
+`rr.TimeColumn` make, a fifth of their Python cost. The viewer's layout over these entities is `rerun_layout`'s; the
 file they go into is `rerun_log`'s.
 """
 
@@ -18,6 +20,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
 from qsmc import arrow_pandas, decimate
@@ -73,12 +76,55 @@ def nanoseconds(seconds: np.ndarray | Sequence[float]) -> np.ndarray:
     return np.round(np.asarray(seconds, dtype=np.float64) * 1e9).astype(np.int64)
 
 
-def time_column(ns: np.ndarray) -> rr.TimeColumn:
+class _Times:
+    """The sim_time index column of int64 nanoseconds, the Arrow array rr.TimeColumn(TIMELINE, duration=ns) makes
+    (duration[ns], no nulls), wrapping the numpy buffer: a `TimeColumnLike` of Rerun's send_columns, without
+    TimeColumn's per-call conversions (~60 us of the ~250 us a series' send cost; tests/test_rerun_log.py checks the
+    arrays equal)."""
+
+    __slots__ = ("array",)
+
+    def __init__(self, ns: np.ndarray) -> None:
+        ns = np.ascontiguousarray(ns, dtype=np.int64)
+        self.array = pa.Array.from_buffers(pa.duration("ns"), len(ns), [None, pa.py_buffer(ns)])
+
+    def timeline_name(self) -> str:
+        return TIMELINE
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.array
+
+
+def time_column(ns: np.ndarray) -> _Times:
     """The sim_time index column of int64 nanoseconds."""
-    return rr.TimeColumn(TIMELINE, duration=np.asarray(ns, dtype=np.int64).view("timedelta64[ns]"))
+    return _Times(ns)
 
 
-def seconds_column(seconds: np.ndarray | Sequence[float]) -> rr.TimeColumn:
+_SCALARS = rr.Scalars.descriptor_scalars()
+
+
+class _Float64s:
+    """Values of Scalars:scalars as Rerun declares them (Float64), a `ComponentBatchLike`."""
+
+    __slots__ = ("array",)
+
+    def __init__(self, y: np.ndarray) -> None:
+        self.array = pa.array(np.ascontiguousarray(y, dtype=np.float64), type=pa.float64())
+
+    def component_descriptor(self) -> rr.ComponentDescriptor:
+        return _SCALARS
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.array
+
+
+def scalars_column(y: np.ndarray) -> rr.ComponentColumn:
+    """rr.Scalars.columns(scalars=y)'s one column (one scalar per row), built from the array directly: the same
+    Arrow list array without the archetype's per-call conversions (~130 us a call)."""
+    return rr.ComponentColumn(_SCALARS, _Float64s(y), offsets=np.arange(len(y) + 1, dtype=np.int32))
+
+
+def seconds_column(seconds: np.ndarray | Sequence[float]) -> _Times:
     """The sim_time index column of times in seconds, rounded to whole nanoseconds."""
     return time_column(nanoseconds(seconds))
 
@@ -87,7 +133,7 @@ def send_scalars(rec: rr.RecordingStream, path: str, ns: np.ndarray, y: np.ndarr
     """Samples of one scalar series (Float64) at the int64 nanoseconds `ns`."""
     if len(y) == 0:
         return
-    rec.send_columns(path, indexes=[time_column(ns)], columns=rr.Scalars.columns(scalars=y))
+    rec.send_columns(path, indexes=[time_column(ns)], columns=[scalars_column(y)])
 
 
 def line_style(label: str, colour: Colour, width: float, visible: bool | None,
@@ -108,7 +154,7 @@ def _look(colour: Colour, width: float, visible: bool | None, policy: str) -> tu
 def marker(rec: rr.RecordingStream, path: str, t: float, lo: float, hi: float, label: str,
            colour: Colour = FAULT_COLOUR, width: float = 1.5) -> None:
     """A vertical line at time t from lo to hi (two samples at the same time)."""
-    rec.send_columns(path, indexes=[seconds_column([t, t])], columns=rr.Scalars.columns(scalars=[lo, hi]))
+    rec.send_columns(path, indexes=[seconds_column([t, t])], columns=[scalars_column(np.array([lo, hi]))])
     rec.send_columns(path, indexes=[], columns=line_style(label, colour, width, None, "Off"))
 
 

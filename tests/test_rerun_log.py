@@ -340,3 +340,26 @@ def test_an_aborted_stream_leaves_nothing(tmp_path: Path) -> None:
             w.add("proposed", log.rows(0, 100))
             raise KeyboardInterrupt
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 4097])
+def test_the_scalar_columns_are_the_ones_rerun_s_archetype_makes(n: int) -> None:
+    # rerun_flight builds a series' columns from its arrays (a fifth of the Python cost): the same Arrow arrays,
+    # types and descriptor as rr.Scalars.columns and rr.TimeColumn, or the file would change with it
+    import rerun as rr
+    from rerun._send_columns import build_column_args
+
+    rng = np.random.default_rng(n)
+    y = rng.standard_normal(n)
+    y[: n // 3] = np.nan if n > 2 else y[: n // 3]
+    ns = np.cumsum(rng.integers(1, 10**6, n)).astype(np.int64)
+    times, cols = build_column_args([rerun_flight.time_column(ns)], [rerun_flight.scalars_column(y)])
+    ref_times, ref_cols = build_column_args([rr.TimeColumn(rerun_flight.TIMELINE, duration=ns.view("timedelta64[ns]"))],
+                                            rr.Scalars.columns(scalars=y))
+    assert list(times) == list(ref_times) and list(cols) == list(ref_cols)
+    for k in times:
+        assert times[k].type == ref_times[k].type and times[k].equals(ref_times[k])
+    for k in cols:  # bit for bit (NaN is not equal to itself for Arrow's equals)
+        a, b = cols[k], ref_cols[k]
+        assert a.type == b.type and a.null_count == b.null_count == 0 and a.offsets.equals(b.offsets)
+        assert np.asarray(a.values).tobytes() == np.asarray(b.values).tobytes()
