@@ -168,20 +168,31 @@ def atomic(path: str | os.PathLike, verify: Callable[[str], None] | None = None)
                     os.remove(tmp)
 
 
+SYNC_EVERY = 4 << 20  # bytes `pipe_into` copies between two syncs of the file
+
+
 @contextlib.contextmanager
 def pipe_into(f: BinaryIO) -> Iterator[str]:
     """A file name for a writer that only takes names (Rerun's file sink): /dev/fd/N of a pipe, whose bytes a
-    thread copies into `f`. The writer must close the name before the block ends. The first error writing `f`
-    is raised at the end of the block; what comes after it is read and dropped, so the writer never blocks."""
+    thread copies into `f`, syncing it to disk every `SYNC_EVERY` bytes. The writer must close the name before the
+    block ends. The first error writing `f` is raised at the end of the block; what comes after it is read and
+    dropped, so the writer never blocks."""
     r, w = os.pipe()
     errors: list[BaseException] = []
+    sync = getattr(os, "fdatasync", os.fsync)
 
     def pump() -> None:
+        unsynced = 0
         try:
             while chunk := os.read(r, 1 << 20):
                 if not errors:
                     try:
                         f.write(chunk)
+                        unsynced += len(chunk)
+                        if unsynced >= SYNC_EVERY:  # to disk while the writer writes: the fsync at the end
+                            f.flush()  # (`atomic`, before the rename) is then left the last few MB
+                            sync(f.fileno())
+                            unsynced = 0
                     except BaseException as e:  # noqa: BLE001 (re-raised in the caller's thread)
                         errors.append(e)
         finally:

@@ -100,19 +100,21 @@ def time_column(ns: np.ndarray) -> _Times:
     return _Times(ns)
 
 
-_SCALARS = rr.Scalars.descriptor_scalars()
+_SCALARS, _NAMES = rr.Scalars.descriptor_scalars(), rr.SeriesLines.descriptor_names()
+_ONE_ROW = np.array([0, 1], dtype=np.int32)
 
 
-class _Float64s:
-    """Values of Scalars:scalars as Rerun declares them (Float64), a `ComponentBatchLike`."""
+class _Batch:
+    """Values of one component as Rerun declares them (Scalars:scalars Float64, SeriesLines:names Utf8), a
+    `ComponentBatchLike`."""
 
-    __slots__ = ("array",)
+    __slots__ = ("descriptor", "array")
 
-    def __init__(self, y: np.ndarray) -> None:
-        self.array = pa.array(np.ascontiguousarray(y, dtype=np.float64), type=pa.float64())
+    def __init__(self, descriptor: rr.ComponentDescriptor, array: pa.Array) -> None:
+        self.descriptor, self.array = descriptor, array
 
     def component_descriptor(self) -> rr.ComponentDescriptor:
-        return _SCALARS
+        return self.descriptor
 
     def as_arrow_array(self) -> pa.Array:
         return self.array
@@ -121,7 +123,13 @@ class _Float64s:
 def scalars_column(y: np.ndarray) -> rr.ComponentColumn:
     """rr.Scalars.columns(scalars=y)'s one column (one scalar per row), built from the array directly: the same
     Arrow list array without the archetype's per-call conversions (~130 us a call)."""
-    return rr.ComponentColumn(_SCALARS, _Float64s(y), offsets=np.arange(len(y) + 1, dtype=np.int32))
+    values = pa.array(np.ascontiguousarray(y, dtype=np.float64), type=pa.float64())
+    return rr.ComponentColumn(_SCALARS, _Batch(_SCALARS, values), offsets=np.arange(len(y) + 1, dtype=np.int32))
+
+
+def _names_column(label: str) -> rr.ComponentColumn:
+    """rr.SeriesLines.columns(names=[label])'s one column, built directly (the same Arrow array)."""
+    return rr.ComponentColumn(_NAMES, _Batch(_NAMES, pa.array([label], type=pa.utf8())), offsets=_ONE_ROW)
 
 
 def seconds_column(seconds: np.ndarray | Sequence[float]) -> _Times:
@@ -141,7 +149,7 @@ def line_style(label: str, colour: Colour, width: float, visible: bool | None,
     """One series' static style, rr.SeriesLines(names=label, colors=colour, widths=width, visible_series=[visible],
     aggregation_policy=policy) as one-row columns (visible=None: without visible_series), for a static
     `send_columns` (sent straight to the file, not through the batcher)."""
-    return rr.ComponentColumnList([*rr.SeriesLines.columns(names=[label]), *_look(colour, width, visible, policy)])
+    return rr.ComponentColumnList([_names_column(label), *_look(colour, width, visible, policy)])
 
 
 @functools.lru_cache(maxsize=512)
