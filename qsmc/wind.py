@@ -140,8 +140,8 @@ def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256)
 
     The sums of every block come from a doubling scan (after the pass for d, each row holds the sum over its last
     2d inputs: y_i += Φ^d y_{i-d}), all blocks at once; only the block starts x_s run in sequence. Elementwise
-    ufuncs (`_matvec`) for the scan, Python floats (`_dot`, the same products and sums) for the powers of Φ and the
-    block starts: no BLAS, so the table is the same on every machine and thread count."""
+    ufuncs for the scan (`_matvec`'s products and sums, on component-major planes), Python floats (`_dot`, the same
+    products and sums) for the powers of Φ and the block starts: no BLAS, so the table is the same on every machine and thread count."""
     m = len(x0)
     n = len(w) + 1
     nb = -(-(n - 1) // block)
@@ -154,13 +154,24 @@ def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256)
         p = [[_dot([f[r][j] for j in range(m)], [p[j][c] for j in range(m)]) for c in range(m)] for r in range(m)]
         plist.append(p)
     powers = np.array(plist)
-    conv = np.zeros((nb, block, m))
-    conv.reshape(nb * block, m)[: n - 1] = w
+    # component-major, conv[c] the (nb, block) sums of component c: each ufunc walks contiguous rows (the same
+    # elementwise products and sums as `_matvec` on the interleaved (nb, block, m) layout, in the same order)
+    conv = np.zeros((m, nb, block))
+    for c in range(m):
+        conv[c].reshape(nb * block)[: n - 1] = w[:, c]
     d = 1
     while d < block:
-        conv[:, d:] += _matvec(powers[d], conv[:, :-d])  # the right side is computed before the sum
+        pd = plist[d]
+        add = []  # the right side, every component, before any sum
+        for i in range(m):
+            acc = conv[0, :, :-d] * pd[i][0]
+            for j in range(1, m):
+                acc += conv[j, :, :-d] * pd[i][j]
+            add.append(acc)
+        for i in range(m):
+            conv[i, :, d:] += add[i]
         d *= 2
-    last, pb = conv[:, -1].tolist(), plist[block]
+    last, pb = conv[:, :, -1].T.tolist(), plist[block]
     x = np.asarray(x0, dtype=float).tolist()
     rows = []
     for b in range(nb):
@@ -169,10 +180,11 @@ def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256)
     starts = np.array(rows)
     for i in range(m):  # states = conv + Φ^{i+1} x_s, for every row i of every block
         for j in range(m):
-            conv[..., i] += powers[1:, i, j][None, :] * starts[:, j][:, None]
+            conv[i] += powers[1:, i, j][None, :] * starts[:, j][:, None]
     out = np.empty((n, m))
     out[0] = x0
-    out[1:] = conv.reshape(nb * block, m)[: n - 1]
+    for c in range(m):
+        out[1:, c] = conv[c].reshape(nb * block)[: n - 1]
     return out
 
 
