@@ -114,21 +114,9 @@ def gauss_legendre(n: int) -> tuple[tuple[float, float], ...]:
     return tuple(rule)
 
 
-def _matvec(mat: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """mat @ v[..., :] for a small matrix, one multiply or add per ufunc call: no BLAS (whose sums depend on its kernel
-    and thread count, and whose threads spin on the cores the flight uses) and no fused multiply-add, so the result is
-    the same bits on every machine (elementwise IEEE products and sums are exact roundings, whatever the SIMD width)."""
-    out = np.empty(v.shape[:-1] + (mat.shape[0],))
-    for i in range(mat.shape[0]):
-        acc = out[..., i]
-        np.multiply(v[..., 0], mat[i, 0], out=acc)
-        for j in range(1, mat.shape[1]):
-            acc += v[..., j] * mat[i, j]
-    return out
-
-
 def _dot(v: list[float], row: list[float]) -> float:
-    """v[0] row[0] + v[1] row[1] + ..., summed left to right in Python floats: one `_matvec` output element."""
+    """v[0] row[0] + v[1] row[1] + ..., summed left to right in Python floats: one element of a matrix-vector product
+    without BLAS (whose sums depend on its kernel and thread count) and without a fused multiply-add."""
     acc = v[0] * row[0]
     for j in range(1, len(v)):
         acc += v[j] * row[j]
@@ -140,13 +128,14 @@ def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256)
 
     The sums of every block come from a doubling scan (after the pass for d, each row holds the sum over its last
     2d inputs: y_i += Φ^d y_{i-d}), all blocks at once; only the block starts x_s run in sequence. Elementwise
-    ufuncs for the scan (`_matvec`'s products and sums, on component-major planes), Python floats (`_dot`, the same
-    products and sums) for the powers of Φ and the block starts: no BLAS, so the table is the same on every machine and thread count."""
+    ufuncs for the scan (one multiply or add per call, on component-major planes), Python floats (`_dot`, the same
+    products and sums) for the powers of Φ and the block starts: no BLAS, so the table is the same on every machine
+    and thread count."""
     m = len(x0)
     n = len(w) + 1
     nb = -(-(n - 1) // block)
     # Φ^0 .. Φ^block, and below the block starts, in Python floats: a few hundred tiny products, which as ufunc calls
-    # on 2x2 arrays cost more than the whole scan (the same IEEE products and sums in the same order as `_matvec`)
+    # on 2x2 arrays cost more than the whole scan (the same IEEE products and sums, in the same order, as the scan's)
     f = phi.tolist()
     p = [[1.0 if r == c else 0.0 for c in range(m)] for r in range(m)]
     plist = [p]
@@ -154,8 +143,8 @@ def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256)
         p = [[_dot([f[r][j] for j in range(m)], [p[j][c] for j in range(m)]) for c in range(m)] for r in range(m)]
         plist.append(p)
     powers = np.array(plist)
-    # component-major, conv[c] the (nb, block) sums of component c: each ufunc walks contiguous rows (the same
-    # elementwise products and sums as `_matvec` on the interleaved (nb, block, m) layout, in the same order)
+    # component-major, conv[c] the (nb, block) sums of component c: each ufunc walks contiguous rows; per element,
+    # acc = x_0 Φ^d[i,0], acc += x_j Φ^d[i,j] (j = 1..m-1), then conv[i] += acc: each an exact IEEE rounding
     conv = np.zeros((m, nb, block))
     for c in range(m):
         conv[c].reshape(nb * block)[: n - 1] = w[:, c]
