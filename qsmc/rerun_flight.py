@@ -4,9 +4,11 @@ Under /{flight}/: every scalar series (position, attitude, rotors, wrench, distu
 plant effects beyond the paper) on the "sim_time" duration timeline (s), min/max-thinned per bucket as
 `decimate.Series` plans it; the drone's pose, geometry and path in the 3-D world; the status lanes (phase: nominal /
 fault / lost control / crashed; saturation; a fault lane per rotor) and the events. Every column goes through
-`rr.send_columns` with the archetypes' own `.columns(...)` (`rr.Scalars`, `rr.SeriesLines`, `rr.Transform3D`,
-`rr.StateChange`, `rr.TextLog`, `rr.Arrows3D`) and `rr.TimeColumn`; scalars are Float64, Rerun's declared type of
-`Scalars:scalars` (`rerun rrd verify` checks it). The viewer's layout over these entities is `rerun_layout`'s; the
+`rr.send_columns` with the archetypes' own `.columns(...)` (`rr.SeriesLines`, `rr.Transform3D`, `rr.StateChange`,
+`rr.TextLog`, `rr.Arrows3D`); the scalar series, most of the calls, as `rr.ComponentColumn`s of
+`rr.Scalars.descriptor_scalars()` over their Float64 values (Rerun's declared type of `Scalars:scalars`, which
+`rerun rrd verify` checks) and a sim_time `TimeColumnLike`: the same Arrow arrays as `rr.Scalars.columns` and
+`rr.TimeColumn` make, a fifth of their Python cost. The viewer's layout over these entities is `rerun_layout`'s; the
 file they go into is `rerun_log`'s.
 """
 
@@ -18,11 +20,14 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
-from qsmc import decimate
+from qsmc import arrow_pandas, decimate
 from qsmc.flightlog import FlightLog
 from qsmc.rotor_faults import FAULTS
+
+arrow_pandas.hold_back()  # Rerun's columns go through pa.array, which would import pandas (47 MB) the first time
 
 TIMELINE = "sim_time"
 
@@ -71,12 +76,63 @@ def nanoseconds(seconds: np.ndarray | Sequence[float]) -> np.ndarray:
     return np.round(np.asarray(seconds, dtype=np.float64) * 1e9).astype(np.int64)
 
 
-def time_column(ns: np.ndarray) -> rr.TimeColumn:
+class _Times:
+    """The sim_time index column of int64 nanoseconds, the Arrow array rr.TimeColumn(TIMELINE, duration=ns) makes
+    (duration[ns], no nulls), wrapping the numpy buffer: a `TimeColumnLike` of Rerun's send_columns, without
+    TimeColumn's per-call conversions (~60 us of the ~250 us a series' send cost; tests/test_rerun_log.py checks the
+    arrays equal)."""
+
+    __slots__ = ("array",)
+
+    def __init__(self, ns: np.ndarray) -> None:
+        ns = np.ascontiguousarray(ns, dtype=np.int64)
+        self.array = pa.Array.from_buffers(pa.duration("ns"), len(ns), [None, pa.py_buffer(ns)])
+
+    def timeline_name(self) -> str:
+        return TIMELINE
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.array
+
+
+def time_column(ns: np.ndarray) -> _Times:
     """The sim_time index column of int64 nanoseconds."""
-    return rr.TimeColumn(TIMELINE, duration=np.asarray(ns, dtype=np.int64).view("timedelta64[ns]"))
+    return _Times(ns)
 
 
-def seconds_column(seconds: np.ndarray | Sequence[float]) -> rr.TimeColumn:
+_SCALARS, _NAMES = rr.Scalars.descriptor_scalars(), rr.SeriesLines.descriptor_names()
+_ONE_ROW = np.array([0, 1], dtype=np.int32)
+
+
+class _Batch:
+    """Values of one component as Rerun declares them (Scalars:scalars Float64, SeriesLines:names Utf8), a
+    `ComponentBatchLike`."""
+
+    __slots__ = ("descriptor", "array")
+
+    def __init__(self, descriptor: rr.ComponentDescriptor, array: pa.Array) -> None:
+        self.descriptor, self.array = descriptor, array
+
+    def component_descriptor(self) -> rr.ComponentDescriptor:
+        return self.descriptor
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.array
+
+
+def scalars_column(y: np.ndarray) -> rr.ComponentColumn:
+    """rr.Scalars.columns(scalars=y)'s one column (one scalar per row), built from the array directly: the same
+    Arrow list array without the archetype's per-call conversions (~130 us a call)."""
+    values = pa.array(np.ascontiguousarray(y, dtype=np.float64), type=pa.float64())
+    return rr.ComponentColumn(_SCALARS, _Batch(_SCALARS, values), offsets=np.arange(len(y) + 1, dtype=np.int32))
+
+
+def _names_column(label: str) -> rr.ComponentColumn:
+    """rr.SeriesLines.columns(names=[label])'s one column, built directly (the same Arrow array)."""
+    return rr.ComponentColumn(_NAMES, _Batch(_NAMES, pa.array([label], type=pa.utf8())), offsets=_ONE_ROW)
+
+
+def seconds_column(seconds: np.ndarray | Sequence[float]) -> _Times:
     """The sim_time index column of times in seconds, rounded to whole nanoseconds."""
     return time_column(nanoseconds(seconds))
 
@@ -85,7 +141,7 @@ def send_scalars(rec: rr.RecordingStream, path: str, ns: np.ndarray, y: np.ndarr
     """Samples of one scalar series (Float64) at the int64 nanoseconds `ns`."""
     if len(y) == 0:
         return
-    rec.send_columns(path, indexes=[time_column(ns)], columns=rr.Scalars.columns(scalars=y))
+    rec.send_columns(path, indexes=[time_column(ns)], columns=[scalars_column(y)])
 
 
 def line_style(label: str, colour: Colour, width: float, visible: bool | None,
@@ -93,7 +149,7 @@ def line_style(label: str, colour: Colour, width: float, visible: bool | None,
     """One series' static style, rr.SeriesLines(names=label, colors=colour, widths=width, visible_series=[visible],
     aggregation_policy=policy) as one-row columns (visible=None: without visible_series), for a static
     `send_columns` (sent straight to the file, not through the batcher)."""
-    return rr.ComponentColumnList([*rr.SeriesLines.columns(names=[label]), *_look(colour, width, visible, policy)])
+    return rr.ComponentColumnList([_names_column(label), *_look(colour, width, visible, policy)])
 
 
 @functools.lru_cache(maxsize=512)
@@ -106,7 +162,7 @@ def _look(colour: Colour, width: float, visible: bool | None, policy: str) -> tu
 def marker(rec: rr.RecordingStream, path: str, t: float, lo: float, hi: float, label: str,
            colour: Colour = FAULT_COLOUR, width: float = 1.5) -> None:
     """A vertical line at time t from lo to hi (two samples at the same time)."""
-    rec.send_columns(path, indexes=[seconds_column([t, t])], columns=rr.Scalars.columns(scalars=[lo, hi]))
+    rec.send_columns(path, indexes=[seconds_column([t, t])], columns=[scalars_column(np.array([lo, hi]))])
     rec.send_columns(path, indexes=[], columns=line_style(label, colour, width, None, "Off"))
 
 
