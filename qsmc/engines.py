@@ -490,8 +490,7 @@ class RayEngine(Engine):
         self._ray = ray
         self._own = not ray.is_initialized()
         if self._own:
-            kw = dict(include_dashboard=False, logging_level="WARNING", log_to_driver=True,
-                      runtime_env={"worker_process_setup_hook": "qsmc.arrow_pandas.ray_worker_setup"})  # no pyarrow
+            kw = dict(include_dashboard=False, logging_level="WARNING", log_to_driver=True)
             if address is None:  # a Ray of our own, even if a cluster already runs on this machine (or
                 kw["num_cpus"] = jobs or default_jobs()  # RAY_ADDRESS names one): "local" starts a new one
             else:

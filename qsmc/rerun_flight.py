@@ -23,11 +23,9 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 
-from qsmc import arrow_pandas, decimate
+from qsmc import decimate
 from qsmc.flightlog import FlightLog
 from qsmc.rotor_faults import FAULTS
-
-arrow_pandas.hold_back()  # Rerun's columns go through pa.array, which would import pandas (47 MB) the first time
 
 TIMELINE = "sim_time"
 
