@@ -75,9 +75,10 @@ controller:
 
 assertions:               # measured: docs/active_ftc.md
   # ftc's survival of the loss is chaotic (1e-9 m changes of the initial position decided it last round): a
-  # distribution, not a claim about this one flight. With the recovery (round 7) it survives this flight and all
-  # 10 such perturbations, 25 of the 32 flights of sweeps/total_rotor_loss.yaml (rotor 1-4, onset, turbulence,
-  # seed), and in hover the claim of sweeps/total_rotor_loss_seeds.yaml (40 of 40; docs/active_ftc.md).
+  # distribution, not a claim about this one flight. With the recovery and the thrust-and-tilt detector (round 8)
+  # it survives this flight and all 10 such perturbations (decision 15 ms after the loss), 29 of the 32 flights of
+  # sweeps/total_rotor_loss.yaml (rotor 1-4, onset, turbulence, seed; round 7: 25), and in hover the claim of
+  # sweeps/total_rotor_loss_seeds.yaml (40 of 40; docs/active_ftc.md).
   - {metric: crashed, equals: true, controller: proposed}    # the passive controllers flip over after the loss
   - {metric: crashed, equals: true, controller: tsmc}        # (TSMC at take-off under tiny perturbations)
   - {metric: crashed, equals: true, controller: btsmc}
