@@ -68,8 +68,9 @@ PRESETS: dict[str, dict[str, object]] = {
         "omega_max": 1200.0,  # rad/s [S21]
         "layout": "x",  # the Bebop 2 is an X airframe (its arms point diagonally) [S21]
         "motor_tau": 1.0 / 30.0,  # s: the first-order motor model of [S21]
-        # [Z25]'s transcription of [S21] gives none of them: off. No published rotor inertia or yaw drag of the
-        # Bebop 2 was found either (docs/active_ftc.md); scenarios/total_rotor_loss.yaml sets estimates.
+        # [Z25]'s transcription of [S21] gives none of them: off. A Bebop 2 rotor inertia (1.1e-5 kg m^2, LADAC after
+        # Silano et al. 2019) was found but is not adopted, and no yaw drag (docs/active_ftc.md, docs/model.md);
+        # scenarios/total_rotor_loss.yaml sets estimates.
         **_NO_SPIN,
     },
     "crazyflie2": {  # Bitcraze Crazyflie 2.0: each value from the source named beside it (docs/model.md)

@@ -29,9 +29,13 @@ vehicle:                  # nominal values the controller is given (Table 1; C_M
   gravity: 9.78           # m/s^2
   # spinning flight (docs/model.md, docs/active_ftc.md, "The vehicle's spinning-flight values")
   motor_tau: 0.0333333333333333   # s, 1/30 s: [S21]'s first-order motor model of the Bebop 2
-  # No published value of these two was found for the Bebop 2 (RotorPy models neither; [S21] and Mueller &
-  # D'Andrea could not be read here): docs/active_ftc.md, "The vehicle's spinning-flight values, and their sources"
-  rotor_inertia: 3.0e-6   # kg m^2: an estimate (a 3 g, 0.15 m propeller and the motor bell), no source
+  # docs/active_ftc.md, "The vehicle's spinning-flight values, and their sources". For the rotor inertia a Bebop 2
+  # value exists, 1.1e-5 kg m^2 (TU Braunschweig's LADAC parameters, iff-gsc/LADAC-Examples-Data,
+  # LADAC_params/Bebop2/copter_params_Bebop2.m, after Silano, Oppido & Iannelli, IEEE SMC 2019,
+  # doi 10.1109/SMC.2019.8914154); flown in round 8, ftc fails the claim with it (16/40) and this flight tips over
+  # in the take-off, so the estimate stays. For the yaw drag LADAC's Bebop 2 value converts to a negative damping
+  # (-2.7e-5 N m s/rad): no source.
+  rotor_inertia: 3.0e-6   # kg m^2: an estimate (a 3 g, 0.15 m propeller and the motor bell); sourced 1.1e-5 above
   rotational_drag: [0.0, 0.0, 1.2e-3]   # N m s/rad: yaw drag chosen for a 22 rad/s relaxed-hover spin, no source
 
 model_error:              # Table 4, in the plant only

@@ -12,22 +12,27 @@ from qsmc.plant import ROTOR_SPIN, rotor_positions
 SC = """
 duration: 12
 initial: {{position: [0, 0, 1]}}
-vehicle: {{motor_tau: 0.0333333333333333, rotor_inertia: 3.0e-6, rotational_drag: [0, 0, 1.2e-3]}}
+vehicle: {{motor_tau: 0.0333333333333333, rotor_inertia: {ir}, rotational_drag: [0, 0, 1.2e-3]}}
 trajectory: {{kind: waypoints, waypoints: [{{t: 0, pos: [0, 0, 1]}}]}}
 faults: {{onset: 0.0, rotors: [{{rotor: {rotor}, kind: total_loss}}]}}
-controller: {{kind: relaxed_hover, failsafe_model: {{lost_rotor: {rotor}, rho: {rho}}}}}
+controller: {{kind: relaxed_hover, failsafe_model: {{lost_rotor: {rotor}, rho: {rho}, rotor_inertia: {ir}}}}}
 """
+IR = 3.0e-6  # kg m^2: the estimate; 1.1e-5 is the Bebop 2 propeller's in TU Braunschweig's LADAC parameters (docs/model.md)
 
 
-def _plant_equilibrium(s, lost, rho):
+def _sc(rotor, rho, ir=IR):
+    return scenario.loads(SC.format(rotor=rotor, rho=rho, ir=ir), "rh.yaml")
+
+
+def _plant_equilibrium(s, lost, rho, ir=IR):
     v = s.plant
     return relaxed_hover.solve(lost, rho, mass=v.mass, gravity=v.gravity, inertia=v.inertia,
                                rotors=tuple(map(tuple, rotor_positions(s.model))), spin_dirs=ROTOR_SPIN, c_t=v.c_t,
-                               c_m=v.c_m, rotor_inertia=3.0e-6, rotational_drag=(0.0, 0.0, 1.2e-3))
+                               c_m=v.c_m, rotor_inertia=ir, rotational_drag=(0.0, 0.0, 1.2e-3))
 
 
 def test_the_equilibrium_solves_its_equations():
-    s = sim.setup(scenario.loads(SC.format(rotor=2, rho=0.5), "rh.yaml"))
+    s = sim.setup(_sc(2, 0.5))
     for lost in range(4):
         eq = _plant_equilibrium(s, lost, 0.5)
         assert eq.thrusts[lost] == 0.0 and math.isclose(eq.thrusts[(lost + 2) % 4], 0.5 * eq.thrusts[(lost + 1) % 4])
@@ -37,7 +42,7 @@ def test_the_equilibrium_solves_its_equations():
         x = (eq.thrusts[(lost + 1) % 4], (eq.axis[0] * a[0] + eq.axis[1] * a[1]) / math.hypot(a[0], a[1]), eq.spin)
         res = relaxed_hover.residual(x, lost, 0.5, mass=s.plant.mass, gravity=s.plant.gravity,
                                      inertia=s.plant.inertia, rotors=rotors, spin_dirs=ROTOR_SPIN, c_t=s.plant.c_t,
-                                     c_m=s.plant.c_m, rotor_inertia=3.0e-6, rotational_drag=(0.0, 0.0, 1.2e-3))
+                                     c_m=s.plant.c_m, rotor_inertia=IR, rotational_drag=(0.0, 0.0, 1.2e-3))
         assert max(abs(r) for r in res) < 1e-9  # all four, the one along the arm by symmetry
     eq1, eq2 = _plant_equilibrium(s, 0, 0.5), _plant_equilibrium(s, 1, 0.5)
     assert math.isclose(eq1.spin, -eq2.spin, rel_tol=1e-9) and math.isclose(eq1.tilt, eq2.tilt, rel_tol=1e-9)
@@ -46,13 +51,12 @@ def test_the_equilibrium_solves_its_equations():
                             spin_dirs=ROTOR_SPIN, c_t=1.9e-6, c_m=1.92e-8)
 
 
-@pytest.mark.parametrize("rotor,rho", [(2, 0.5), (1, 0.5), (3, 0.4)])
-def test_flown_relaxed_hover_agrees_with_the_closed_form_within_2_percent(rotor, rho):
-    sc = scenario.loads(SC.format(rotor=rotor, rho=rho), "rh.yaml")
-    s = sim.setup(sc)
+@pytest.mark.parametrize("rotor,rho,ir", [(2, 0.5, IR), (1, 0.5, IR), (3, 0.4, IR), (2, 0.5, 1.1e-5)])
+def test_flown_relaxed_hover_agrees_with_the_closed_form_within_2_percent(rotor, rho, ir):
+    s = sim.setup(_sc(rotor, rho, ir))
     log = sim.simulate(s)
     assert log.crash_time is None and log.loop == "python"
-    eq = _plant_equilibrium(s, rotor - 1, rho)
+    eq = _plant_equilibrium(s, rotor - 1, rho, ir)
     late = log.t > 8.0  # steady: the spin-up is over within 5 s
     rates = log.rates[late]
     spin = float(np.mean(rates @ np.array(eq.axis)))
@@ -72,7 +76,7 @@ def test_flown_relaxed_hover_agrees_with_the_closed_form_within_2_percent(rotor,
 
 def test_the_failsafe_flies_python_only():
     with pytest.raises(kernel.Unsupported, match="extended interface|spinning-flight"):
-        sim.simulate(sim.setup(scenario.loads(SC.format(rotor=2, rho=0.5), "rh.yaml")), loop="compiled")
+        sim.simulate(sim.setup(_sc(2, 0.5)), loop="compiled")
 
 
 def test_the_recovery_brakes_the_blocked_axis_through_the_gyroscopic_coupling():
@@ -83,7 +87,7 @@ def test_the_recovery_brakes_the_blocked_axis_through_the_gyroscopic_coupling():
     the gyroscopic compensation q h < 0."""
     from qsmc.controllers.base import ControlInputs
 
-    s = sim.setup(scenario.loads(SC.format(rotor=3, rho=0.5), "rh.yaml"))
+    s = sim.setup(_sc(3, 0.5))
     ctrl, v = s.controller, s.nominal
     ctrl.omega = [0.0, 1100.0, 0.0, 1100.0]  # the last command: the rotors beside the lost one near full speed
     inputs = ControlInputs()
