@@ -1,19 +1,24 @@
 """Benchmark (issue #24): the cost of the spinning-flight terms and of the fault detector, in one process and run.
 
 Flies the same 10 s hover of the total_rotor_loss vehicle (no fault) with the proposed controller, each variant
-`--repeat` times interleaved, and prints the median wall time of `sim.simulate` and its ratio to the flight with
-every new term off:
+`--repeat` times interleaved, in the loop it flies now (`sim.simulate`'s "auto": the compiled loop, the terms and
+the detector in C) and, for reference, in the Python loop; prints the median CPU time of `sim.simulate` and its
+ratio to the flight with every new term off in the same loop:
 
-  off         the terms and the detector off, in the Python loop (the loop the terms need) and, for
-              reference, in the compiled loop (which flies it: the terms are not in C)
-  +inertia    vehicle.rotor_inertia (with the 1/30 s motor lag in every variant, which the term needs)
+  off         the terms and the detector off (the 1/30 s motor lag on in every variant, which rotor inertia needs)
+  +inertia    vehicle.rotor_inertia
   +drag       vehicle.rotational_drag
   +rotordrag  vehicle.rotor_drag k_d, k_z (RotorPy's Hummingbird values)
-  all terms   the three together                                  target: <= 1.25 x off (Python loop)
-  detector    off + detector.kind: thrust_residual                target: <= 1.10 x off (Python loop)
+  all terms   the three together                                  target: <= 1.25 x off
+  detector    off + detector.kind: thrust_residual                target: <= 1.10 x off
 
     python benchmarks/ftc_cost.py [--repeat 5] [--duration 10]
+    python benchmarks/ftc_cost.py --rotor-loss [--repeat 1]
     python benchmarks/ftc_cost.py --detector-step [--repeat 7]
+
+--rotor-loss flies scenarios/total_rotor_loss.yaml as shipped (80 s, `ftc`, the detector and the terms on) in the
+Python loop (before: the only loop it could fly) and in the loop it flies now (the compiled plant, ftc's update in
+Python), interleaved, and prints the wall time of each and their ratio.
 
 --detector-step times `RotorFDI.update` alone: the detector's inputs of the `detector` variant's flight are recorded
 once, then replayed `--repeat` times through a fresh detector (median µs a step). Less sensitive to a loaded machine
@@ -28,6 +33,7 @@ import time
 
 from qsmc import scenario, sim
 
+SCENARIO = "scenarios/total_rotor_loss.yaml"
 BASE = ["controller.kind=proposed", "detector.kind=none", "vehicle.rotor_inertia=0",
         "vehicle.rotational_drag=[0, 0, 0]", "faults.rotors=[]", "initial.position=[0, 0, 1]",
         "trajectory={kind: waypoints, waypoints: [{t: 0, pos: [0, 0, 1]}]}", "disturbance.force.x=0", "disturbance.force.y=0"]
@@ -40,42 +46,70 @@ VARIANTS = {
                   "vehicle.rotor_drag={k_d: 1.19e-4, k_z: 2.32e-4}"],
     "detector": ["detector.kind=thrust_residual"],
 }
+LOOPS = ("auto", "python")  # the loop each variant flies now, and the Python loop for reference
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=None, help="rounds (default 5; 1 with --rotor-loss)")
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--detector-step", action="store_true", help="time the detector's update alone (see above)")
+    ap.add_argument("--rotor-loss", action="store_true", help="the shipped 80 s total_rotor_loss flight (see above)")
     a = ap.parse_args()
     if a.detector_step:
+        a.repeat = a.repeat or 7
         detector_step(a)
         return
-    scs = {name: scenario.load("scenarios/total_rotor_loss.yaml", BASE + [f"duration={a.duration}"] + extra)
-           for name, extra in VARIANTS.items()}
-    times: dict[str, list[float]] = {name: [] for name in scs}
-    times["off, compiled"] = []
+    if a.rotor_loss:
+        a.repeat = a.repeat or 1
+        rotor_loss(a)
+        return
+    a.repeat = a.repeat or 5
+    scs = {name: scenario.load(SCENARIO, BASE + [f"duration={a.duration}"] + extra) for name, extra in VARIANTS.items()}
+    times: dict[tuple[str, str], list[float]] = {(name, lp): [] for lp in LOOPS for name in scs}
+    flown: dict[str, str] = {}
     for _ in range(a.repeat):  # interleaved, so that a drift of the machine's speed hits every variant alike
-        for name, sc in scs.items():
+        for lp in LOOPS:
+            for name, sc in scs.items():
+                s = sim.setup(sc)
+                t0 = time.process_time()
+                log = sim.simulate(s, loop=lp, keep="memory")
+                times[(name, lp)].append(time.process_time() - t0)
+                assert log.crash_time is None, (name, log.crash_reason)
+                if lp == "auto":
+                    flown[name] = sim.loop_text(log.loop, log.loop_note)
+    print(f"{a.duration:g} s hover, CPU time of sim.simulate, median of {a.repeat} interleaved rounds")
+    for lp in LOOPS:
+        base = statistics.median(times[("off", lp)])
+        print(f"  {'as it flies now (auto)' if lp == 'auto' else 'Python loop (reference)'}:")
+        for name in scs:
+            m = statistics.median(times[(name, lp)])
+            where = f"   [{flown[name]}]" if lp == "auto" else ""
+            print(f"    {name:<12} {m:7.3f} s   {m / base:5.2f} x off{where}")
+
+
+def rotor_loss(a) -> None:
+    sc = scenario.load(SCENARIO)
+    walls: dict[str, list[float]] = {"python": [], "auto": []}
+    notes: dict[str, str] = {}
+    for _ in range(a.repeat):
+        for lp in ("python", "auto"):
             s = sim.setup(sc)
-            t0 = time.process_time()
-            log = sim.simulate(s, loop="python", keep="memory")
-            times[name].append(time.process_time() - t0)
-            assert log.crash_time is None, (name, log.crash_reason)
-        s = sim.setup(scs["off"])
-        t0 = time.process_time()
-        log = sim.simulate(s, keep="memory")
-        times["off, compiled"].append(time.process_time() - t0)
-        assert log.loop == "compiled"
-    base = statistics.median(times["off"])
-    print(f"{a.duration:g} s hover, median of {a.repeat}, Python loop unless said")
-    for name, ts in times.items():
-        m = statistics.median(ts)
-        print(f"  {name:<15} {m:7.3f} s   {m / base:5.2f} x off")
+            t0 = time.perf_counter()
+            log = sim.simulate(s, loop=lp, keep="memory")
+            walls[lp].append(time.perf_counter() - t0)
+            notes[lp] = f"{sim.loop_text(log.loop, log.loop_note)}; {log.n} steps, " + \
+                ("no crash" if log.crash_time is None else f"crash at {log.crash_time:.3f} s ({log.crash_reason})")
+    py, now = statistics.median(walls["python"]), statistics.median(walls["auto"])
+    print(f"{SCENARIO} as shipped ({sc.cfg.duration:g} s, {sc.cfg.controller.kind}), wall time of sim.simulate, "
+          f"median of {a.repeat}")
+    print(f"  before  {py:7.2f} s   [{notes['python']}]")
+    print(f"  now     {now:7.2f} s   [{notes['auto']}]")
+    print(f"  {py / now:.2f}x faster")
 
 
 def detector_step(a) -> None:
-    sc = scenario.load("scenarios/total_rotor_loss.yaml", BASE + [f"duration={a.duration}"] + VARIANTS["detector"])
+    sc = scenario.load(SCENARIO, BASE + [f"duration={a.duration}"] + VARIANTS["detector"])
     s = sim.setup(sc)
     calls = []
     update = s.detector.update

@@ -437,6 +437,56 @@ static void rotate(double w, double x, double y, double z, double *v) {
   v[2] = vz + w * tz + x * ty - y * tx;
 }
 
+/* rotor_effects.RotorEffects.wrench: the body-axis force and torque (out: fx fy fz tx ty tz) of the spinning-flight
+ * terms that are on (re_gyro, re_drag, re_hforce), term by term in its operation order. vb: the body-axis air
+ * velocity; omega: the rotor speeds applied this step; omega_next: the motors' speeds at the next step (NULL: no
+ * motor lag, no acceleration term). Its table block (re_off) holds sigma, the hubs and their second moments. */
+static void rotor_wrench(const Flight *F, const double *vb, double p, double q, double r, const double *omega,
+                         const double *omega_next, double *out) {
+  const Params *P = &F->P;
+  const double *T = F->tab + (long)P->re_off;
+  double fx = 0.0, fy = 0.0, fz = 0.0, tx = 0.0, ty = 0.0, tz = 0.0;
+  double w0 = omega[0], w1 = omega[1], w2 = omega[2], w3 = omega[3];
+  if (P->re_gyro != 0.0) {
+    const double *s = T + RE_T_SIGMA;
+    double h = P->re_ir * (s[0] * w0 + s[1] * w1 + s[2] * w2 + s[3] * w3);
+    tx = -q * h;
+    ty = p * h;
+    if (omega_next != NULL) {
+      const double *n = omega_next;
+      tz = -P->re_ir * P->re_inv_dt * (s[0] * (n[0] - w0) + s[1] * (n[1] - w1) + s[2] * (n[2] - w2)
+                                       + s[3] * (n[3] - w3));
+    }
+  }
+  if (P->re_drag != 0.0) {
+    tx -= P->re_kp * p;
+    ty -= P->re_kq * q;
+    tz -= P->re_kr * r;
+  }
+  if (P->re_hforce != 0.0) {
+    double kd = P->re_kd, kz = P->re_kz, ux = vb[0], uy = vb[1], uz = vb[2];
+    double sw = w0 + w1 + w2 + w3;
+    const double *h = T + RE_T_ROTORS; /* (x, y, z) per rotor */
+    double mx_ = w0 * h[0] + w1 * h[3] + w2 * h[6] + w3 * h[9];
+    double my_ = w0 * h[1] + w1 * h[4] + w2 * h[7] + w3 * h[10];
+    double mz_ = w0 * h[2] + w1 * h[5] + w2 * h[8] + w3 * h[11];
+    fx = -kd * (sw * ux + q * mz_ - r * my_);
+    fy = -kd * (sw * uy + r * mx_ - p * mz_);
+    fz = -kz * (sw * uz + p * my_ - q * mx_);
+    const double *m = T + RE_T_SECOND; /* (xx, yy, zz, xy, xz, yz) per rotor */
+    double sxx = w0 * m[0] + w1 * m[6] + w2 * m[12] + w3 * m[18];
+    double syy = w0 * m[1] + w1 * m[7] + w2 * m[13] + w3 * m[19];
+    double szz = w0 * m[2] + w1 * m[8] + w2 * m[14] + w3 * m[20];
+    double sxy = w0 * m[3] + w1 * m[9] + w2 * m[15] + w3 * m[21];
+    double sxz = w0 * m[4] + w1 * m[10] + w2 * m[16] + w3 * m[22];
+    double syz = w0 * m[5] + w1 * m[11] + w2 * m[17] + w3 * m[23];
+    tx -= kz * (uz * my_ + p * syy - q * sxy) - kd * (uy * mz_ + r * sxz - p * szz);
+    ty -= kd * (ux * mz_ + q * szz - r * syz) - kz * (uz * mx_ + p * sxy - q * sxx);
+    tz -= kd * (uy * mx_ + r * sxx - p * sxz) - kd * (ux * my_ + q * syz - r * syy);
+  }
+  out[0] = fx; out[1] = fy; out[2] = fz; out[3] = tx; out[4] = ty; out[5] = tz;
+}
+
 /* The step of rotor_faults' composition (its docstring, 2.-5.) in which a fault kind acts: 0 with
  * ERR_UNIMPLEMENTED for a kind this file does not implement (implemented() reports the kinds listed here). */
 enum { ACTS_OFFSET = 2, ACTS_STUCK, ACTS_LOSS, ACTS_EFFECTIVENESS };
@@ -703,8 +753,18 @@ static int one_step(Flight *F, int *err) {
     drag[0] = -P->c_f * vx; drag[1] = -P->c_f * vy; drag[2] = -P->c_f * vz; /* eq. 7 */
   }
   mjtNum *xf = d->xfrc_applied + 6 * (long)P->body;
-  xf[0] = F->fx + drag[0]; xf[1] = F->fy + drag[1]; xf[2] = F->fz + drag[2];
-  xf[3] = F->tx; xf[4] = F->ty; xf[5] = F->tz;
+  if (P->re_on == 0.0) {
+    xf[0] = F->fx + drag[0]; xf[1] = F->fy + drag[1]; xf[2] = F->fz + drag[2];
+    xf[3] = F->tx; xf[4] = F->ty; xf[5] = F->tz;
+  } else { /* rotor inertia, rotational drag, rotor drag (rotor_effects.py): body axes, turned to the world's */
+    double vb[3] = {vx - F->wind[0], vy - F->wind[1], vz - F->wind[2]}, b[6];
+    rotate(qw, -qx, -qy, -qz, vb);
+    rotor_wrench(F, vb, p, q, r, omega, P->motor_on != 0.0 ? F->motor : NULL, b);
+    rotate(qw, qx, qy, qz, b);
+    rotate(qw, qx, qy, qz, b + 3);
+    xf[0] = F->fx + drag[0] + b[0]; xf[1] = F->fy + drag[1] + b[1]; xf[2] = F->fz + drag[2] + b[2];
+    xf[3] = F->tx + b[3]; xf[4] = F->ty + b[4]; xf[5] = F->tz + b[5];
+  }
 
   /* the log row (flightlog.ROW_LAYOUT, COL_* in _kernel_layout.h), then the telemetry */
   double *o = F->out + (k - F->out_k0) * F->width;

@@ -14,7 +14,8 @@
   X(tel_off) X(extra) X(motor_on) X(motor_decay) X(motor_max_step) X(motor_off) X(fs_on) X(fs_n) \
   X(fs_off) X(wind_on) X(wind_off) X(sens_on) X(sens_off) X(sens_delay) X(py_ctrl) X(mc_off) \
   X(act_kind) X(act_hold) X(act_t_hover) X(act_half_omega) X(act_rate_max) X(act_kp) X(act_ki) X(act_i_lim) \
-  X(act_w_hi) X(act_off)
+  X(act_w_hi) X(act_off) X(re_on) X(re_gyro) X(re_drag) X(re_hforce) X(re_ir) X(re_inv_dt) \
+  X(re_kp) X(re_kq) X(re_kr) X(re_kd) X(re_kz) X(re_off)
 
 /* the columns of a log row (flightlog.ROW_LAYOUT); the controller's telemetry follows */
 #define COL_T 0
@@ -42,6 +43,11 @@
 #define XCOL_RATES_MEAS 12 /* 3 values */
 #define XCOL_ROTOR_FAULT 15 /* 4 values */
 #define XCOL_ROTOR_EFFECTIVENESS 19 /* 4 values */
+
+/* the spinning-flight terms' table block at re_off (kernel_layout.ROTOR_EFFECTS_TABLE) */
+#define RE_T_SIGMA 0 /* 4 values */
+#define RE_T_ROTORS 4 /* 12 values */
+#define RE_T_SECOND 16 /* 24 values */
 
 /* rotor fault kinds (rotor_faults.FAULTS: FaultKind.code) and the fault record (RotorFault's KERNEL_PARAMS) */
 #define FAULT_SPEED_OFFSET 0
@@ -190,6 +196,6 @@
 #define ABFNITSM_S_s 2
 
 /* checked at import against the declarations (kernel.unavailable) */
-#define QSMC_LAYOUT "9139e16e44aef388"
+#define QSMC_LAYOUT "d4e1a2a0484fe0dd"
 
 #endif

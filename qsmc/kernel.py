@@ -44,6 +44,7 @@ from .plant import Allocator, VehicleParams
 from .motor import MotorLag
 from .disturbance import Disturbance
 from .profiles import Profile
+from .rotor_effects import RotorEffects
 from .rotor_faults import FAULTS, FaultSet, RotorFault, RotorFaults
 from .sensors import AttitudeNoise
 from .sensors import Sensors
@@ -68,6 +69,8 @@ ENCODED: dict[type, tuple[str, ...]] = {
     RotorFault: RotorFault.KERNEL_PARAMS,
     Wind: ("mean", "turbulent", "table"),
     Sensors: ("table", "delay"),
+    RotorEffects: ("rotor_inertia", "sigma", "k_p", "k_q", "k_r", "k_d", "k_z", "rotors", "inv_dt", "gyro", "drag",
+                   "hforce", "second"),
 }  # and every profile term and trajectory class that declares KERNEL_ID: its KERNEL_PARAMS + KERNEL_DERIVED
 # A Cascade controller's own fields besides its axis laws (Cascade.AXES), and sim.Setup's fields
 CASCADE_FIELDS = ("jx", "jy", "jz", "gx", "gy", "gz", "shaper", "hold_pos", "hold_att", "euler_ref", "telemetry")
@@ -252,7 +255,7 @@ def _telemetry_picks(ctrl) -> list[tuple[int, int]]:
 
 
 # The optional plant effects (sim.Setup.effects) this loop encodes; any other one makes it refuse the flight.
-_EFFECTS: frozenset[str] = frozenset({"motors", "rotor_faults", "wind", "sensors"})
+_EFFECTS: frozenset[str] = frozenset({"motors", "rotor_faults", "wind", "sensors", "rotor_effects"})
 _EFFECT_NAMES = {"motors": "motor dynamics (vehicle.motor_tau)", "rotor_faults": "the rotor fault library (faults.rotors)",
                  "wind": "wind (wind.mean, wind.turbulence)", "sensors": "sensor noise and delay (sensors)",
                  "detector": "fault detection (detector)",
@@ -441,9 +444,19 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float, cos_crash: floa
 def _encode_effects(s, p: dict[str, float], tab: "_Table", n_steps: int, n_samples: int) -> None:
     """The effects beyond the paper: scalars into `p`, fault programs into the table, the wind and sensor tables
     after it (tab.arrays)."""
-    motors, fs, wind, sensors = s.motors, s.rotor_faults, s.wind, s.sensors
+    motors, fs, wind, sensors, spin = s.motors, s.rotor_faults, s.wind, s.sensors, s.rotor_effects
     p.update(extra=float(bool(s.effects)), motor_on=0.0, motor_decay=0.0, motor_max_step=0.0, motor_off=0.0,
              fs_on=0.0, fs_n=0.0, fs_off=0.0, wind_on=0.0, wind_off=0.0, sens_on=0.0, sens_off=0.0, sens_delay=0.0)
+    p.update({name: 0.0 for name in PARAMS if name.startswith("re_")})
+    if spin is not None:
+        _check(spin, "spinning-flight terms")
+        if len(spin.sigma) != 4 or len(spin.rotors) != 4 or any(len(r) != 3 for r in spin.rotors):
+            raise Unsupported("the sizes of the spinning-flight terms")
+        p.update(re_on=1.0, re_gyro=float(spin.gyro), re_drag=float(spin.drag), re_hforce=float(spin.hforce),
+                 re_ir=spin.rotor_inertia, re_inv_dt=spin.inv_dt, re_kp=spin.k_p, re_kq=spin.k_q, re_kr=spin.k_r,
+                 re_kd=spin.k_d, re_kz=spin.k_z,
+                 re_off=tab.add([*spin.sigma, *(c for r in spin.rotors for c in r),
+                                 *(c for m in spin.second for c in m)]))
     if motors is not None:
         _check(motors, "motor model")
         if len(motors.omega) != 4:

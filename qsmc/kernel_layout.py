@@ -39,7 +39,14 @@ PARAMS = (  # the scalar parameter block, by name (offsets point into the table 
     # policy.ActionController's update in C (the policy in Python at a pause, every act_hold control steps)
     "act_kind", "act_hold", "act_t_hover", "act_half_omega", "act_rate_max", "act_kp", "act_ki", "act_i_lim",
     "act_w_hi", "act_off",
+    # the spinning-flight terms (rotor_effects.RotorEffects): which are on, their constants; re_off: the table's
+    # ROTOR_EFFECTS_TABLE (sigma per rotor, the hubs, their second moments)
+    "re_on", "re_gyro", "re_drag", "re_hforce", "re_ir", "re_inv_dt", "re_kp", "re_kq", "re_kr", "re_kd", "re_kz",
+    "re_off",
 )
+# the table block of the spinning-flight terms at re_off (rotor_effects.RotorEffects' fields, in this order): (name,
+# number of doubles); RE_T_<NAME> is each one's offset in the block
+ROTOR_EFFECTS_TABLE = (("sigma", 4), ("rotors", 12), ("second", 24))
 UNIMPLEMENTED = 99  # ERR_UNIMPLEMENTED: a switch of _kernel.c met a code it does not implement (its default:)
 MAX_CODE = 64  # the codes implemented() probes: LAW_ID, KERNEL_ID and FaultKind.code stay below it
 FATAL = 100  # advance()'s code for a mju_error inside mj_step: raised as mujoco.FatalError, as the bindings do
@@ -105,6 +112,11 @@ def layout_header() -> str:
     for name, width in EXTRA_LAYOUT:
         out.append(_define(f"XCOL_{name.upper()}", col) + (f" /* {width} values */" if width > 1 else ""))
         col += width
+    out += ["", "/* the spinning-flight terms' table block at re_off (kernel_layout.ROTOR_EFFECTS_TABLE) */"]
+    off = 0
+    for name, n in ROTOR_EFFECTS_TABLE:
+        out.append(_define(f"RE_T_{name.upper()}", off) + f" /* {n} values */")
+        off += n
     out += ["", "/* rotor fault kinds (rotor_faults.FAULTS: FaultKind.code) and the fault record (RotorFault's "
             "KERNEL_PARAMS) */"]
     out += [_define(f"FAULT_{k.name.upper()}", k.code) for k in FAULTS.values()]

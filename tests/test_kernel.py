@@ -111,6 +111,24 @@ CASES = {  # name: (scenario, overrides, controller)
                                               "sensors.body_rates.std=0.002"], "tsmc"),
     "all_effects": ("rotor_loss_lag_wind", ["duration=12", "faults.onset=8"], "proposed"),  # flies on
     "all_effects_x_rk4": ("rotor_loss_lag_wind", ["duration=8", "vehicle.layout=x", "sim.integrator=rk4"], "btsmc"),
+    # the spinning-flight terms (rotor_effects.py, issue #24), each alone and all three, with lag, wind and faults
+    **{f"spin_{name}": ("hexagon_fault", ["duration=8", "faults.onset=4", *terms], kind) for name, terms, kind in [
+        ("inertia", ["vehicle.motor_tau=0.0333333333333333", "vehicle.rotor_inertia=3e-6"], "proposed"),
+        ("inertia_rate_limit", ["vehicle.motor_tau=0.02", "vehicle.motor_rate_max=20000",
+                                "vehicle.rotor_inertia=5e-6"], "aibs"),
+        ("rotational_drag", ["vehicle.rotational_drag=[2e-4, 3e-4, 1.2e-3]"], "btsmc"),
+        ("rotor_drag", ["vehicle.rotor_drag={k_d: 1.19e-4, k_z: 2.32e-4}", "wind.mean=[2, -1, 0.3]",
+                        "wind.turbulence.intensity=moderate"], "proposed"),
+        ("all", ["vehicle.motor_tau=0.0333333333333333", "vehicle.rotor_inertia=3e-6",
+                 "vehicle.rotational_drag=[1e-4, 1e-4, 1.2e-3]", "vehicle.rotor_drag={k_d: 1.19e-4, k_z: 2.32e-4}",
+                 "wind.mean=[1, 1, 0]", "sensors.body_rates.std=0.002"], "proposed"),
+        ("all_x_rk4_250hz", ["vehicle.layout=x", "sim.integrator=rk4", "sim.control_rate_hz=250",
+                             "vehicle.motor_tau=0.02", "vehicle.rotor_inertia=3e-6",
+                             "vehicle.rotational_drag=[0, 0, 1e-3]", "vehicle.rotor_drag={k_d: 1e-4, k_z: 2e-4}",
+                             "faults.rotors=[{rotor: 3, kind: loss_of_effectiveness, k: 0.4}]"], "tsmc")]},
+    # a total loss with every term on: the rotor inertia of a stopped rotor, the spin-up of the others (it crashes)
+    "spin_total_loss": ("total_rotor_loss", ["duration=7", "faults.onset=4", "detector.kind=none",
+                                             "vehicle.rotor_drag={k_d: 1.19e-4, k_z: 2.32e-4}"], "proposed"),
 }
 
 
@@ -493,6 +511,7 @@ EFFECT_SETS = {
     "rotor_faults": ["faults.rotors=[{rotor: 2, kind: stuck, start: 1}]"],
     "wind": ["wind.mean=[2, 0, 0]"],
     "sensors": ["sensors.delay_steps=1"],
+    "rotor_effects": ["vehicle.rotational_drag=[0, 0, 1e-3]"],
 }
 
 

@@ -117,7 +117,7 @@ def test_rotational_drag_in_the_loop_acts_in_body_axes():
     transverse rate magnitude as exp(-k_p t / J_x) (the gyroscopic coupling only turns it)."""
     kp, kr = 2e-4, 1.3e-3
     log = sim.run(scenario.loads(FALL.format(kp=kp, kq=kp, kr=kr), "fall.yaml"), None, controller=Idle()).log
-    assert log.crash_time is None and "spinning-flight physics" in log.loop_note
+    assert log.crash_time is None and log.loop == "plant"  # the terms in C, the Idle controller in Python
     t = log.t[-1] + DT  # the rates logged in row k are the state at t_k; the last state is one step later
     j_x, j_z = 1.45e-3 + 0.0, 2.52e-3
     r_end, pq_end = log.rates[-1, 2], math.hypot(*log.rates[-1, :2])
