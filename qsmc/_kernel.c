@@ -280,6 +280,10 @@ typedef struct {
    * every act_hold control steps): its action and the rate errors' integrals */
   double act[4], act_i[3];
   long ctrl_k; /* control steps begun */
+  /* the fault detector (det_on: fdi.RotorFDI): its filters' state (RotorFDI.state), its decision (candidate and
+   * rotor -1 for None) and its logged values (RotorFDI.values, fdi.NAMES) */
+  int det_primed, det_detected, det_rotor, det_candidate;
+  double det_st[19], det_t_detect, det_below_since, det_values[DET_NAMES];
 } Flight;
 
 /* command_filter.CommandFilter.step */
@@ -622,6 +626,106 @@ static void action_control(Flight *F, const double *ms, int *err) {
   for (int i = 0; i < 4; i++) F->omega_cmd[i] = sqrt(u[i]);
 }
 
+/* ------------------------------------------------------------------ the fault detector (fdi.RotorFDI) */
+/* fdi.RotorFDI.update, term by term in its operation order: the filters' state in det_st (RotorFDI.state), the
+ * decision (candidate, below_since, detected, rotor, t_detect) and the logged values (RotorFDI.values, fdi.NAMES).
+ * Its constants are the table block at det_off (DET_T_*: kernel_layout.DETECTOR_TABLE). `ms` the measured state,
+ * `c` the rotor speeds commanded at the previous control step, dt the control period. */
+static void detector_update(Flight *F, double t, const double *ms, const double *c, double dt, int *err) {
+  const double *K = F->tab + (long)F->P.det_off;
+  double *st = F->det_st;
+  double vx = ms[3], vy = ms[4], vz = ms[5], roll = ms[6], pitch = ms[7], yaw = ms[8], p = ms[9], q = ms[10],
+         r = ms[11];
+  double c0 = c[0], c1 = c[1], c2 = c[2], c3 = c[3];
+  double v0x = st[0], v0y = st[1], v0z = st[2], w0x = st[3], w0y = st[4], w0z = st[5];
+  double f0 = st[6], f1 = st[7], f2 = st[8], f3 = st[9], h0 = st[10], h1 = st[11], h2 = st[12], h3 = st[13];
+  double m0 = st[14], m1 = st[15], m2 = st[16], m3 = st[17], h_prev = st[18];
+  double a = K[DET_T_A_F], am = K[DET_T_A_M], g = K[DET_T_G], mass = K[DET_T_MASS], jx = K[DET_T_JX],
+         jy = K[DET_T_JY], jz = K[DET_T_JZ], i_r = K[DET_T_I_R];
+  const double *sg = K + DET_T_SIGMA;
+  double s0 = sg[0], s1 = sg[1], s2 = sg[2], s3 = sg[3];
+  double n0, n1, n2, n3;
+  if (K[DET_T_LAG] != 0.0) { /* the speed each rotor had over the last step (motor.MotorLag: applied, then lag) */
+    n0 = m0 + am * (c0 - m0); n1 = m1 + am * (c1 - m1); n2 = m2 + am * (c2 - m2); n3 = m3 + am * (c3 - m3);
+  } else { /* the ideal rotor: the command itself */
+    m0 = n0 = c0; m1 = n1 = c1; m2 = n2 = c2; m3 = n3 = c3;
+  }
+  if (!F->det_primed) { /* the filters start at the first measurement: no derivative kick */
+    F->det_primed = 1;
+    double init[19] = {vx, vy, vz, p, q, r, m0 * m0, m1 * m1, m2 * m2, m3 * m3, m0, m1, m2, m3, n0, n1, n2, n3,
+                       i_r * (s0 * m0 + s1 * m1 + s2 * m2 + s3 * m3)};
+    memcpy(st, init, sizeof init);
+    return;
+  }
+  double v1x = v0x + a * (vx - v0x), v1y = v0y + a * (vy - v0y), v1z = v0z + a * (vz - v0z);
+  double pf = w0x + a * (p - w0x), qf = w0y + a * (q - w0y), rf = w0z + a * (r - w0z);
+  f0 += a * (m0 * m0 - f0);
+  f1 += a * (m1 * m1 - f1);
+  f2 += a * (m2 * m2 - f2);
+  f3 += a * (m3 * m3 - f3);
+  double inv = 1.0 / dt;
+  double ax = (v1x - v0x) * inv, ay = (v1y - v0y) * inv, az = (v1z - v0z) * inv + g;
+  /* body z axis in the world (third column of R of the measured ZYX attitude) */
+  double cr = mcos(roll, err), sr = msin(roll, err), cp = mcos(pitch, err), sp = msin(pitch, err),
+         cy = mcos(yaw, err), sy = msin(yaw, err);
+  if (*err) return;
+  double thrust = mass * ((cy * sp * cr + sy * sr) * ax + (sy * sp * cr - cy * sr) * ay + cp * cr * az);
+  double mx = jx * (pf - w0x) * inv + (jz - jy) * qf * rf;
+  double my = jy * (qf - w0y) * inv + (jx - jz) * pf * rf;
+  double mz = jz * (rf - w0z) * inv + (jy - jx) * pf * qf;
+  if (i_r != 0.0) { /* the rotors' momentum h = I_r sum sigma_i omega_i e_z: + Omega x h + dh/dt */
+    h0 += a * (m0 - h0);
+    h1 += a * (m1 - h1);
+    h2 += a * (m2 - h2);
+    h3 += a * (m3 - h3);
+    double h = i_r * (s0 * h0 + s1 * h1 + s2 * h2 + s3 * h3);
+    mx += qf * h;
+    my -= pf * h;
+    mz += (h - h_prev) * inv;
+    h_prev = h;
+  }
+  if (K[DET_T_HAS_DRAG] != 0.0) {
+    mx += K[DET_T_KP] * pf;
+    my += K[DET_T_KQ] * qf;
+    mz += K[DET_T_KR] * rf;
+  }
+  double next[19] = {v1x, v1y, v1z, pf, qf, rf, f0, f1, f2, f3, h0, h1, h2, h3, n0, n1, n2, n3, h_prev};
+  memcpy(st, next, sizeof next);
+  double uh = K[DET_T_U_HOVER], e[4];
+  if (K[DET_T_PLUS] != 0.0) { /* the "+" layout's M_c^-1: the same sums without its exact zeros */
+    double at = K[DET_T_PA] * thrust, bm = K[DET_T_PB] * mx, gm = K[DET_T_PG] * my, dm = K[DET_T_PD] * mz;
+    e[0] = 1.0 - (f0 - (at - gm + dm)) / (f0 > uh ? f0 : uh);
+    e[1] = 1.0 - (f1 - (at + bm - dm)) / (f1 > uh ? f1 : uh);
+    e[2] = 1.0 - (f2 - (at + gm + dm)) / (f2 > uh ? f2 : uh);
+    e[3] = 1.0 - (f3 - (at - bm - dm)) / (f3 > uh ? f3 : uh);
+  } else {
+    const double *M = K + DET_T_MINV, f[4] = {f0, f1, f2, f3};
+    for (int i = 0; i < 4; i++)
+      e[i] = 1.0 - (f[i] - (M[4 * i] * thrust + M[4 * i + 1] * mx + M[4 * i + 2] * my + M[4 * i + 3] * mz))
+             / (f[i] > uh ? f[i] : uh);
+  }
+  if (!F->det_detected && t > K[DET_T_START]) {
+    int low = 0;
+    double el = e[0];
+    for (int i = 1; i < 4; i++)
+      if (e[i] < el) { low = i; el = e[i]; }
+    if (el < K[DET_T_THRESHOLD]) {
+      if (F->det_candidate != low) { F->det_candidate = low; F->det_below_since = t; }
+      else if (t - F->det_below_since >= K[DET_T_PERSISTENCE]) {
+        F->det_detected = 1; F->det_rotor = low; F->det_t_detect = t;
+      }
+    } else if (F->det_candidate >= 0) {
+      F->det_candidate = -1;
+    }
+  }
+  for (int i = 0; i < 4; i++) {
+    double v = e[i];
+    F->det_values[i] = v < 0.0 ? 0.0 : v > 1.5 ? 1.5 : v;
+  }
+  F->det_values[4] = F->det_detected ? F->det_rotor + 1.0 : 0.0;
+  F->det_values[5] = F->det_detected ? 1.0 : 0.0;
+}
+
 /* One step of sim.simulate's loop. Returns an exit code (EXIT_*); *err says which failure for EXIT_NUMERIC. */
 static int one_step(Flight *F, int *err) {
   const Params *P = &F->P;
@@ -674,6 +778,10 @@ static int one_step(Flight *F, int *err) {
       memcpy(F->meas, ms, sizeof ms);
       F->has_meas = 1;
       F->meas_eul[0] = ms[6]; F->meas_eul[1] = ms[7]; F->meas_eul[2] = ms[8];
+    }
+    if (P->det_on != 0.0) { /* the fault estimate from the measured state and the last command (fdi.RotorFDI) */
+      detector_update(F, t, ms, F->omega_cmd, P->dt_ctrl, err);
+      if (*err) return EXIT_NUMERIC;
     }
     if (P->py_ctrl != 0.0) { /* the controller is Python's: pause here, before its update */
       if (*err) return EXIT_NUMERIC;
@@ -790,8 +898,13 @@ static int one_step(Flight *F, int *err) {
     for (long i = 0; i < (long)P->tel_n; i++)
       o[COL_TELEMETRY + i] = F->axis[(int)tel[2 * i]].s[(int)tel[2 * i + 1]];
   }
+  long tel_end = COL_TELEMETRY + (long)P->tel_n;
+  if (P->det_on != 0.0) { /* the detector's estimate beside the controller's telemetry (fdi.NAMES) */
+    for (int i = 0; i < DET_NAMES; i++) o[tel_end + i] = F->det_values[i];
+    tel_end += DET_NAMES;
+  }
   if (P->extra != 0.0) { /* flightlog.EXTRA_LAYOUT, after the telemetry */
-    double *e = o + COL_TELEMETRY + (long)P->tel_n;
+    double *e = o + tel_end;
     put3(e + XCOL_WIND, F->wind[0], F->wind[1], F->wind[2]);
     put3(e + XCOL_RATES, p, q, r);
     if (F->has_meas) {
@@ -851,6 +964,8 @@ static PyObject *py_init(PyObject *self, PyObject *args) {
   F->z0 = F->d->qpos[2];
   if (F->P.motor_on != 0.0) memcpy(F->motor, F->tab + (long)F->P.motor_off, sizeof F->motor);
   for (int i = 0; i < 4; i++) F->effectiveness[i] = 1.0;
+  F->det_rotor = F->det_candidate = -1; /* RotorFDI.reset: its estimate and values before the first decision */
+  for (int i = 0; i < 4; i++) F->det_values[i] = 1.0;
   if (F->P.act_kind != 0.0) { /* the action controller's action and integrals as constructed */
     const double *a = F->tab + (long)F->P.act_off;
     memcpy(F->act, a, sizeof F->act);
@@ -1000,8 +1115,8 @@ static PyObject *tuple_of(const double *v, int n) {
 
 /* step(flight, k_end, euler_ref, telemetry): the controller's euler_ref (3) and telemetry (tel_n) after its last
  * update (None: unchanged), then steps until k_end, a crash or the next control step. Returns (k, code, error code,
- * t, fatal message, meas, ref): meas (12) and ref (11) tuples at a pause (code KERNEL_PAUSE, mjData at time t), else
- * None. MuJoCo's timer hook is off meanwhile; its warnings go to the hook that is set (the GIL is held). */
+ * t, fatal message, meas, ref, fault): meas (12) and ref (11) tuples at a pause (code KERNEL_PAUSE, mjData at time t),
+ * else None; fault: with a detector, at a pause, the fields of its fdi.FaultEstimate, else None. MuJoCo's timer hook is off meanwhile; its warnings go to the hook that is set (the GIL is held). */
 static PyObject *py_step(PyObject *self, PyObject *args) {
   unsigned long long flight;
   long k_end;
@@ -1019,10 +1134,17 @@ static PyObject *py_step(PyObject *self, PyObject *args) {
   }
   int code = run_steps(F, k_end, &err, &t);
   if (F->mjcb_time != NULL) *F->mjcb_time = previous_timer;
-  if (code != KERNEL_PAUSE) return Py_BuildValue("liidsOO", F->k, code, err, t, fatal_message, Py_None, Py_None);
+  if (code != KERNEL_PAUSE)
+    return Py_BuildValue("liidsOOO", F->k, code, err, t, fatal_message, Py_None, Py_None, Py_None);
   PyObject *meas = tuple_of(F->pmeas, 12), *ref = meas ? tuple_of(F->ref, 11) : NULL;
   if (!ref) { Py_XDECREF(meas); return NULL; }
-  return Py_BuildValue("liidsNN", F->k, code, err, t, "", meas, ref);
+  if (F->P.det_on == 0.0) return Py_BuildValue("liidsNNO", F->k, code, err, t, "", meas, ref, Py_None);
+  /* fdi.FaultEstimate's fields: (effectiveness, rotor or None, detected, t_detect or None) */
+  PyObject *est = F->det_detected
+      ? Py_BuildValue("NiOd", tuple_of(F->det_values, 4), F->det_rotor, Py_True, F->det_t_detect)
+      : Py_BuildValue("NOOO", tuple_of(F->det_values, 4), Py_None, Py_False, Py_None);
+  if (!est) { Py_DECREF(meas); Py_DECREF(ref); return NULL; }
+  return Py_BuildValue("liidsNNN", F->k, code, err, t, "", meas, ref, est);
 }
 
 /* command(flight, cmd): the wrench (T, Mx, My, Mz) of a Python controller through the compiled allocator
@@ -1152,8 +1274,8 @@ static PyMethodDef methods[] = {
      "init(flight, params, n_params, tab, noise, out, width, model, data, mj_step, &mju_user_error)"},
     {"advance", py_advance, METH_VARARGS, "advance(flight, k_end) -> (k, crash, error, t, fatal message)"},
     {"step", py_step, METH_VARARGS,
-     "step(flight, k_end, euler_ref, telemetry) -> (k, code, error, t, fatal message, meas, ref): a Python "
-     "controller's flight, to its next control step (KERNEL_PAUSE)"},
+     "step(flight, k_end, euler_ref, telemetry) -> (k, code, error, t, fatal message, meas, ref, fault): a Python "
+     "controller's flight, to its next control step (KERNEL_PAUSE); fault: the detector's estimate's fields"},
     {"command", py_command, METH_VARARGS, "command(flight, cmd) -> (wrench, saturated) or None"},
     {"rotors", py_rotors, METH_VARARGS, "rotors(flight, omega_cmd, cmd, saturated)"},
     {"set_python", py_set_python, METH_VARARGS, "set_python(flight, telemetry buffer)"},

@@ -15,7 +15,7 @@
   X(fs_off) X(wind_on) X(wind_off) X(sens_on) X(sens_off) X(sens_delay) X(py_ctrl) X(mc_off) \
   X(act_kind) X(act_hold) X(act_t_hover) X(act_half_omega) X(act_rate_max) X(act_kp) X(act_ki) X(act_i_lim) \
   X(act_w_hi) X(act_off) X(re_on) X(re_gyro) X(re_drag) X(re_hforce) X(re_ir) X(re_inv_dt) \
-  X(re_kp) X(re_kq) X(re_kr) X(re_kd) X(re_kz) X(re_off)
+  X(re_kp) X(re_kq) X(re_kr) X(re_kd) X(re_kz) X(re_off) X(det_on) X(det_off)
 
 /* the columns of a log row (flightlog.ROW_LAYOUT); the controller's telemetry follows */
 #define COL_T 0
@@ -48,6 +48,33 @@
 #define RE_T_SIGMA 0 /* 4 values */
 #define RE_T_ROTORS 4 /* 12 values */
 #define RE_T_SECOND 16 /* 24 values */
+
+/* the fault detector's table block at det_off (kernel_layout.DETECTOR_TABLE) */
+#define DET_T_A_F 0
+#define DET_T_A_M 1
+#define DET_T_LAG 2
+#define DET_T_G 3
+#define DET_T_MASS 4
+#define DET_T_JX 5
+#define DET_T_JY 6
+#define DET_T_JZ 7
+#define DET_T_I_R 8
+#define DET_T_SIGMA 9 /* 4 values */
+#define DET_T_HAS_DRAG 13
+#define DET_T_KP 14
+#define DET_T_KQ 15
+#define DET_T_KR 16
+#define DET_T_U_HOVER 17
+#define DET_T_THRESHOLD 18
+#define DET_T_PERSISTENCE 19
+#define DET_T_START 20
+#define DET_T_PLUS 21
+#define DET_T_PA 22
+#define DET_T_PB 23
+#define DET_T_PG 24
+#define DET_T_PD 25
+#define DET_T_MINV 26 /* 16 values */
+#define DET_NAMES 6 /* the detector's logged values (fdi.NAMES), after the telemetry */
 
 /* rotor fault kinds (rotor_faults.FAULTS: FaultKind.code) and the fault record (RotorFault's KERNEL_PARAMS) */
 #define FAULT_SPEED_OFFSET 0
@@ -196,6 +223,6 @@
 #define ABFNITSM_S_s 2
 
 /* checked at import against the declarations (kernel.unavailable) */
-#define QSMC_LAYOUT "d4e1a2a0484fe0dd"
+#define QSMC_LAYOUT "554e3e2af1930bfd"
 
 #endif

@@ -36,7 +36,8 @@ from .controllers.cascade import Cascade
 from .controllers.command_filter import CommandFilter
 from .controllers.shaping import AttitudeReference
 from .flightlog import ExitStatus, NumericError
-from .kernel_layout import (FATAL, HEADER, MAX_CODE, MAX_DELAY, MAX_FAULTS, PARAMS, PAUSE,  # noqa: F401 (re-exported)
+from .kernel_layout import (DETECTOR_TABLE, FATAL, HEADER, MAX_CODE, MAX_DELAY, MAX_FAULTS, PARAMS,  # noqa: F401
+                            PAUSE, ROTOR_EFFECTS_TABLE,  # (re-exported)
                             UNIMPLEMENTED, _c_name, _define, _encodables, _params_block, compiled_controller,
                             compiled_controllers, compiled_laws, layout_digest, layout_header, profile_terms,
                             trajectory_kinds)
@@ -44,6 +45,7 @@ from .plant import Allocator, VehicleParams
 from .motor import MotorLag
 from .disturbance import Disturbance
 from .profiles import Profile
+from .fdi import RotorFDI
 from .rotor_effects import RotorEffects
 from .rotor_faults import FAULTS, FaultSet, RotorFault, RotorFaults
 from .sensors import AttitudeNoise
@@ -72,6 +74,13 @@ ENCODED: dict[type, tuple[str, ...]] = {
     RotorEffects: ("rotor_inertia", "sigma", "k_p", "k_q", "k_r", "k_d", "k_z", "rotors", "inv_dt", "gyro", "drag",
                    "hforce", "second"),
 }  # and every profile term and trajectory class that declares KERNEL_ID: its KERNEL_PARAMS + KERNEL_DERIVED
+# fdi.RotorFDI's fields (an instance's __dict__): the constants `update` reads (k, plus, minv, drag, u_hover, threshold,
+# persistence, start: encoded), those it keeps for the docs and the constructor (m, g, jx, jy, jz, dt, a_f, a_m,
+# filter_tau, motor_tau, i_r, sigma, has_drag: as their copies in k), and its state, which both loops reset before
+# the first step (primed, state, rotor, detected, t_detect, below_since, candidate, estimate, values)
+DETECTOR_FIELDS = ("k", "plus", "minv", "drag", "u_hover", "threshold", "persistence", "start",
+                   "m", "g", "jx", "jy", "jz", "dt", "a_f", "a_m", "filter_tau", "motor_tau", "i_r", "sigma", "has_drag",
+                   "primed", "state", "rotor", "detected", "t_detect", "below_since", "candidate", "estimate", "values")
 # A Cascade controller's own fields besides its axis laws (Cascade.AXES), and sim.Setup's fields
 CASCADE_FIELDS = ("jx", "jy", "jz", "gx", "gy", "gz", "shaper", "hold_pos", "hold_att", "euler_ref", "telemetry")
 SETUP_FIELDS = ("model", "nominal", "plant", "allocator", "controller", "trajectory", "faults", "disturbance", "noise",
@@ -255,7 +264,7 @@ def _telemetry_picks(ctrl) -> list[tuple[int, int]]:
 
 
 # The optional plant effects (sim.Setup.effects) this loop encodes; any other one makes it refuse the flight.
-_EFFECTS: frozenset[str] = frozenset({"motors", "rotor_faults", "wind", "sensors", "rotor_effects"})
+_EFFECTS: frozenset[str] = frozenset({"motors", "rotor_faults", "wind", "sensors", "rotor_effects", "detector"})
 _EFFECT_NAMES = {"motors": "motor dynamics (vehicle.motor_tau)", "rotor_faults": "the rotor fault library (faults.rotors)",
                  "wind": "wind (wind.mean, wind.turbulence)", "sensors": "sensor noise and delay (sensors)",
                  "detector": "fault detection (detector)",
@@ -447,7 +456,27 @@ def _encode_effects(s, p: dict[str, float], tab: "_Table", n_steps: int, n_sampl
     motors, fs, wind, sensors, spin = s.motors, s.rotor_faults, s.wind, s.sensors, s.rotor_effects
     p.update(extra=float(bool(s.effects)), motor_on=0.0, motor_decay=0.0, motor_max_step=0.0, motor_off=0.0,
              fs_on=0.0, fs_n=0.0, fs_off=0.0, wind_on=0.0, wind_off=0.0, sens_on=0.0, sens_off=0.0, sens_delay=0.0)
-    p.update({name: 0.0 for name in PARAMS if name.startswith("re_")})
+    p.update({name: 0.0 for name in PARAMS if name.startswith(("re_", "det_"))})
+    det = s.detector
+    if det is not None:
+        if type(det) is not RotorFDI:
+            raise Unsupported(f"detector {type(det).__name__}")
+        _check(det, "detector", DETECTOR_FIELDS)
+        if len(det.k) != 14 or len(det.drag) != 3 or [len(row) for row in det.minv] != [4] * 4:
+            raise Unsupported("the sizes of the detector")
+        a_f, a_m, lag, g, mass, jx, jy, jz, i_r, s0, s1, s2, s3, has_drag = det.k
+        block = {"a_f": a_f, "a_m": a_m, "lag": float(lag), "g": g, "mass": mass, "jx": jx, "jy": jy, "jz": jz,
+                 "i_r": i_r, "sigma": (s0, s1, s2, s3), "has_drag": float(has_drag), "kp": det.drag[0],
+                 "kq": det.drag[1], "kr": det.drag[2], "u_hover": det.u_hover, "threshold": det.threshold,
+                 "persistence": det.persistence, "start": det.start, "plus": float(det.plus is not None),
+                 "pa": 0.0, "pb": 0.0, "pg": 0.0, "pd": 0.0, "minv": [v for row in det.minv for v in row]}
+        if det.plus is not None:
+            block.update(zip(("pa", "pb", "pg", "pd"), det.plus))
+        values: list[float] = []
+        for name, n in DETECTOR_TABLE:  # in the layout's order
+            v = block[name]
+            values += [float(x) for x in v] if n > 1 else [float(v)]
+        p.update(det_on=1.0, det_off=tab.add(values))
     if spin is not None:
         _check(spin, "spinning-flight terms")
         if len(spin.sigma) != 4 or len(spin.rotors) != 4 or any(len(r) != 3 for r in spin.rotors):

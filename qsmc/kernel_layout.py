@@ -15,7 +15,7 @@ import importlib
 import pkgutil
 from pathlib import Path
 
-from . import controllers, profiles, trajectories
+from . import controllers, fdi, profiles, trajectories
 from .controllers import policy
 from .controllers.cascade import Cascade
 from .flightlog import EXTRA_LAYOUT, ROW_LAYOUT, ROW_WIDTH, ExitStatus, NumericError
@@ -43,10 +43,18 @@ PARAMS = (  # the scalar parameter block, by name (offsets point into the table 
     # ROTOR_EFFECTS_TABLE (sigma per rotor, the hubs, their second moments)
     "re_on", "re_gyro", "re_drag", "re_hforce", "re_ir", "re_inv_dt", "re_kp", "re_kq", "re_kr", "re_kd", "re_kz",
     "re_off",
+    # the fault detector (fdi.RotorFDI): on or off; det_off: its constants in the table (DETECTOR_TABLE)
+    "det_on", "det_off",
 )
 # the table block of the spinning-flight terms at re_off (rotor_effects.RotorEffects' fields, in this order): (name,
 # number of doubles); RE_T_<NAME> is each one's offset in the block
 ROTOR_EFFECTS_TABLE = (("sigma", 4), ("rotors", 12), ("second", 24))
+# the table block of the fault detector at det_off (fdi.RotorFDI's constants, as `update` reads them): (name, number of
+# doubles); DET_T_<NAME> is each one's offset in the block
+DETECTOR_TABLE = (("a_f", 1), ("a_m", 1), ("lag", 1), ("g", 1), ("mass", 1), ("jx", 1), ("jy", 1), ("jz", 1),
+                  ("i_r", 1), ("sigma", 4), ("has_drag", 1), ("kp", 1), ("kq", 1), ("kr", 1), ("u_hover", 1),
+                  ("threshold", 1), ("persistence", 1), ("start", 1), ("plus", 1), ("pa", 1), ("pb", 1), ("pg", 1),
+                  ("pd", 1), ("minv", 16))
 UNIMPLEMENTED = 99  # ERR_UNIMPLEMENTED: a switch of _kernel.c met a code it does not implement (its default:)
 MAX_CODE = 64  # the codes implemented() probes: LAW_ID, KERNEL_ID and FaultKind.code stay below it
 FATAL = 100  # advance()'s code for a mju_error inside mj_step: raised as mujoco.FatalError, as the bindings do
@@ -117,6 +125,12 @@ def layout_header() -> str:
     for name, n in ROTOR_EFFECTS_TABLE:
         out.append(_define(f"RE_T_{name.upper()}", off) + f" /* {n} values */")
         off += n
+    out += ["", "/* the fault detector's table block at det_off (kernel_layout.DETECTOR_TABLE) */"]
+    off = 0
+    for name, n in DETECTOR_TABLE:
+        out.append(_define(f"DET_T_{name.upper()}", off) + (f" /* {n} values */" if n > 1 else ""))
+        off += n
+    out += [_define("DET_NAMES", len(fdi.NAMES)) + " /* the detector's logged values (fdi.NAMES), after the telemetry */"]
     out += ["", "/* rotor fault kinds (rotor_faults.FAULTS: FaultKind.code) and the fault record (RotorFault's "
             "KERNEL_PARAMS) */"]
     out += [_define(f"FAULT_{k.name.upper()}", k.code) for k in FAULTS.values()]

@@ -8,8 +8,11 @@ controller's inputs, the measured state and the reference, as tuples of floats. 
 `pyloop.flight_steps` runs at a control step, in the same order: the extended inputs if the controller declares
 them, its `update`, the allocation (in C for a wrench through qsmc's allocator, `_kernel.command`, which returns
 `Allocator.wrench(u)` and the saturation for `applied`; else in Python, `_kernel.rotors`), its `applied`; the next
-`_kernel.step` takes its `euler_ref` and `telemetry` for the log rows and resumes the paused step. Every logged
-value is the Python loop's, bit for bit (tests/test_plantloop.py); FlightLog.loop is "plant".
+`_kernel.step` takes its `euler_ref` and `telemetry` for the log rows and resumes the paused step. The fault
+detector (fdi.RotorFDI) and the spinning-flight terms (rotor_effects.py) run in C; at each pause `step` also hands
+over the detector's estimate, which becomes the controller's `inputs.fault` (an `fdi.FaultEstimate`, as
+`pyloop.flight_steps` hands it). Every logged value is the Python loop's, bit for bit (tests/test_plantloop.py);
+FlightLog.loop is "plant".
 
 `plant_steps` is a generator, as `pyloop.flight_steps`: with `pauses` it yields (t, meas, ref) before each update,
 with `data` at time t (the Gymnasium environments step it so, `qsmc.envs`), and returns (rows, crash).
@@ -25,11 +28,13 @@ import mujoco
 from . import kernel, logstore
 from .controllers import policy
 from .controllers.base import ControlInputs, inputs_of, output_of, rotation_of
+from .fdi import FaultEstimate
 from .flightlog import ExitStatus, NumericError
 from .flightsetup import Setup, euler_to_quat
 from .pyloop import Crash, _per_rotor
 
 LOOP = "plant"  # FlightLog.loop of a flight flown here
+_new = tuple.__new__  # _new(FaultEstimate, fields): the estimate the C detector's fields make (once a control step)
 
 
 def plant_steps(s: Setup, data: mujoco.MjData, body: int, width: int, takeoff: float, cos_crash: float,
@@ -76,7 +81,7 @@ def plant_steps(s: Setup, data: mujoco.MjData, body: int, width: int, takeoff: f
     target = min(f.k_stop, mark)  # where step() returns at the latest: the chunk's end or the progress line
     try:
         while True:
-            k, code, err, t, fatal, m, ref = step(address, target, euler_ref, telemetry)
+            k, code, err, t, fatal, m, ref, fault = step(address, target, euler_ref, telemetry)
             if code == PAUSE and act:  # the action's turn; ActionController.update runs in C
                 if pauses:
                     yield t, m, ref
@@ -102,6 +107,8 @@ def plant_steps(s: Setup, data: mujoco.MjData, body: int, width: int, takeoff: f
                         inputs.rates = m[9:12]
                         if higher is not None:
                             inputs.ref_higher = higher(t)
+                        if fault is not None:  # the detector's estimate, updated in C before this pause
+                            inputs.fault = _new(FaultEstimate, fault)
                         inputs.omega_cmd = omega_cmd
                         cmd = update(t, m, ref, dt_ctrl, inputs)
                     done = command(address, cmd) if c_alloc else None

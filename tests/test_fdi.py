@@ -45,7 +45,7 @@ def test_no_fault_no_alarm_with_the_shipped_noise():
     sc = scenario.load("scenarios/rotor_loss_lag_wind.yaml", ["duration=30", "detector.kind=thrust_residual"])
     log = sim.run(sc, None).log
     e, which, detected = _fdi(log)
-    assert not detected.any() and log.loop == "python" and "fault detection" in log.loop_note
+    assert not detected.any() and log.loop == "compiled"  # the detector in C (kernel.py)
 
 
 def test_a_controller_that_asks_gets_the_estimate():
@@ -77,10 +77,11 @@ def test_a_controller_that_asks_gets_the_estimate():
     assert seen and all(f is None for f in seen)
 
 
-def test_the_compiled_loop_refuses_the_detector():
-    sc = scenario.loads(HOVER.format(duration=0.1, faults="{rotor: 4, kind: total_loss}"), "loss.yaml")
-    with pytest.raises(kernel.Unsupported, match="fault detection"):
-        sim.simulate(sim.setup(sc), loop="compiled")
+def test_the_compiled_loop_flies_the_detector():
+    sc = scenario.loads(HOVER.format(duration=3.3, faults="{rotor: 4, kind: total_loss}"), "loss.yaml")
+    a, b = sim.simulate(sim.setup(sc), loop="compiled"), sim.simulate(sim.setup(sc), loop="python")
+    assert a.telemetry_names == b.telemetry_names and a.telemetry[: a.n].tobytes() == b.telemetry[: b.n].tobytes()
+    assert _fdi(a)[2].any() and kernel.unavailable() is None
 
 
 def test_the_rrd_shows_the_estimate_against_the_truth_and_the_decision(tmp_path):

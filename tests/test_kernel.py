@@ -126,6 +126,15 @@ CASES = {  # name: (scenario, overrides, controller)
                              "vehicle.motor_tau=0.02", "vehicle.rotor_inertia=3e-6",
                              "vehicle.rotational_drag=[0, 0, 1e-3]", "vehicle.rotor_drag={k_d: 1e-4, k_z: 2e-4}",
                              "faults.rotors=[{rotor: 3, kind: loss_of_effectiveness, k: 0.4}]"], "tsmc")]},
+    # the fault detector (fdi.RotorFDI, issue #24.3) in C: its six logged values and its decision, with the terms in its
+    # moment model (total_rotor_loss) or without them, the ideal rotor or the lag, the "+" rows or the general ones
+    "detector_rotor_loss": ("total_rotor_loss", ["duration=14", "faults.onset=12"], "proposed"),  # decides, crashes
+    "detector_x_rk4_250hz": ("rotor_loss_lag_wind", ["duration=9", "faults.onset=6", "vehicle.layout=x",
+                                                    "sim.integrator=rk4", "sim.control_rate_hz=250",
+                                                    "detector={kind: thrust_residual, start: 1.0}"], "btsmc"),
+    "detector_ideal_rotor_sensors": ("hexagon_fault", [
+        "duration=8", "detector={kind: thrust_residual, start: 1.0, threshold: 0.6}", "sensors.body_rates.std=0.002",
+        "sensors.delay_steps=1", "faults.rotors=[{rotor: 3, kind: loss_of_effectiveness, k: 0.7, start: 4}]"], "aibs"),
     # a total loss with every term on: the rotor inertia of a stopped rotor, the spin-up of the others (it crashes)
     "spin_total_loss": ("total_rotor_loss", ["duration=7", "faults.onset=4", "detector.kind=none",
                                              "vehicle.rotor_drag={k_d: 1.19e-4, k_z: 2.32e-4}"], "proposed"),
@@ -512,6 +521,7 @@ EFFECT_SETS = {
     "wind": ["wind.mean=[2, 0, 0]"],
     "sensors": ["sensors.delay_steps=1"],
     "rotor_effects": ["vehicle.rotational_drag=[0, 0, 1e-3]"],
+    "detector": ["detector.kind=thrust_residual"],
 }
 
 
@@ -569,3 +579,27 @@ def test_the_timer_hook_is_off_while_flying_and_restored_after(monkeypatch) -> N
     data = mujoco.MjData(s.model)
     mujoco.mj_step(s.model, data)
     assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration > 0.0
+
+
+# --------------------------------------------------------------------------- the detector in C (issue #24.3)
+@needs_kernel
+@pytest.mark.parametrize("case", ["detector_rotor_loss", "detector_x_rk4_250hz", "detector_ideal_rotor_sensors"])
+def test_the_detector_decides_at_the_same_instant_in_both_loops(case: str) -> None:
+    """Not only the same bits: the decision is there to compare (it fires, names the lost rotor, after the onset)."""
+    name, overrides, kind = CASES[case]
+    a, b = flights(SCEN[name], overrides, kind)
+    assert_identical(a, b)
+    i = a.telemetry_names.index("fdi_detected")
+    fired = np.flatnonzero(a.telemetry[: a.n, i])
+    assert len(fired) and fired[0] == np.flatnonzero(b.telemetry[: b.n, i])[0]
+    onset = sim.setup(scenario.load(SCEN[name], overrides)).fault_onset
+    assert onset < a.t[fired[0]] < onset + 0.1
+    lost = {"detector_rotor_loss": 2, "detector_x_rk4_250hz": None, "detector_ideal_rotor_sensors": 3}[case]
+    if lost is not None:
+        assert a.telemetry[fired[0], i - 1] == lost
+
+
+def test_tripwire_the_detector_holds_the_fields_the_kernel_knows() -> None:
+    """fdi.RotorFDI grows a field: the compiled loop refuses the detector (flies in Python) until kernel.py encodes it."""
+    s = sim.setup(scenario.load(SCEN["total_rotor_loss"], ["duration=1"]))
+    assert kernel.fields_of(s.detector) == set(kernel.DETECTOR_FIELDS)

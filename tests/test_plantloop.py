@@ -54,6 +54,8 @@ PLANT_CASES = {
     "spin_all": CASES["spin_all"][:1] + (CASES["spin_all"][1][1:] + ["duration=6"], "aibs"),
     "spin_all_x_rk4_250hz": CASES["spin_all_x_rk4_250hz"],
     "spin_total_loss": CASES["spin_total_loss"],
+    "detector_x_rk4_250hz": CASES["detector_x_rk4_250hz"],
+    "detector_ideal_rotor_sensors": CASES["detector_ideal_rotor_sensors"],
     "crash_tilt": CASES["crash_tilt"],
     "crash_mujoco": CASES["crash_mujoco"],
     "crash_floor": CASES["crash_floor"],
@@ -173,7 +175,8 @@ def test_an_exception_of_the_controller_ends_the_flight_as_in_the_python_loop() 
         sim.simulate(sim.setup(scenario.loads(ci.HOVER, "hover.yaml"), Raises()))
 
 
-def test_a_flight_whose_plant_c_does_not_know_flies_the_python_loop_and_says_why(template: str) -> None:
+def test_a_flight_whose_plant_c_does_not_know_flies_the_python_loop_and_says_why(template: str, monkeypatch) -> None:
+    monkeypatch.setattr(kernel, "_EFFECTS", kernel._EFFECTS - {"detector"})  # as before #24 was in C
     sc = scenario.for_controller(scenario.load(SCEN["total_rotor_loss"], ["duration=0.5"]), template)
     log = sim.simulate(sim.setup(sc))
     assert log.loop == "python" and "not in the compiled loop yet" in log.loop_note
@@ -276,3 +279,55 @@ def test_an_onnx_policy_flies_the_compiled_plant_its_action_controller_in_c(tmp_
     a, b = both(sc, loop="auto")
     assert_identical(a, b)
     assert a.loop_note.startswith("controller PolicyController") and a.crash_time is None
+
+
+# --------------------------------------------------------------------------- ftc and relaxed hover (issue #24)
+def _switch(log: FlightLog) -> tuple[int, int]:
+    """The rows at which the detector fired and at which ftc switched to relaxed hover (-1: never)."""
+    first = lambda v: int(np.flatnonzero(v)[0]) if v.any() else -1  # noqa: E731
+    names = log.telemetry_names
+    return (first(log.telemetry[: log.n, names.index("fdi_detected")]),
+            first(log.telemetry[: log.n, names.index("ftc_mode")]) if "ftc_mode" in names else -1)
+
+
+@pytest.mark.parametrize("kind, overrides", [
+    ("ftc", ["duration=14", "faults.onset=12"]),  # the detector and the terms in C, ftc's update in Python
+    ("ftc", ["duration=9", "faults.onset=6", "faults.rotors=[{rotor: 4, kind: total_loss}]", "wind.mean=[1, 0, 0]",
+             "sensors.body_rates.std=0.002"]),
+    ("relaxed_hover", ["duration=4", "initial.position=[0, 0, 1]", "faults.onset=1", "detector.start=0.5",
+                       "trajectory={kind: waypoints, waypoints: [{t: 0, pos: [0, 0, 1]}]}"]),
+], ids=["ftc_rotor2", "ftc_rotor4_wind_sensors", "relaxed_hover"])
+def test_ftc_and_relaxed_hover_fly_the_compiled_plant_with_the_python_loops_bits(kind, overrides) -> None:
+    sc = scenario.for_controller(scenario.load(SCEN["total_rotor_loss"], overrides), kind)
+    a, b = both(sc, loop="auto")
+    assert_identical(a, b)
+    assert a.loop_note.startswith("controller ") and "extended interface" in a.loop_note
+    assert sim.loop_of(sc) == ("plant", a.loop_note)
+    detected, switched = _switch(a)
+    assert (detected, switched) == _switch(b)
+    onset = sim.setup(sc).fault_onset
+    assert detected > 0 and onset < a.t[detected] < onset + 0.1  # it fired, after the loss
+    if kind == "ftc":  # it switched in the same step: the estimate reached the controller at that pause
+        assert switched == detected and a.crash_time is None
+
+
+def test_the_estimate_the_controller_gets_is_the_python_loops() -> None:
+    """The FaultEstimate handed at each pause equals the Python loop's, field by field and type by type."""
+    from qsmc.fdi import FaultEstimate
+
+    class Watch(ci.Thrusts):
+        INPUTS = ("fault",)
+
+    sc = scenario.loads(ci.HOVER + "detector: {kind: thrust_residual, start: 1.0}\n"
+                        "faults: {onset: 2.0, rotors: [{rotor: 3, kind: total_loss}]}\n", "loss.yaml", ["duration=2.3"])
+    seen = []
+    for loop in ("plant", "python"):
+        c = Watch()
+        log = sim.simulate(sim.setup(sc, c), loop="auto" if loop == "plant" else "python")
+        assert log.loop == loop
+        seen.append([f for *_, f in c.seen])
+    a, b = seen
+    assert len(a) == len(b) > 2000 and a == b
+    assert all(type(x) is FaultEstimate for x in a)
+    assert [tuple(map(type, x)) for x in a] == [tuple(map(type, x)) for x in b]
+    assert a[0] == FaultEstimate((1.0, 1.0, 1.0, 1.0), None, False, None) and a[-1].detected and a[-1].rotor == 2
