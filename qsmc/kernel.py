@@ -263,7 +263,8 @@ def _telemetry_picks(ctrl) -> list[tuple[int, int]]:
     return picks
 
 
-# The optional plant effects (sim.Setup.effects) this loop encodes; any other one makes it refuse the flight.
+# The optional plant effects (sim.Setup.effects) this loop encodes (all of sim.EFFECTS: the detector and the
+# spinning-flight terms since #24); any other one makes it refuse the flight, named by _EFFECT_NAMES.
 _EFFECTS: frozenset[str] = frozenset({"motors", "rotor_faults", "wind", "sensors", "rotor_effects", "detector"})
 _EFFECT_NAMES = {"motors": "motor dynamics (vehicle.motor_tau)", "rotor_faults": "the rotor fault library (faults.rotors)",
                  "wind": "wind (wind.mean, wind.turbulence)", "sensors": "sensor noise and delay (sensors)",
