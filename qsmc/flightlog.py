@@ -166,8 +166,9 @@ class FlightLog:
     rotor_positions: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))  # body frame, m
     rotor_spin: tuple[int, ...] = (1, -1, 1, -1)  # sign of reaction torque about body z
     rotor_radius: float = 0.06  # m, for drawing only
-    loop: str = "python"  # which closed loop flew it: "compiled" (qsmc/_kernel.c) or "python"
-    loop_note: str = ""  # why the Python loop flew it
+    loop: str = "python"  # which closed loop flew it: "compiled" (qsmc/_kernel.c), "plant" (the compiled plant with
+    # a Python controller: qsmc/plantloop.py; ftc, relaxed_hover, plug-ins) or "python" (qsmc/pyloop.py)
+    loop_note: str = ""  # why the Python loop flew it, or why the controller is Python's on the compiled plant
     rows_flown: int = -1  # rows the flight logged (-1: n); more than n when the log was not kept (sim.simulate keep=)
     t_end: float = math.nan  # s, the time of the last row flown (also when the rows were not kept)
     # Only when an effect beyond the paper is on (EXTRA_LAYOUT; None otherwise):
