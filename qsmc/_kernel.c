@@ -283,7 +283,7 @@ typedef struct {
   /* the fault detector (det_on: fdi.RotorFDI): its filters' state (RotorFDI.state), its decision (candidate and
    * rotor -1 for None) and its logged values (RotorFDI.values, fdi.NAMES) */
   int det_primed, det_detected, det_rotor, det_candidate;
-  double det_st[19], det_t_detect, det_below_since, det_values[DET_NAMES];
+  double det_st[DET_STATE], det_t_detect, det_below_since, det_values[DET_NAMES];
 } Flight;
 
 /* command_filter.CommandFilter.step */
@@ -628,6 +628,7 @@ static void action_control(Flight *F, const double *ms, int *err) {
 
 /* ------------------------------------------------------------------ the fault detector (fdi.RotorFDI) */
 /* fdi.RotorFDI.update, term by term in its operation order: the filters' state in det_st (RotorFDI.state), the
+ * residual in thrust and the roll/pitch moments, the single-fault fits of the "+" rows or of any layout, the
  * decision (candidate, below_since, detected, rotor, t_detect) and the logged values (RotorFDI.values, fdi.NAMES).
  * Its constants are the table block at det_off (DET_T_*: kernel_layout.DETECTOR_TABLE). `ms` the measured state,
  * `c` the rotor speeds commanded at the previous control step, dt the control period. */
@@ -639,7 +640,7 @@ static void detector_update(Flight *F, double t, const double *ms, const double 
   double c0 = c[0], c1 = c[1], c2 = c[2], c3 = c[3];
   double v0x = st[0], v0y = st[1], v0z = st[2], w0x = st[3], w0y = st[4], w0z = st[5];
   double f0 = st[6], f1 = st[7], f2 = st[8], f3 = st[9], h0 = st[10], h1 = st[11], h2 = st[12], h3 = st[13];
-  double m0 = st[14], m1 = st[15], m2 = st[16], m3 = st[17], h_prev = st[18];
+  double m0 = st[14], m1 = st[15], m2 = st[16], m3 = st[17];
   double a = K[DET_T_A_F], am = K[DET_T_A_M], g = K[DET_T_G], mass = K[DET_T_MASS], jx = K[DET_T_JX],
          jy = K[DET_T_JY], jz = K[DET_T_JZ], i_r = K[DET_T_I_R];
   const double *sg = K + DET_T_SIGMA;
@@ -652,8 +653,8 @@ static void detector_update(Flight *F, double t, const double *ms, const double 
   }
   if (!F->det_primed) { /* the filters start at the first measurement: no derivative kick */
     F->det_primed = 1;
-    double init[19] = {vx, vy, vz, p, q, r, m0 * m0, m1 * m1, m2 * m2, m3 * m3, m0, m1, m2, m3, n0, n1, n2, n3,
-                       i_r * (s0 * m0 + s1 * m1 + s2 * m2 + s3 * m3)};
+    double init[DET_STATE] = {vx, vy, vz, p, q, r, m0 * m0, m1 * m1, m2 * m2, m3 * m3, m0, m1, m2, m3,
+                              n0, n1, n2, n3};
     memcpy(st, init, sizeof init);
     return;
   }
@@ -672,8 +673,7 @@ static void detector_update(Flight *F, double t, const double *ms, const double 
   double thrust = mass * ((cy * sp * cr + sy * sr) * ax + (sy * sp * cr - cy * sr) * ay + cp * cr * az);
   double mx = jx * (pf - w0x) * inv + (jz - jy) * qf * rf;
   double my = jy * (qf - w0y) * inv + (jx - jz) * pf * rf;
-  double mz = jz * (rf - w0z) * inv + (jy - jx) * pf * qf;
-  if (i_r != 0.0) { /* the rotors' momentum h = I_r sum sigma_i omega_i e_z: + Omega x h + dh/dt */
+  if (i_r != 0.0) { /* the rotors' momentum h = I_r sum sigma_i omega_i e_z: + Omega x h */
     h0 += a * (m0 - h0);
     h1 += a * (m1 - h1);
     h2 += a * (m2 - h2);
@@ -681,38 +681,53 @@ static void detector_update(Flight *F, double t, const double *ms, const double 
     double h = i_r * (s0 * h0 + s1 * h1 + s2 * h2 + s3 * h3);
     mx += qf * h;
     my -= pf * h;
-    mz += (h - h_prev) * inv;
-    h_prev = h;
   }
   if (K[DET_T_HAS_DRAG] != 0.0) {
     mx += K[DET_T_KP] * pf;
     my += K[DET_T_KQ] * qf;
-    mz += K[DET_T_KR] * rf;
   }
-  double next[19] = {v1x, v1y, v1z, pf, qf, rf, f0, f1, f2, f3, h0, h1, h2, h3, n0, n1, n2, n3, h_prev};
+  double next[DET_STATE] = {v1x, v1y, v1z, pf, qf, rf, f0, f1, f2, f3, h0, h1, h2, h3, n0, n1, n2, n3};
   memcpy(st, next, sizeof next);
-  double uh = K[DET_T_U_HOVER], e[4];
-  if (K[DET_T_PLUS] != 0.0) { /* the "+" layout's M_c^-1: the same sums without its exact zeros */
-    double at = K[DET_T_PA] * thrust, bm = K[DET_T_PB] * mx, gm = K[DET_T_PG] * my, dm = K[DET_T_PD] * mz;
-    e[0] = 1.0 - (f0 - (at - gm + dm)) / (f0 > uh ? f0 : uh);
-    e[1] = 1.0 - (f1 - (at + bm - dm)) / (f1 > uh ? f1 : uh);
-    e[2] = 1.0 - (f2 - (at + gm + dm)) / (f2 > uh ? f2 : uh);
-    e[3] = 1.0 - (f3 - (at - bm - dm)) / (f3 > uh ? f3 : uh);
-  } else {
-    const double *M = K + DET_T_MINV, f[4] = {f0, f1, f2, f3};
-    for (int i = 0; i < 4; i++)
-      e[i] = 1.0 - (f[i] - (M[4 * i] * thrust + M[4 * i + 1] * mx + M[4 * i + 2] * my + M[4 * i + 3] * mz))
-             / (f[i] > uh ? f[i] : uh);
-  }
-  if (!F->det_detected && t > K[DET_T_START]) {
-    int low = 0;
-    double el = e[0];
+  /* the single-fault fits d_i (omega^2 each rotor did not deliver) of the residual in T, M_x, M_y; k the best */
+  double d[4];
+  int k = 0;
+  if (K[DET_T_PLUS_ON] != 0.0) { /* the "+" layout: three products, four sums */
+    const double *pl = K + DET_T_PLUS; /* ct, cl, kt, km, ca, co */
+    double pp = pl[2] * (pl[0] * (f0 + f1 + f2 + f3) - thrust);
+    double xx = pl[3] * (pl[1] * (f1 - f3) - mx);
+    double yy = pl[3] * (pl[1] * (f2 - f0) - my);
+    d[0] = pp - yy; d[1] = pp + xx; d[2] = pp + yy; d[3] = pp - xx;
+    double dk = d[0]; /* the best fit: the largest delta (equal norms) */
     for (int i = 1; i < 4; i++)
-      if (e[i] < el) { low = i; el = e[i]; }
+      if (d[i] > dk) { k = i; dk = d[i]; }
+    double adj = pl[4] * dk, opp = pl[5] * dk;
+    for (int j = 0; j < 4; j++) /* the others keep their fit of what it leaves unexplained */
+      if (j != k) d[j] -= ((j - k) & 1) ? adj : opp;
+  } else { /* any layout: the fits from the weights w_i, the best by delta_i |b_i|, the rest by cross */
+    const double *M = K + DET_T_MC3, *w = K + DET_T_W, *nrm = K + DET_T_NORM;
+    double rt = M[0] * f0 + M[1] * f1 + M[2] * f2 + M[3] * f3 - thrust;
+    double rx = M[4] * f0 + M[5] * f1 + M[6] * f2 + M[7] * f3 - mx;
+    double ry = M[8] * f0 + M[9] * f1 + M[10] * f2 + M[11] * f3 - my;
+    for (int i = 0; i < 4; i++) d[i] = w[3 * i] * rt + w[3 * i + 1] * rx + w[3 * i + 2] * ry;
+    double best = d[0] * nrm[0]; /* max(range(4), key=...): the first of the largest */
+    for (int i = 1; i < 4; i++) {
+      double v = d[i] * nrm[i];
+      if (v > best) { k = i; best = v; }
+    }
+    double dk = d[k];
+    const double *row = K + DET_T_CROSS + 4 * k;
+    for (int j = 0; j < 4; j++)
+      if (j != k) d[j] = d[j] - dk * row[j];
+  }
+  /* effectiveness: the missing omega^2 relative to the command, or to hover for a rotor commanded below hover */
+  double uh = K[DET_T_U_HOVER], f[4] = {f0, f1, f2, f3}, e[4];
+  for (int i = 0; i < 4; i++) e[i] = 1.0 - d[i] / (f[i] > uh ? f[i] : uh);
+  if (!F->det_detected && t > K[DET_T_START]) {
+    double el = e[k];
     if (el < K[DET_T_THRESHOLD]) {
-      if (F->det_candidate != low) { F->det_candidate = low; F->det_below_since = t; }
+      if (F->det_candidate != k) { F->det_candidate = k; F->det_below_since = t; }
       else if (t - F->det_below_since >= K[DET_T_PERSISTENCE]) {
-        F->det_detected = 1; F->det_rotor = low; F->det_t_detect = t;
+        F->det_detected = 1; F->det_rotor = k; F->det_t_detect = t;
       }
     } else if (F->det_candidate >= 0) {
       F->det_candidate = -1;

@@ -63,18 +63,18 @@
 #define DET_T_HAS_DRAG 13
 #define DET_T_KP 14
 #define DET_T_KQ 15
-#define DET_T_KR 16
-#define DET_T_U_HOVER 17
-#define DET_T_THRESHOLD 18
-#define DET_T_PERSISTENCE 19
-#define DET_T_START 20
-#define DET_T_PLUS 21
-#define DET_T_PA 22
-#define DET_T_PB 23
-#define DET_T_PG 24
-#define DET_T_PD 25
-#define DET_T_MINV 26 /* 16 values */
+#define DET_T_U_HOVER 16
+#define DET_T_THRESHOLD 17
+#define DET_T_PERSISTENCE 18
+#define DET_T_START 19
+#define DET_T_PLUS_ON 20
+#define DET_T_PLUS 21 /* 6 values */
+#define DET_T_MC3 27 /* 12 values */
+#define DET_T_W 39 /* 12 values */
+#define DET_T_NORM 51 /* 4 values */
+#define DET_T_CROSS 55 /* 16 values */
 #define DET_NAMES 6 /* the detector's logged values (fdi.NAMES), after the telemetry */
+#define DET_STATE 18 /* the floats of its filters' state (fdi.RotorFDI.state) */
 
 /* rotor fault kinds (rotor_faults.FAULTS: FaultKind.code) and the fault record (RotorFault's KERNEL_PARAMS) */
 #define FAULT_SPEED_OFFSET 0
@@ -223,6 +223,6 @@
 #define ABFNITSM_S_s 2
 
 /* checked at import against the declarations (kernel.unavailable) */
-#define QSMC_LAYOUT "554e3e2af1930bfd"
+#define QSMC_LAYOUT "00eae7f751ab77c8"
 
 #endif

@@ -36,7 +36,7 @@ from .controllers.cascade import Cascade
 from .controllers.command_filter import CommandFilter
 from .controllers.shaping import AttitudeReference
 from .flightlog import ExitStatus, NumericError
-from .kernel_layout import (DETECTOR_TABLE, FATAL, HEADER, MAX_CODE, MAX_DELAY, MAX_FAULTS, PARAMS,  # noqa: F401
+from .kernel_layout import (DETECTOR_STATE, DETECTOR_TABLE, FATAL, HEADER, MAX_CODE, MAX_DELAY, MAX_FAULTS, PARAMS,  # noqa: F401
                             PAUSE, ROTOR_EFFECTS_TABLE,  # (re-exported)
                             UNIMPLEMENTED, _c_name, _define, _encodables, _params_block, compiled_controller,
                             compiled_controllers, compiled_laws, layout_digest, layout_header, profile_terms,
@@ -74,11 +74,11 @@ ENCODED: dict[type, tuple[str, ...]] = {
     RotorEffects: ("rotor_inertia", "sigma", "k_p", "k_q", "k_r", "k_d", "k_z", "rotors", "inv_dt", "gyro", "drag",
                    "hforce", "second"),
 }  # and every profile term and trajectory class that declares KERNEL_ID: its KERNEL_PARAMS + KERNEL_DERIVED
-# fdi.RotorFDI's fields (an instance's __dict__): the constants `update` reads (k, plus, minv, drag, u_hover, threshold,
-# persistence, start: encoded), those it keeps for the docs and the constructor (m, g, jx, jy, jz, dt, a_f, a_m,
-# filter_tau, motor_tau, i_r, sigma, has_drag: as their copies in k), and its state, which both loops reset before
-# the first step (primed, state, rotor, detected, t_detect, below_since, candidate, estimate, values)
-DETECTOR_FIELDS = ("k", "plus", "minv", "drag", "u_hover", "threshold", "persistence", "start",
+# fdi.RotorFDI's fields (an instance's __dict__): the constants `update` reads (k, plus, mc3, w, norm, cross, drag,
+# u_hover, threshold, persistence, start: encoded), those it keeps for the docs and the constructor (m, g, jx, jy, jz,
+# dt, a_f, a_m, filter_tau, motor_tau, i_r, sigma, has_drag: as their copies in k), and its state, which both loops
+# reset before the first step (primed, state, rotor, detected, t_detect, below_since, candidate, estimate, values)
+DETECTOR_FIELDS = ("k", "plus", "mc3", "w", "norm", "cross", "drag", "u_hover", "threshold", "persistence", "start",
                    "m", "g", "jx", "jy", "jz", "dt", "a_f", "a_m", "filter_tau", "motor_tau", "i_r", "sigma", "has_drag",
                    "primed", "state", "rotor", "detected", "t_detect", "below_since", "candidate", "estimate", "values")
 # A Cascade controller's own fields besides its axis laws (Cascade.AXES), and sim.Setup's fields
@@ -463,16 +463,19 @@ def _encode_effects(s, p: dict[str, float], tab: "_Table", n_steps: int, n_sampl
         if type(det) is not RotorFDI:
             raise Unsupported(f"detector {type(det).__name__}")
         _check(det, "detector", DETECTOR_FIELDS)
-        if len(det.k) != 14 or len(det.drag) != 3 or [len(row) for row in det.minv] != [4] * 4:
+        if len(det.k) != 14 or len(det.drag) != 3 or [len(row) for row in det.mc3] != [4] * 3 \
+                or [len(row) for row in det.w] != [3] * 4 or len(det.norm) != 4 \
+                or [len(row) for row in det.cross] != [4] * 4 or det.plus is not None and len(det.plus) != 6 \
+                or len(det.state) != DETECTOR_STATE:
             raise Unsupported("the sizes of the detector")
         a_f, a_m, lag, g, mass, jx, jy, jz, i_r, s0, s1, s2, s3, has_drag = det.k
         block = {"a_f": a_f, "a_m": a_m, "lag": float(lag), "g": g, "mass": mass, "jx": jx, "jy": jy, "jz": jz,
                  "i_r": i_r, "sigma": (s0, s1, s2, s3), "has_drag": float(has_drag), "kp": det.drag[0],
-                 "kq": det.drag[1], "kr": det.drag[2], "u_hover": det.u_hover, "threshold": det.threshold,
-                 "persistence": det.persistence, "start": det.start, "plus": float(det.plus is not None),
-                 "pa": 0.0, "pb": 0.0, "pg": 0.0, "pd": 0.0, "minv": [v for row in det.minv for v in row]}
-        if det.plus is not None:
-            block.update(zip(("pa", "pb", "pg", "pd"), det.plus))
+                 "kq": det.drag[1], "u_hover": det.u_hover, "threshold": det.threshold,
+                 "persistence": det.persistence, "start": det.start, "plus_on": float(det.plus is not None),
+                 "plus": det.plus if det.plus is not None else (0.0,) * 6,
+                 "mc3": [v for row in det.mc3 for v in row], "w": [v for row in det.w for v in row], "norm": det.norm,
+                 "cross": [v for row in det.cross for v in row]}
         values: list[float] = []
         for name, n in DETECTOR_TABLE:  # in the layout's order
             v = block[name]

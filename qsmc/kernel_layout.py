@@ -52,9 +52,10 @@ ROTOR_EFFECTS_TABLE = (("sigma", 4), ("rotors", 12), ("second", 24))
 # the table block of the fault detector at det_off (fdi.RotorFDI's constants, as `update` reads them): (name, number of
 # doubles); DET_T_<NAME> is each one's offset in the block
 DETECTOR_TABLE = (("a_f", 1), ("a_m", 1), ("lag", 1), ("g", 1), ("mass", 1), ("jx", 1), ("jy", 1), ("jz", 1),
-                  ("i_r", 1), ("sigma", 4), ("has_drag", 1), ("kp", 1), ("kq", 1), ("kr", 1), ("u_hover", 1),
-                  ("threshold", 1), ("persistence", 1), ("start", 1), ("plus", 1), ("pa", 1), ("pb", 1), ("pg", 1),
-                  ("pd", 1), ("minv", 16))
+                  ("i_r", 1), ("sigma", 4), ("has_drag", 1), ("kp", 1), ("kq", 1), ("u_hover", 1), ("threshold", 1),
+                  ("persistence", 1), ("start", 1), ("plus_on", 1), ("plus", 6), ("mc3", 12), ("w", 12), ("norm", 4),
+                  ("cross", 16))
+DETECTOR_STATE = 18  # the floats of fdi.RotorFDI.state (the C side holds them: kernel.py checks an instance's)
 UNIMPLEMENTED = 99  # ERR_UNIMPLEMENTED: a switch of _kernel.c met a code it does not implement (its default:)
 MAX_CODE = 64  # the codes implemented() probes: LAW_ID, KERNEL_ID and FaultKind.code stay below it
 FATAL = 100  # advance()'s code for a mju_error inside mj_step: raised as mujoco.FatalError, as the bindings do
@@ -130,7 +131,8 @@ def layout_header() -> str:
     for name, n in DETECTOR_TABLE:
         out.append(_define(f"DET_T_{name.upper()}", off) + (f" /* {n} values */" if n > 1 else ""))
         off += n
-    out += [_define("DET_NAMES", len(fdi.NAMES)) + " /* the detector's logged values (fdi.NAMES), after the telemetry */"]
+    out += [_define("DET_NAMES", len(fdi.NAMES)) + " /* the detector's logged values (fdi.NAMES), after the telemetry */",
+            _define("DET_STATE", DETECTOR_STATE) + " /* the floats of its filters' state (fdi.RotorFDI.state) */"]
     out += ["", "/* rotor fault kinds (rotor_faults.FAULTS: FaultKind.code) and the fault record (RotorFault's "
             "KERNEL_PARAMS) */"]
     out += [_define(f"FAULT_{k.name.upper()}", k.code) for k in FAULTS.values()]

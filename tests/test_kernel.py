@@ -593,7 +593,7 @@ def test_the_detector_decides_at_the_same_instant_in_both_loops(case: str) -> No
     fired = np.flatnonzero(a.telemetry[: a.n, i])
     assert len(fired) and fired[0] == np.flatnonzero(b.telemetry[: b.n, i])[0]
     onset = sim.setup(scenario.load(SCEN[name], overrides)).fault_onset
-    assert onset < a.t[fired[0]] < onset + 0.1
+    assert onset < a.t[fired[0]] < onset + 0.5  # (a parity check: the detector's delays are test_fdi's claims)
     lost = {"detector_rotor_loss": 2, "detector_x_rk4_250hz": None, "detector_ideal_rotor_sensors": 3}[case]
     if lost is not None:
         assert a.telemetry[fired[0], i - 1] == lost
