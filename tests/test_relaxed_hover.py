@@ -51,7 +51,7 @@ def test_flown_relaxed_hover_agrees_with_the_closed_form_within_2_percent(rotor,
     sc = scenario.loads(SC.format(rotor=rotor, rho=rho), "rh.yaml")
     s = sim.setup(sc)
     log = sim.simulate(s)
-    assert log.crash_time is None and log.loop == "python"
+    assert log.crash_time is None and log.loop == "plant"  # the terms in C, relaxed hover's update in Python
     eq = _plant_equilibrium(s, rotor - 1, rho)
     late = log.t > 8.0  # steady: the spin-up is over within 5 s
     rates = log.rates[late]
