@@ -114,17 +114,13 @@ def gauss_legendre(n: int) -> tuple[tuple[float, float], ...]:
     return tuple(rule)
 
 
-def _matvec(mat: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """mat @ v[..., :] for a small matrix, one multiply or add per ufunc call: no BLAS (whose sums depend on its kernel
-    and thread count, and whose threads spin on the cores the flight uses) and no fused multiply-add, so the result is
-    the same bits on every machine (elementwise IEEE products and sums are exact roundings, whatever the SIMD width)."""
-    out = np.empty(v.shape[:-1] + (mat.shape[0],))
-    for i in range(mat.shape[0]):
-        acc = out[..., i]
-        np.multiply(v[..., 0], mat[i, 0], out=acc)
-        for j in range(1, mat.shape[1]):
-            acc += v[..., j] * mat[i, j]
-    return out
+def _dot(v: list[float], row: list[float]) -> float:
+    """v[0] row[0] + v[1] row[1] + ..., summed left to right in Python floats: one element of a matrix-vector product
+    without BLAS (whose sums depend on its kernel and thread count) and without a fused multiply-add."""
+    acc = v[0] * row[0]
+    for j in range(1, len(v)):
+        acc += v[j] * row[j]
+    return acc
 
 
 def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256) -> np.ndarray:
@@ -132,31 +128,52 @@ def _recursion(phi: np.ndarray, w: np.ndarray, x0: np.ndarray, block: int = 256)
 
     The sums of every block come from a doubling scan (after the pass for d, each row holds the sum over its last
     2d inputs: y_i += Φ^d y_{i-d}), all blocks at once; only the block starts x_s run in sequence. Elementwise
-    ufuncs throughout (`_matvec`): no BLAS, so the table is the same on every machine and thread count."""
+    ufuncs for the scan (one multiply or add per call, on component-major planes), Python floats (`_dot`, the same
+    products and sums) for the powers of Φ and the block starts: no BLAS, so the table is the same on every machine
+    and thread count."""
     m = len(x0)
     n = len(w) + 1
     nb = -(-(n - 1) // block)
-    powers = np.empty((block + 1, m, m))
-    powers[0] = np.eye(m)
-    for i in range(1, block + 1):
-        powers[i] = _matvec(phi, powers[i - 1].T).T
-    conv = np.zeros((nb, block, m))
-    conv.reshape(nb * block, m)[: n - 1] = w
+    # Φ^0 .. Φ^block, and below the block starts, in Python floats: a few hundred tiny products, which as ufunc calls
+    # on 2x2 arrays cost more than the whole scan (the same IEEE products and sums, in the same order, as the scan's)
+    f = phi.tolist()
+    p = [[1.0 if r == c else 0.0 for c in range(m)] for r in range(m)]
+    plist = [p]
+    for _ in range(block):
+        p = [[_dot([f[r][j] for j in range(m)], [p[j][c] for j in range(m)]) for c in range(m)] for r in range(m)]
+        plist.append(p)
+    powers = np.array(plist)
+    # component-major, conv[c] the (nb, block) sums of component c: each ufunc walks contiguous rows; per element,
+    # acc = x_0 Φ^d[i,0], acc += x_j Φ^d[i,j] (j = 1..m-1), then conv[i] += acc: each an exact IEEE rounding
+    conv = np.zeros((m, nb, block))
+    for c in range(m):
+        conv[c].reshape(nb * block)[: n - 1] = w[:, c]
     d = 1
     while d < block:
-        conv[:, d:] += _matvec(powers[d], conv[:, :-d])  # the right side is computed before the sum
+        pd = plist[d]
+        add = []  # the right side, every component, before any sum
+        for i in range(m):
+            acc = conv[0, :, :-d] * pd[i][0]
+            for j in range(1, m):
+                acc += conv[j, :, :-d] * pd[i][j]
+            add.append(acc)
+        for i in range(m):
+            conv[i, :, d:] += add[i]
         d *= 2
-    starts = np.empty((nb, m))
-    x = np.asarray(x0, dtype=float)
+    last, pb = conv[:, :, -1].T.tolist(), plist[block]
+    x = np.asarray(x0, dtype=float).tolist()
+    rows = []
     for b in range(nb):
-        starts[b] = x
-        x = conv[b, -1] + _matvec(powers[block], x)
+        rows.append(x)
+        x = [last[b][i] + _dot(x, pb[i]) for i in range(m)]
+    starts = np.array(rows)
     for i in range(m):  # states = conv + Φ^{i+1} x_s, for every row i of every block
         for j in range(m):
-            conv[..., i] += powers[1:, i, j][None, :] * starts[:, j][:, None]
+            conv[i] += powers[1:, i, j][None, :] * starts[:, j][:, None]
     out = np.empty((n, m))
     out[0] = x0
-    out[1:] = conv.reshape(nb * block, m)[: n - 1]
+    for c in range(m):
+        out[1:, c] = conv[c].reshape(nb * block)[: n - 1]
     return out
 
 
