@@ -280,6 +280,10 @@ typedef struct {
    * every act_hold control steps): its action and the rate errors' integrals */
   double act[4], act_i[3];
   long ctrl_k; /* control steps begun */
+  /* the fault detector (det_on: fdi.RotorFDI): its filters' state (RotorFDI.state), its decision (candidate and
+   * rotor -1 for None) and its logged values (RotorFDI.values, fdi.NAMES) */
+  int det_primed, det_detected, det_rotor, det_candidate;
+  double det_st[DET_STATE], det_t_detect, det_below_since, det_values[DET_NAMES];
 } Flight;
 
 /* command_filter.CommandFilter.step */
@@ -437,6 +441,56 @@ static void rotate(double w, double x, double y, double z, double *v) {
   v[2] = vz + w * tz + x * ty - y * tx;
 }
 
+/* rotor_effects.RotorEffects.wrench: the body-axis force and torque (out: fx fy fz tx ty tz) of the spinning-flight
+ * terms that are on (re_gyro, re_drag, re_hforce), term by term in its operation order. vb: the body-axis air
+ * velocity; omega: the rotor speeds applied this step; omega_next: the motors' speeds at the next step (NULL: no
+ * motor lag, no acceleration term). Its table block (re_off) holds sigma, the hubs and their second moments. */
+static void rotor_wrench(const Flight *F, const double *vb, double p, double q, double r, const double *omega,
+                         const double *omega_next, double *out) {
+  const Params *P = &F->P;
+  const double *T = F->tab + (long)P->re_off;
+  double fx = 0.0, fy = 0.0, fz = 0.0, tx = 0.0, ty = 0.0, tz = 0.0;
+  double w0 = omega[0], w1 = omega[1], w2 = omega[2], w3 = omega[3];
+  if (P->re_gyro != 0.0) {
+    const double *s = T + RE_T_SIGMA;
+    double h = P->re_ir * (s[0] * w0 + s[1] * w1 + s[2] * w2 + s[3] * w3);
+    tx = -q * h;
+    ty = p * h;
+    if (omega_next != NULL) {
+      const double *n = omega_next;
+      tz = -P->re_ir * P->re_inv_dt * (s[0] * (n[0] - w0) + s[1] * (n[1] - w1) + s[2] * (n[2] - w2)
+                                       + s[3] * (n[3] - w3));
+    }
+  }
+  if (P->re_drag != 0.0) {
+    tx -= P->re_kp * p;
+    ty -= P->re_kq * q;
+    tz -= P->re_kr * r;
+  }
+  if (P->re_hforce != 0.0) {
+    double kd = P->re_kd, kz = P->re_kz, ux = vb[0], uy = vb[1], uz = vb[2];
+    double sw = w0 + w1 + w2 + w3;
+    const double *h = T + RE_T_ROTORS; /* (x, y, z) per rotor */
+    double mx_ = w0 * h[0] + w1 * h[3] + w2 * h[6] + w3 * h[9];
+    double my_ = w0 * h[1] + w1 * h[4] + w2 * h[7] + w3 * h[10];
+    double mz_ = w0 * h[2] + w1 * h[5] + w2 * h[8] + w3 * h[11];
+    fx = -kd * (sw * ux + q * mz_ - r * my_);
+    fy = -kd * (sw * uy + r * mx_ - p * mz_);
+    fz = -kz * (sw * uz + p * my_ - q * mx_);
+    const double *m = T + RE_T_SECOND; /* (xx, yy, zz, xy, xz, yz) per rotor */
+    double sxx = w0 * m[0] + w1 * m[6] + w2 * m[12] + w3 * m[18];
+    double syy = w0 * m[1] + w1 * m[7] + w2 * m[13] + w3 * m[19];
+    double szz = w0 * m[2] + w1 * m[8] + w2 * m[14] + w3 * m[20];
+    double sxy = w0 * m[3] + w1 * m[9] + w2 * m[15] + w3 * m[21];
+    double sxz = w0 * m[4] + w1 * m[10] + w2 * m[16] + w3 * m[22];
+    double syz = w0 * m[5] + w1 * m[11] + w2 * m[17] + w3 * m[23];
+    tx -= kz * (uz * my_ + p * syy - q * sxy) - kd * (uy * mz_ + r * sxz - p * szz);
+    ty -= kd * (ux * mz_ + q * szz - r * syz) - kz * (uz * mx_ + p * sxy - q * sxx);
+    tz -= kd * (uy * mx_ + r * sxx - p * sxz) - kd * (ux * my_ + q * syz - r * syy);
+  }
+  out[0] = fx; out[1] = fy; out[2] = fz; out[3] = tx; out[4] = ty; out[5] = tz;
+}
+
 /* The step of rotor_faults' composition (its docstring, 2.-5.) in which a fault kind acts: 0 with
  * ERR_UNIMPLEMENTED for a kind this file does not implement (implemented() reports the kinds listed here). */
 enum { ACTS_OFFSET = 2, ACTS_STUCK, ACTS_LOSS, ACTS_EFFECTIVENESS };
@@ -572,6 +626,121 @@ static void action_control(Flight *F, const double *ms, int *err) {
   for (int i = 0; i < 4; i++) F->omega_cmd[i] = sqrt(u[i]);
 }
 
+/* ------------------------------------------------------------------ the fault detector (fdi.RotorFDI) */
+/* fdi.RotorFDI.update, term by term in its operation order: the filters' state in det_st (RotorFDI.state), the
+ * residual in thrust and the roll/pitch moments, the single-fault fits of the "+" rows or of any layout, the
+ * decision (candidate, below_since, detected, rotor, t_detect) and the logged values (RotorFDI.values, fdi.NAMES).
+ * Its constants are the table block at det_off (DET_T_*: kernel_layout.DETECTOR_TABLE). `ms` the measured state,
+ * `c` the rotor speeds commanded at the previous control step, dt the control period. */
+static void detector_update(Flight *F, double t, const double *ms, const double *c, double dt, int *err) {
+  const double *K = F->tab + (long)F->P.det_off;
+  double *st = F->det_st;
+  double vx = ms[3], vy = ms[4], vz = ms[5], roll = ms[6], pitch = ms[7], yaw = ms[8], p = ms[9], q = ms[10],
+         r = ms[11];
+  double c0 = c[0], c1 = c[1], c2 = c[2], c3 = c[3];
+  double v0x = st[0], v0y = st[1], v0z = st[2], w0x = st[3], w0y = st[4], w0z = st[5];
+  double f0 = st[6], f1 = st[7], f2 = st[8], f3 = st[9], h0 = st[10], h1 = st[11], h2 = st[12], h3 = st[13];
+  double m0 = st[14], m1 = st[15], m2 = st[16], m3 = st[17];
+  double a = K[DET_T_A_F], am = K[DET_T_A_M], g = K[DET_T_G], mass = K[DET_T_MASS], jx = K[DET_T_JX],
+         jy = K[DET_T_JY], jz = K[DET_T_JZ], i_r = K[DET_T_I_R];
+  const double *sg = K + DET_T_SIGMA;
+  double s0 = sg[0], s1 = sg[1], s2 = sg[2], s3 = sg[3];
+  double n0, n1, n2, n3;
+  if (K[DET_T_LAG] != 0.0) { /* the speed each rotor had over the last step (motor.MotorLag: applied, then lag) */
+    n0 = m0 + am * (c0 - m0); n1 = m1 + am * (c1 - m1); n2 = m2 + am * (c2 - m2); n3 = m3 + am * (c3 - m3);
+  } else { /* the ideal rotor: the command itself */
+    m0 = n0 = c0; m1 = n1 = c1; m2 = n2 = c2; m3 = n3 = c3;
+  }
+  if (!F->det_primed) { /* the filters start at the first measurement: no derivative kick */
+    F->det_primed = 1;
+    double init[DET_STATE] = {vx, vy, vz, p, q, r, m0 * m0, m1 * m1, m2 * m2, m3 * m3, m0, m1, m2, m3,
+                              n0, n1, n2, n3};
+    memcpy(st, init, sizeof init);
+    return;
+  }
+  double v1x = v0x + a * (vx - v0x), v1y = v0y + a * (vy - v0y), v1z = v0z + a * (vz - v0z);
+  double pf = w0x + a * (p - w0x), qf = w0y + a * (q - w0y), rf = w0z + a * (r - w0z);
+  f0 += a * (m0 * m0 - f0);
+  f1 += a * (m1 * m1 - f1);
+  f2 += a * (m2 * m2 - f2);
+  f3 += a * (m3 * m3 - f3);
+  double inv = 1.0 / dt;
+  double ax = (v1x - v0x) * inv, ay = (v1y - v0y) * inv, az = (v1z - v0z) * inv + g;
+  /* body z axis in the world (third column of R of the measured ZYX attitude) */
+  double cr = mcos(roll, err), sr = msin(roll, err), cp = mcos(pitch, err), sp = msin(pitch, err),
+         cy = mcos(yaw, err), sy = msin(yaw, err);
+  if (*err) return;
+  double thrust = mass * ((cy * sp * cr + sy * sr) * ax + (sy * sp * cr - cy * sr) * ay + cp * cr * az);
+  double mx = jx * (pf - w0x) * inv + (jz - jy) * qf * rf;
+  double my = jy * (qf - w0y) * inv + (jx - jz) * pf * rf;
+  if (i_r != 0.0) { /* the rotors' momentum h = I_r sum sigma_i omega_i e_z: + Omega x h */
+    h0 += a * (m0 - h0);
+    h1 += a * (m1 - h1);
+    h2 += a * (m2 - h2);
+    h3 += a * (m3 - h3);
+    double h = i_r * (s0 * h0 + s1 * h1 + s2 * h2 + s3 * h3);
+    mx += qf * h;
+    my -= pf * h;
+  }
+  if (K[DET_T_HAS_DRAG] != 0.0) {
+    mx += K[DET_T_KP] * pf;
+    my += K[DET_T_KQ] * qf;
+  }
+  double next[DET_STATE] = {v1x, v1y, v1z, pf, qf, rf, f0, f1, f2, f3, h0, h1, h2, h3, n0, n1, n2, n3};
+  memcpy(st, next, sizeof next);
+  /* the single-fault fits d_i (omega^2 each rotor did not deliver) of the residual in T, M_x, M_y; k the best */
+  double d[4];
+  int k = 0;
+  if (K[DET_T_PLUS_ON] != 0.0) { /* the "+" layout: three products, four sums */
+    const double *pl = K + DET_T_PLUS; /* ct, cl, kt, km, ca, co */
+    double pp = pl[2] * (pl[0] * (f0 + f1 + f2 + f3) - thrust);
+    double xx = pl[3] * (pl[1] * (f1 - f3) - mx);
+    double yy = pl[3] * (pl[1] * (f2 - f0) - my);
+    d[0] = pp - yy; d[1] = pp + xx; d[2] = pp + yy; d[3] = pp - xx;
+    double dk = d[0]; /* the best fit: the largest delta (equal norms) */
+    for (int i = 1; i < 4; i++)
+      if (d[i] > dk) { k = i; dk = d[i]; }
+    double adj = pl[4] * dk, opp = pl[5] * dk;
+    for (int j = 0; j < 4; j++) /* the others keep their fit of what it leaves unexplained */
+      if (j != k) d[j] -= ((j - k) & 1) ? adj : opp;
+  } else { /* any layout: the fits from the weights w_i, the best by delta_i |b_i|, the rest by cross */
+    const double *M = K + DET_T_MC3, *w = K + DET_T_W, *nrm = K + DET_T_NORM;
+    double rt = M[0] * f0 + M[1] * f1 + M[2] * f2 + M[3] * f3 - thrust;
+    double rx = M[4] * f0 + M[5] * f1 + M[6] * f2 + M[7] * f3 - mx;
+    double ry = M[8] * f0 + M[9] * f1 + M[10] * f2 + M[11] * f3 - my;
+    for (int i = 0; i < 4; i++) d[i] = w[3 * i] * rt + w[3 * i + 1] * rx + w[3 * i + 2] * ry;
+    double best = d[0] * nrm[0]; /* max(range(4), key=...): the first of the largest */
+    for (int i = 1; i < 4; i++) {
+      double v = d[i] * nrm[i];
+      if (v > best) { k = i; best = v; }
+    }
+    double dk = d[k];
+    const double *row = K + DET_T_CROSS + 4 * k;
+    for (int j = 0; j < 4; j++)
+      if (j != k) d[j] = d[j] - dk * row[j];
+  }
+  /* effectiveness: the missing omega^2 relative to the command, or to hover for a rotor commanded below hover */
+  double uh = K[DET_T_U_HOVER], f[4] = {f0, f1, f2, f3}, e[4];
+  for (int i = 0; i < 4; i++) e[i] = 1.0 - d[i] / (f[i] > uh ? f[i] : uh);
+  if (!F->det_detected && t > K[DET_T_START]) {
+    double el = e[k];
+    if (el < K[DET_T_THRESHOLD]) {
+      if (F->det_candidate != k) { F->det_candidate = k; F->det_below_since = t; }
+      else if (t - F->det_below_since >= K[DET_T_PERSISTENCE]) {
+        F->det_detected = 1; F->det_rotor = k; F->det_t_detect = t;
+      }
+    } else if (F->det_candidate >= 0) {
+      F->det_candidate = -1;
+    }
+  }
+  for (int i = 0; i < 4; i++) {
+    double v = e[i];
+    F->det_values[i] = v < 0.0 ? 0.0 : v > 1.5 ? 1.5 : v;
+  }
+  F->det_values[4] = F->det_detected ? F->det_rotor + 1.0 : 0.0;
+  F->det_values[5] = F->det_detected ? 1.0 : 0.0;
+}
+
 /* One step of sim.simulate's loop. Returns an exit code (EXIT_*); *err says which failure for EXIT_NUMERIC. */
 static int one_step(Flight *F, int *err) {
   const Params *P = &F->P;
@@ -624,6 +793,10 @@ static int one_step(Flight *F, int *err) {
       memcpy(F->meas, ms, sizeof ms);
       F->has_meas = 1;
       F->meas_eul[0] = ms[6]; F->meas_eul[1] = ms[7]; F->meas_eul[2] = ms[8];
+    }
+    if (P->det_on != 0.0) { /* the fault estimate from the measured state and the last command (fdi.RotorFDI) */
+      detector_update(F, t, ms, F->omega_cmd, P->dt_ctrl, err);
+      if (*err) return EXIT_NUMERIC;
     }
     if (P->py_ctrl != 0.0) { /* the controller is Python's: pause here, before its update */
       if (*err) return EXIT_NUMERIC;
@@ -703,8 +876,18 @@ static int one_step(Flight *F, int *err) {
     drag[0] = -P->c_f * vx; drag[1] = -P->c_f * vy; drag[2] = -P->c_f * vz; /* eq. 7 */
   }
   mjtNum *xf = d->xfrc_applied + 6 * (long)P->body;
-  xf[0] = F->fx + drag[0]; xf[1] = F->fy + drag[1]; xf[2] = F->fz + drag[2];
-  xf[3] = F->tx; xf[4] = F->ty; xf[5] = F->tz;
+  if (P->re_on == 0.0) {
+    xf[0] = F->fx + drag[0]; xf[1] = F->fy + drag[1]; xf[2] = F->fz + drag[2];
+    xf[3] = F->tx; xf[4] = F->ty; xf[5] = F->tz;
+  } else { /* rotor inertia, rotational drag, rotor drag (rotor_effects.py): body axes, turned to the world's */
+    double vb[3] = {vx - F->wind[0], vy - F->wind[1], vz - F->wind[2]}, b[6];
+    rotate(qw, -qx, -qy, -qz, vb);
+    rotor_wrench(F, vb, p, q, r, omega, P->motor_on != 0.0 ? F->motor : NULL, b);
+    rotate(qw, qx, qy, qz, b);
+    rotate(qw, qx, qy, qz, b + 3);
+    xf[0] = F->fx + drag[0] + b[0]; xf[1] = F->fy + drag[1] + b[1]; xf[2] = F->fz + drag[2] + b[2];
+    xf[3] = F->tx + b[3]; xf[4] = F->ty + b[4]; xf[5] = F->tz + b[5];
+  }
 
   /* the log row (flightlog.ROW_LAYOUT, COL_* in _kernel_layout.h), then the telemetry */
   double *o = F->out + (k - F->out_k0) * F->width;
@@ -730,8 +913,13 @@ static int one_step(Flight *F, int *err) {
     for (long i = 0; i < (long)P->tel_n; i++)
       o[COL_TELEMETRY + i] = F->axis[(int)tel[2 * i]].s[(int)tel[2 * i + 1]];
   }
+  long tel_end = COL_TELEMETRY + (long)P->tel_n;
+  if (P->det_on != 0.0) { /* the detector's estimate beside the controller's telemetry (fdi.NAMES) */
+    for (int i = 0; i < DET_NAMES; i++) o[tel_end + i] = F->det_values[i];
+    tel_end += DET_NAMES;
+  }
   if (P->extra != 0.0) { /* flightlog.EXTRA_LAYOUT, after the telemetry */
-    double *e = o + COL_TELEMETRY + (long)P->tel_n;
+    double *e = o + tel_end;
     put3(e + XCOL_WIND, F->wind[0], F->wind[1], F->wind[2]);
     put3(e + XCOL_RATES, p, q, r);
     if (F->has_meas) {
@@ -791,6 +979,8 @@ static PyObject *py_init(PyObject *self, PyObject *args) {
   F->z0 = F->d->qpos[2];
   if (F->P.motor_on != 0.0) memcpy(F->motor, F->tab + (long)F->P.motor_off, sizeof F->motor);
   for (int i = 0; i < 4; i++) F->effectiveness[i] = 1.0;
+  F->det_rotor = F->det_candidate = -1; /* RotorFDI.reset: its estimate and values before the first decision */
+  for (int i = 0; i < 4; i++) F->det_values[i] = 1.0;
   if (F->P.act_kind != 0.0) { /* the action controller's action and integrals as constructed */
     const double *a = F->tab + (long)F->P.act_off;
     memcpy(F->act, a, sizeof F->act);
@@ -940,8 +1130,8 @@ static PyObject *tuple_of(const double *v, int n) {
 
 /* step(flight, k_end, euler_ref, telemetry): the controller's euler_ref (3) and telemetry (tel_n) after its last
  * update (None: unchanged), then steps until k_end, a crash or the next control step. Returns (k, code, error code,
- * t, fatal message, meas, ref): meas (12) and ref (11) tuples at a pause (code KERNEL_PAUSE, mjData at time t), else
- * None. MuJoCo's timer hook is off meanwhile; its warnings go to the hook that is set (the GIL is held). */
+ * t, fatal message, meas, ref, fault): meas (12) and ref (11) tuples at a pause (code KERNEL_PAUSE, mjData at time t),
+ * else None; fault: with a detector, at a pause, the fields of its fdi.FaultEstimate, else None. MuJoCo's timer hook is off meanwhile; its warnings go to the hook that is set (the GIL is held). */
 static PyObject *py_step(PyObject *self, PyObject *args) {
   unsigned long long flight;
   long k_end;
@@ -959,10 +1149,17 @@ static PyObject *py_step(PyObject *self, PyObject *args) {
   }
   int code = run_steps(F, k_end, &err, &t);
   if (F->mjcb_time != NULL) *F->mjcb_time = previous_timer;
-  if (code != KERNEL_PAUSE) return Py_BuildValue("liidsOO", F->k, code, err, t, fatal_message, Py_None, Py_None);
+  if (code != KERNEL_PAUSE)
+    return Py_BuildValue("liidsOOO", F->k, code, err, t, fatal_message, Py_None, Py_None, Py_None);
   PyObject *meas = tuple_of(F->pmeas, 12), *ref = meas ? tuple_of(F->ref, 11) : NULL;
   if (!ref) { Py_XDECREF(meas); return NULL; }
-  return Py_BuildValue("liidsNN", F->k, code, err, t, "", meas, ref);
+  if (F->P.det_on == 0.0) return Py_BuildValue("liidsNNO", F->k, code, err, t, "", meas, ref, Py_None);
+  /* fdi.FaultEstimate's fields: (effectiveness, rotor or None, detected, t_detect or None) */
+  PyObject *est = F->det_detected
+      ? Py_BuildValue("NiOd", tuple_of(F->det_values, 4), F->det_rotor, Py_True, F->det_t_detect)
+      : Py_BuildValue("NOOO", tuple_of(F->det_values, 4), Py_None, Py_False, Py_None);
+  if (!est) { Py_DECREF(meas); Py_DECREF(ref); return NULL; }
+  return Py_BuildValue("liidsNNN", F->k, code, err, t, "", meas, ref, est);
 }
 
 /* command(flight, cmd): the wrench (T, Mx, My, Mz) of a Python controller through the compiled allocator
@@ -1092,8 +1289,8 @@ static PyMethodDef methods[] = {
      "init(flight, params, n_params, tab, noise, out, width, model, data, mj_step, &mju_user_error)"},
     {"advance", py_advance, METH_VARARGS, "advance(flight, k_end) -> (k, crash, error, t, fatal message)"},
     {"step", py_step, METH_VARARGS,
-     "step(flight, k_end, euler_ref, telemetry) -> (k, code, error, t, fatal message, meas, ref): a Python "
-     "controller's flight, to its next control step (KERNEL_PAUSE)"},
+     "step(flight, k_end, euler_ref, telemetry) -> (k, code, error, t, fatal message, meas, ref, fault): a Python "
+     "controller's flight, to its next control step (KERNEL_PAUSE); fault: the detector's estimate's fields"},
     {"command", py_command, METH_VARARGS, "command(flight, cmd) -> (wrench, saturated) or None"},
     {"rotors", py_rotors, METH_VARARGS, "rotors(flight, omega_cmd, cmd, saturated)"},
     {"set_python", py_set_python, METH_VARARGS, "set_python(flight, telemetry buffer)"},

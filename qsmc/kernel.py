@@ -36,7 +36,8 @@ from .controllers.cascade import Cascade
 from .controllers.command_filter import CommandFilter
 from .controllers.shaping import AttitudeReference
 from .flightlog import ExitStatus, NumericError
-from .kernel_layout import (FATAL, HEADER, MAX_CODE, MAX_DELAY, MAX_FAULTS, PARAMS, PAUSE,  # noqa: F401 (re-exported)
+from .kernel_layout import (DETECTOR_STATE, DETECTOR_TABLE, FATAL, HEADER, MAX_CODE, MAX_DELAY, MAX_FAULTS, PARAMS,  # noqa: F401
+                            PAUSE, ROTOR_EFFECTS_TABLE,  # (re-exported)
                             UNIMPLEMENTED, _c_name, _define, _encodables, _params_block, compiled_controller,
                             compiled_controllers, compiled_laws, layout_digest, layout_header, profile_terms,
                             trajectory_kinds)
@@ -44,6 +45,8 @@ from .plant import Allocator, VehicleParams
 from .motor import MotorLag
 from .disturbance import Disturbance
 from .profiles import Profile
+from .fdi import RotorFDI
+from .rotor_effects import RotorEffects
 from .rotor_faults import FAULTS, FaultSet, RotorFault, RotorFaults
 from .sensors import AttitudeNoise
 from .sensors import Sensors
@@ -68,7 +71,16 @@ ENCODED: dict[type, tuple[str, ...]] = {
     RotorFault: RotorFault.KERNEL_PARAMS,
     Wind: ("mean", "turbulent", "table"),
     Sensors: ("table", "delay"),
+    RotorEffects: ("rotor_inertia", "sigma", "k_p", "k_q", "k_r", "k_d", "k_z", "rotors", "inv_dt", "gyro", "drag",
+                   "hforce", "second"),
 }  # and every profile term and trajectory class that declares KERNEL_ID: its KERNEL_PARAMS + KERNEL_DERIVED
+# fdi.RotorFDI's fields (an instance's __dict__): the constants `update` reads (k, plus, mc3, w, norm, cross, drag,
+# u_hover, threshold, persistence, start: encoded), those it keeps for the docs and the constructor (m, g, jx, jy, jz,
+# dt, a_f, a_m, filter_tau, motor_tau, i_r, sigma, has_drag: as their copies in k), and its state, which both loops
+# reset before the first step (primed, state, rotor, detected, t_detect, below_since, candidate, estimate, values)
+DETECTOR_FIELDS = ("k", "plus", "mc3", "w", "norm", "cross", "drag", "u_hover", "threshold", "persistence", "start",
+                   "m", "g", "jx", "jy", "jz", "dt", "a_f", "a_m", "filter_tau", "motor_tau", "i_r", "sigma", "has_drag",
+                   "primed", "state", "rotor", "detected", "t_detect", "below_since", "candidate", "estimate", "values")
 # A Cascade controller's own fields besides its axis laws (Cascade.AXES), and sim.Setup's fields
 CASCADE_FIELDS = ("jx", "jy", "jz", "gx", "gy", "gz", "shaper", "hold_pos", "hold_att", "euler_ref", "telemetry")
 SETUP_FIELDS = ("model", "nominal", "plant", "allocator", "controller", "trajectory", "faults", "disturbance", "noise",
@@ -251,8 +263,9 @@ def _telemetry_picks(ctrl) -> list[tuple[int, int]]:
     return picks
 
 
-# The optional plant effects (sim.Setup.effects) this loop encodes; any other one makes it refuse the flight.
-_EFFECTS: frozenset[str] = frozenset({"motors", "rotor_faults", "wind", "sensors"})
+# The optional plant effects (sim.Setup.effects) this loop encodes (all of sim.EFFECTS: the detector and the
+# spinning-flight terms since #24); any other one makes it refuse the flight, named by _EFFECT_NAMES.
+_EFFECTS: frozenset[str] = frozenset({"motors", "rotor_faults", "wind", "sensors", "rotor_effects", "detector"})
 _EFFECT_NAMES = {"motors": "motor dynamics (vehicle.motor_tau)", "rotor_faults": "the rotor fault library (faults.rotors)",
                  "wind": "wind (wind.mean, wind.turbulence)", "sensors": "sensor noise and delay (sensors)",
                  "detector": "fault detection (detector)",
@@ -441,9 +454,42 @@ def _encode(s, model: mujoco.MjModel, body: int, takeoff: float, cos_crash: floa
 def _encode_effects(s, p: dict[str, float], tab: "_Table", n_steps: int, n_samples: int) -> None:
     """The effects beyond the paper: scalars into `p`, fault programs into the table, the wind and sensor tables
     after it (tab.arrays)."""
-    motors, fs, wind, sensors = s.motors, s.rotor_faults, s.wind, s.sensors
+    motors, fs, wind, sensors, spin = s.motors, s.rotor_faults, s.wind, s.sensors, s.rotor_effects
     p.update(extra=float(bool(s.effects)), motor_on=0.0, motor_decay=0.0, motor_max_step=0.0, motor_off=0.0,
              fs_on=0.0, fs_n=0.0, fs_off=0.0, wind_on=0.0, wind_off=0.0, sens_on=0.0, sens_off=0.0, sens_delay=0.0)
+    p.update({name: 0.0 for name in PARAMS if name.startswith(("re_", "det_"))})
+    det = s.detector
+    if det is not None:
+        if type(det) is not RotorFDI:
+            raise Unsupported(f"detector {type(det).__name__}")
+        _check(det, "detector", DETECTOR_FIELDS)
+        if len(det.k) != 14 or len(det.drag) != 3 or [len(row) for row in det.mc3] != [4] * 3 \
+                or [len(row) for row in det.w] != [3] * 4 or len(det.norm) != 4 \
+                or [len(row) for row in det.cross] != [4] * 4 or det.plus is not None and len(det.plus) != 6 \
+                or len(det.state) != DETECTOR_STATE:
+            raise Unsupported("the sizes of the detector")
+        a_f, a_m, lag, g, mass, jx, jy, jz, i_r, s0, s1, s2, s3, has_drag = det.k
+        block = {"a_f": a_f, "a_m": a_m, "lag": float(lag), "g": g, "mass": mass, "jx": jx, "jy": jy, "jz": jz,
+                 "i_r": i_r, "sigma": (s0, s1, s2, s3), "has_drag": float(has_drag), "kp": det.drag[0],
+                 "kq": det.drag[1], "u_hover": det.u_hover, "threshold": det.threshold,
+                 "persistence": det.persistence, "start": det.start, "plus_on": float(det.plus is not None),
+                 "plus": det.plus if det.plus is not None else (0.0,) * 6,
+                 "mc3": [v for row in det.mc3 for v in row], "w": [v for row in det.w for v in row], "norm": det.norm,
+                 "cross": [v for row in det.cross for v in row]}
+        values: list[float] = []
+        for name, n in DETECTOR_TABLE:  # in the layout's order
+            v = block[name]
+            values += [float(x) for x in v] if n > 1 else [float(v)]
+        p.update(det_on=1.0, det_off=tab.add(values))
+    if spin is not None:
+        _check(spin, "spinning-flight terms")
+        if len(spin.sigma) != 4 or len(spin.rotors) != 4 or any(len(r) != 3 for r in spin.rotors):
+            raise Unsupported("the sizes of the spinning-flight terms")
+        p.update(re_on=1.0, re_gyro=float(spin.gyro), re_drag=float(spin.drag), re_hforce=float(spin.hforce),
+                 re_ir=spin.rotor_inertia, re_inv_dt=spin.inv_dt, re_kp=spin.k_p, re_kq=spin.k_q, re_kr=spin.k_r,
+                 re_kd=spin.k_d, re_kz=spin.k_z,
+                 re_off=tab.add([*spin.sigma, *(c for r in spin.rotors for c in r),
+                                 *(c for m in spin.second for c in m)]))
     if motors is not None:
         _check(motors, "motor model")
         if len(motors.omega) != 4:

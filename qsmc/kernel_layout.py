@@ -15,7 +15,7 @@ import importlib
 import pkgutil
 from pathlib import Path
 
-from . import controllers, profiles, trajectories
+from . import controllers, fdi, profiles, trajectories
 from .controllers import policy
 from .controllers.cascade import Cascade
 from .flightlog import EXTRA_LAYOUT, ROW_LAYOUT, ROW_WIDTH, ExitStatus, NumericError
@@ -39,7 +39,23 @@ PARAMS = (  # the scalar parameter block, by name (offsets point into the table 
     # policy.ActionController's update in C (the policy in Python at a pause, every act_hold control steps)
     "act_kind", "act_hold", "act_t_hover", "act_half_omega", "act_rate_max", "act_kp", "act_ki", "act_i_lim",
     "act_w_hi", "act_off",
+    # the spinning-flight terms (rotor_effects.RotorEffects): which are on, their constants; re_off: the table's
+    # ROTOR_EFFECTS_TABLE (sigma per rotor, the hubs, their second moments)
+    "re_on", "re_gyro", "re_drag", "re_hforce", "re_ir", "re_inv_dt", "re_kp", "re_kq", "re_kr", "re_kd", "re_kz",
+    "re_off",
+    # the fault detector (fdi.RotorFDI): on or off; det_off: its constants in the table (DETECTOR_TABLE)
+    "det_on", "det_off",
 )
+# the table block of the spinning-flight terms at re_off (rotor_effects.RotorEffects' fields, in this order): (name,
+# number of doubles); RE_T_<NAME> is each one's offset in the block
+ROTOR_EFFECTS_TABLE = (("sigma", 4), ("rotors", 12), ("second", 24))
+# the table block of the fault detector at det_off (fdi.RotorFDI's constants, as `update` reads them): (name, number of
+# doubles); DET_T_<NAME> is each one's offset in the block
+DETECTOR_TABLE = (("a_f", 1), ("a_m", 1), ("lag", 1), ("g", 1), ("mass", 1), ("jx", 1), ("jy", 1), ("jz", 1),
+                  ("i_r", 1), ("sigma", 4), ("has_drag", 1), ("kp", 1), ("kq", 1), ("u_hover", 1), ("threshold", 1),
+                  ("persistence", 1), ("start", 1), ("plus_on", 1), ("plus", 6), ("mc3", 12), ("w", 12), ("norm", 4),
+                  ("cross", 16))
+DETECTOR_STATE = 18  # the floats of fdi.RotorFDI.state (the C side holds them: kernel.py checks an instance's)
 UNIMPLEMENTED = 99  # ERR_UNIMPLEMENTED: a switch of _kernel.c met a code it does not implement (its default:)
 MAX_CODE = 64  # the codes implemented() probes: LAW_ID, KERNEL_ID and FaultKind.code stay below it
 FATAL = 100  # advance()'s code for a mju_error inside mj_step: raised as mujoco.FatalError, as the bindings do
@@ -105,6 +121,18 @@ def layout_header() -> str:
     for name, width in EXTRA_LAYOUT:
         out.append(_define(f"XCOL_{name.upper()}", col) + (f" /* {width} values */" if width > 1 else ""))
         col += width
+    out += ["", "/* the spinning-flight terms' table block at re_off (kernel_layout.ROTOR_EFFECTS_TABLE) */"]
+    off = 0
+    for name, n in ROTOR_EFFECTS_TABLE:
+        out.append(_define(f"RE_T_{name.upper()}", off) + f" /* {n} values */")
+        off += n
+    out += ["", "/* the fault detector's table block at det_off (kernel_layout.DETECTOR_TABLE) */"]
+    off = 0
+    for name, n in DETECTOR_TABLE:
+        out.append(_define(f"DET_T_{name.upper()}", off) + (f" /* {n} values */" if n > 1 else ""))
+        off += n
+    out += [_define("DET_NAMES", len(fdi.NAMES)) + " /* the detector's logged values (fdi.NAMES), after the telemetry */",
+            _define("DET_STATE", DETECTOR_STATE) + " /* the floats of its filters' state (fdi.RotorFDI.state) */"]
     out += ["", "/* rotor fault kinds (rotor_faults.FAULTS: FaultKind.code) and the fault record (RotorFault's "
             "KERNEL_PARAMS) */"]
     out += [_define(f"FAULT_{k.name.upper()}", k.code) for k in FAULTS.values()]

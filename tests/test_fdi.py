@@ -52,7 +52,7 @@ def test_no_fault_no_alarm_with_the_shipped_noise(path, extra):
     sc = scenario.load(path, ["duration=30", "detector.kind=thrust_residual", "controller.kind=proposed", *extra])
     log = sim.run(sc, None).log
     e, _, detected = _fdi(log)
-    assert not detected.any() and log.loop == "python" and "fault detection" in log.loop_note
+    assert not detected.any() and log.loop == "compiled"  # the detector in C (kernel.py)
     assert e[log.t > sc.cfg.detector.start].min() > sc.cfg.detector.threshold
 
 
@@ -85,10 +85,11 @@ def test_a_controller_that_asks_gets_the_estimate():
     assert seen and all(f is None for f in seen)
 
 
-def test_the_compiled_loop_refuses_the_detector():
-    sc = scenario.loads(HOVER.format(duration=0.1, faults="{rotor: 4, kind: total_loss}"), "loss.yaml")
-    with pytest.raises(kernel.Unsupported, match="fault detection"):
-        sim.simulate(sim.setup(sc), loop="compiled")
+def test_the_compiled_loop_flies_the_detector():
+    sc = scenario.loads(HOVER.format(duration=3.3, faults="{rotor: 4, kind: total_loss}"), "loss.yaml")
+    a, b = sim.simulate(sim.setup(sc), loop="compiled"), sim.simulate(sim.setup(sc), loop="python")
+    assert a.telemetry_names == b.telemetry_names and a.telemetry[: a.n].tobytes() == b.telemetry[: b.n].tobytes()
+    assert _fdi(a)[2].any() and kernel.unavailable() is None
 
 
 def test_the_rrd_shows_the_estimate_against_the_truth_and_the_decision(tmp_path):

@@ -55,7 +55,7 @@ def test_the_equilibrium_solves_its_equations():
 def test_flown_relaxed_hover_agrees_with_the_closed_form_within_2_percent(rotor, rho, ir):
     s = sim.setup(_sc(rotor, rho, ir))
     log = sim.simulate(s)
-    assert log.crash_time is None and log.loop == "python"
+    assert log.crash_time is None and log.loop == "plant"  # the terms in C, relaxed hover's update in Python
     eq = _plant_equilibrium(s, rotor - 1, rho, ir)
     late = log.t > 8.0  # steady: the spin-up is over within 5 s
     rates = log.rates[late]
