@@ -544,10 +544,10 @@ class RayEngine(Engine):
                         row = error_row(f"Ray task failed: {type(e).__name__}: "
                                         f"{str(e).strip().splitlines()[0] if str(e).strip() else ''}")
                     yield spec, row
-        finally:  # not force=True: a force-killed task whose reply is already on its way aborts the driver in
-            for ref in pending:  # Ray's C++ (TaskManager::CompletePendingTask's check, a crash dump and exit 1)
-                with contextlib.suppress(Exception):
-                    ray.cancel(ref)
+        finally:  # no ray.cancel: it races the reply of a task that is just ending and aborts the driver in Ray's
+            pending.clear()  # C++ (task_manager.cc "Tried to complete task that was not pending", exit 1), with
+            # force=True or without (ray-project/ray#54798 fixed one such race, not this one). Ending the driver
+            # (close: ray.shutdown) ends its job, and Ray kills the job's workers, on its own instance or a cluster
 
     def close(self) -> None:
         if self._own and self._ray.is_initialized():

@@ -182,6 +182,41 @@ def test_sigterm_with_the_ray_engine_exits_130_and_leaves_nothing(where: str, cl
     assert not [k for k in kids if _alive(k)]  # its own Ray (raylet, GCS, workers) is gone with it
 
 
+def _flying() -> list[int]:
+    """The processes that run a flight task now: Ray titles a worker `ray::_ray_fly` while it runs one."""
+    out = []
+    for d in Path("/proc").iterdir():
+        try:
+            if d.name.isdigit() and (d / "cmdline").read_bytes().startswith(b"ray::_ray_fly"):
+                out.append(int(d.name))
+        except OSError:
+            pass
+    return out
+
+
+@pytest.mark.slow
+def test_an_interrupted_cluster_sweep_leaves_no_flight_running_on_the_cluster(cluster) -> None:
+    """The driver no longer cancels its tasks (ray.cancel raced a task's reply and aborted the driver, exit 1):
+    ending the driver must end its flights on the cluster, which keeps running."""
+    address, env, tmp = cluster
+    sw = tmp / "stuck.yaml"
+    sw.write_text(LONG.replace("duration: 6.0", "duration: 3000.0"))  # flights that outlast the test
+    p = subprocess.Popen([sys.executable, "-m", "qsmc", "sweep", str(sw), "--no-rrd", "--engine", "ray",
+                          "--address", address, "--out", str(tmp / "stuck")], cwd=tmp, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and p.poll() is None and len(_flying()) < 2:
+        time.sleep(0.1)
+    assert len(_flying()) == 2, "the cluster's two CPUs never both ran a flight"
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130 and "interrupted;" in err, err[-3000:]
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and _flying():
+        time.sleep(0.1)
+    assert not _flying(), "a flight still runs on the cluster after its driver ended"
+
+
 @pytest.mark.slow
 def test_the_ray_engine_without_address_starts_its_own_while_a_cluster_runs(cluster) -> None:
     """ray.init(address=None) joined the running cluster and refused num_cpus: every such sweep failed."""
