@@ -111,6 +111,8 @@ def _windowed(log: FlightLog, name: str, after: float | None, before: float | No
         return math.inf if log.crash_time is None else float(log.crash_time)
     if name == "recovery_time":
         return metrics.recovery_time(log, settings)
+    if name in metrics.DETECTOR_METRICS:  # a decision before a crash counts
+        return metrics.metric(log, name)
     if metrics.incomplete(log, before, settings):
         return math.inf
     return (windows or metrics.Windows(log, settings)).metric(name, after, before)

@@ -39,6 +39,8 @@ METRICS = (
     "peak_omega_cmd", "saturation_fraction", "control_effort", "chattering_index", "recovery_time",
     "crash_time", "max_tilt",
 )
+# The detector's decision (qsmc/fdi.py), for the assertions only: not in sweep rows or the pinned fingerprints
+DETECTOR_METRICS = ("detection_time", "isolated_rotor")
 
 from .sections import (  # noqa: F401  (config.Section, config.key, ... as before: the building blocks)
     Float, _integral, Int, Bool, Str, Vec3, Vec2, NAME_PATTERN, NAME_WHAT, key, rule, error_at, Section, _is_list,
@@ -314,7 +316,7 @@ class DetectorConfig(Section):
     persistence: Float = key(0.005, "... continuously for this long", unit="s", ge=0.0)
 
 
-MetricName = Literal[METRICS + ("crashed",)]  # type: ignore[valid-type]
+MetricName = Literal[METRICS + DETECTOR_METRICS + ("crashed",)]  # type: ignore[valid-type]
 
 
 class AssertionConfig(Section):

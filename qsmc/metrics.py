@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .config import DETECTOR_METRICS
 from .flightlog import FlightLog
 
 if TYPE_CHECKING:
@@ -200,12 +201,38 @@ def _metric(log: FlightLog, name: str, w: _Window, settings: Settings | None = N
         return _metric_of(log, name, w, settings)
 
 
+def detection(log: FlightLog) -> tuple[float, float]:
+    """The detector's decision (qsmc/fdi.py, latched): (t, rotor), t in s and the rotor it declared faulty
+    (1-4) in its first row; (inf, 0) if it never decided; (nan, nan) if the flight had no detector."""
+    names = log.telemetry_names
+    if "fdi_detected" not in names:
+        return math.nan, math.nan
+    hit = np.flatnonzero(log.telemetry[: log.n, names.index("fdi_detected")] > 0.5)
+    if not hit.size:
+        return math.inf, 0.0
+    i = int(hit[0])
+    return float(log.t[i]), float(log.telemetry[i, names.index("fdi_rotor")])
+
+
+def _detection_text(log: FlightLog, name: str, v: float) -> str:
+    if math.isnan(v):
+        return "no detector in this flight (detector.kind: none)"
+    if (name == "detection_time" and math.isinf(v)) or (name == "isolated_rotor" and v == 0):
+        return "the detector never decided"
+    if name == "isolated_rotor":
+        return f"rotor {v:g}"
+    on = log.fault_onset
+    return f"{v:.3f} s" + ("" if on is None else f", {(v - on) * 1e3:+.0f} ms from the fault onset")
+
+
 def _metric_of(log: FlightLog, name: str, w: _Window, settings: Settings | None) -> float:
     n = log.n
     t = log.t[:n]
     mask = w.mask
     if name == "crash_time":
         return math.inf if log.crash_time is None else float(log.crash_time)
+    if name in DETECTOR_METRICS:  # the whole flight's: the decision is latched
+        return detection(log)[DETECTOR_METRICS.index(name)]
     if name == "recovery_time":
         return recovery_time(log, settings)
     if w.empty:
@@ -405,6 +432,9 @@ def evaluate(log: FlightLog, a: dict, settings: Settings | None = None, windows:
     if name == "recovery_time":
         r = windows.recovery()
         v, measured = r.time, str(r)
+    elif name in DETECTOR_METRICS:  # a decision before a crash counts: the flight up to it was flown
+        v = windows.metric(name)
+        measured = _detection_text(log, name, v)
     else:
         v = windows.metric(name, a["after"], a["before"])
         measured = "no data in the window (it starts after the flight ends)" if math.isnan(v) else _num(v)

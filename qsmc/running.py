@@ -151,6 +151,7 @@ class RunningMetrics:
         self._t_post = math.nan  # t of the first such row
         self.crash_time: float | None = None
         self.finished = False
+        self._detection = (math.nan, math.nan)  # metrics.detection's (t, rotor), found in the first chunk with it
 
     def add(self, log: FlightLog) -> None:
         if log.n == 0:
@@ -173,6 +174,10 @@ class RunningMetrics:
                 self._t_after_bad = float(t[last + 1]) if last + 1 < len(t) else math.nan
             if not self._post and post.any():
                 self._post, self._t_post = True, float(t[np.argmax(post)])
+        if math.isnan(self._detection[0]) or math.isinf(self._detection[0]):
+            found = metrics.detection(log)  # nan without a detector; inf until the decision's chunk
+            if not math.isnan(found[0]):
+                self._detection = found
         self._t_prev = float(t[-1])
         self.n += len(t)
 
@@ -224,6 +229,8 @@ class RunningMetrics:
             return math.inf if self.crash_time is None else float(self.crash_time)
         if name == "recovery_time":
             return self.recovery_time()
+        if name in metrics.DETECTOR_METRICS:
+            return self._detection[metrics.DETECTOR_METRICS.index(name)]
         w = self._windows.get((after, before))
         if w is None:
             raise KeyError(f"window after={after} before={before} was not declared before the flight")
@@ -261,5 +268,5 @@ class RunningMetrics:
 def windows_of(settings: metrics.Settings, assertions: Iterable[dict]) -> list[Window]:
     """The windows a run evaluates, known before it flies: the summary's (`metrics.spans`) and the assertions'."""
     out: list[Window] = [(w.after, w.before) for w in metrics.spans(settings).values()]
-    out += [(a["after"], a["before"]) for a in assertions if a["metric"] != "crashed"]
+    out += [(a["after"], a["before"]) for a in assertions if a["metric"] not in ("crashed", *metrics.DETECTOR_METRICS)]
     return out
