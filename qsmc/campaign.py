@@ -243,11 +243,11 @@ def _fly_and_report(args, sw, flights, keys, journal, out: Path) -> int:
         for name, data in files:
             output.write_bytes(out / name, data)  # atomic; an OutputError (exit 3) names the file
             written.append(out / name)
-        for kind, logs, params, lost in worst:
+        for kind, logs, params, lost, back in worst:
             path = out / f"worst_{kind}.rrd"
             try:
                 rerun_log.write_rrd(path, logs, scenario_name=f"{sw.name}_worst_{kind}", scenario_text=sw.text,
-                                    params=params, lost=lost)
+                                    params=params, lost=lost, recovered=back)
             except output.OutputError:
                 raise
             except OSError as e:
@@ -314,7 +314,7 @@ def _fly_worst(sw, flights, table) -> tuple[list[str], list[tuple[str, dict, dic
     """Fly the k worst flights of each controller again (deterministic: the same scenario and seed) and check
     that they give their rows again: the report's lines and, per controller, (kind, logs by name, params, the
     time each lost control) for worst_<controller>.rrd."""
-    from . import engines, results, sim
+    from . import engines, metrics, results, sim
 
     k, by = sw.cfg["worst"]["k"], sw.cfg["worst"]["by"]
     lines = [f"worst {k} flights per controller (crashes first, then lost control, then largest {by}), flown again:"]
@@ -324,7 +324,7 @@ def _fly_worst(sw, flights, table) -> tuple[list[str], list[tuple[str, dict, dic
         picked = results.worst(table, kind, k, by)
         if not picked:
             continue
-        logs, params, lost = {}, {}, {}
+        logs, params, lost, back = {}, {}, {}, {}
         for rank, r in enumerate(picked, 1):
             f = flights[r["index"]]
             spec = f.spec
@@ -336,6 +336,7 @@ def _fly_worst(sw, flights, table) -> tuple[list[str], list[tuple[str, dict, dic
             every = max(1, round(1.0 / (spec.scenario.cfg.output.log_rate_hz * s.model.opt.timestep)))
             logs[name] = log.decimated(every)
             lost[name] = r["lost_time"]  # the row's (metrics.lost_time at the full rate): the viewer marks it
+            back[name] = metrics.recovered_time(log, metrics.Settings.of(spec.scenario.cfg))  # and a recovery after it
             params[f"{name}.flight"] = f"{r['index']}: {sweep_mod.describe(f.point)}, seed {r['seed']}"
             params[f"{name}.state"] = results.worst_text(r)
             params[f"{name}.overrides"] = " ".join(f"--set {o}" for o in f.overrides)
@@ -345,5 +346,5 @@ def _fly_worst(sw, flights, table) -> tuple[list[str], list[tuple[str, dict, dic
             if not same:
                 print(f"qsmc sweep: flight {r['index']} gave a different row when flown again (was the qsmc "
                       "build changed since it was flown? run with a fresh --out)", file=sys.stderr)
-        out.append((kind, logs, params, lost))
+        out.append((kind, logs, params, lost, back))
     return lines, out

@@ -35,7 +35,9 @@ def write_rrd(c: Comparison, path: Path, name: str | None = None) -> Path:
     with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's huge values go in as ±inf (float32)
         rerun_log.write_rrd(str(path), {k: f.log for k, f in c.flights.items()},
                             scenario_name=name or f"{c.scenario.name}_compare", scenario_text=c.scenario.text,
-                            params=params, lost={k: f.row["lost_time"] for k, f in c.flights.items()})
+                            params=params, lost={k: f.row["lost_time"] for k, f in c.flights.items()},
+                            recovered={k: f.log.fault_onset + f.row["recovery_time"] for k, f in c.flights.items()
+                                       if f.log.fault_onset is not None and math.isfinite(f.row["recovery_time"])})
     return path
 
 

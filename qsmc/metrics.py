@@ -324,6 +324,13 @@ def recovery_time(log: FlightLog, settings: Settings | None = None) -> float:
     return recovery(log, settings).time
 
 
+def recovered_time(log: FlightLog, settings: Settings | None = None) -> float:
+    """The time (s, not after the onset) from which the flight stays in the recovery band (`recovery`); inf if it
+    did not recover, nan without a fault."""
+    r = recovery(log, settings)
+    return r.time if log.fault_onset is None or not math.isfinite(r.time) else log.fault_onset + r.time
+
+
 def lost_time(log: FlightLog, settings: Settings | None = None, norm: np.ndarray | None = None) -> float:
     """First t >= settle at which |e_p| > lost_band, or the crash; inf if never (`norm`: |e_p| if known)."""
     st = settings or default_settings()

@@ -38,6 +38,7 @@ REF_COLOUR: Colour = (190, 190, 190)
 FAULT_COLOUR: Colour = (255, 170, 0)
 CRASH_COLOUR: Colour = (235, 60, 60)
 LOST_COLOUR: Colour = (225, 80, 225)  # lost control without (or before) a crash: neither the fault's nor the crash's
+RECOVERED_COLOUR: Colour = (60, 200, 200)  # back in the recovery band after losing control, to stay: not "nominal"
 SPIN_COLOURS: dict[int, Colour] = {1: (217, 64, 51), -1: (51, 115, 217)}  # reaction torque +z / -z
 _RAD2DEG = np.rad2deg(np.float64(1.0))  # 180 / pi, as numpy's rad2deg multiplies by it
 
@@ -61,12 +62,24 @@ def lost_at(log: FlightLog, lost: float | None) -> float | None:
     return float(lost)
 
 
-def end_label(name: str, log: FlightLog, lost: float | None) -> str:
+def recovered_at(log: FlightLog, lost: float | None, recovered: float | None) -> float | None:
+    """When a flight that lost control (`lost_at`) came back to stay: `recovered` (the time metrics.recovery's
+    band holds from, to the end: fault onset + recovery_time), if finite and after the loss; else None."""
+    t = lost_at(log, lost)
+    if t is None or log.crash_time is not None or recovered is None or not math.isfinite(recovered) or recovered <= t:
+        return None  # (a crashed flight did not recover: metrics.recovery)
+    return float(recovered)
+
+
+def end_label(name: str, log: FlightLog, lost: float | None, recovered: float | None = None) -> str:
     """A flight's name with its end, where it did not fly to the end in control: the drone's 3-D label."""
     if log.crash_time is not None:
         return f"{name} crashed {log.crash_time:.2f} s"
     t = lost_at(log, lost)
-    return name if t is None else f"{name} lost control {t:.2f} s"
+    if t is None:
+        return name
+    r = recovered_at(log, lost, recovered)
+    return f"{name} lost control {t:.2f} s" + ("" if r is None else f", recovered {r:.2f} s")
 
 
 def nanoseconds(seconds: np.ndarray | Sequence[float]) -> np.ndarray:
@@ -261,16 +274,16 @@ class FlightStream:
         kw["n"] = sum(r.n for r in rows)
         return FlightLog(**kw)
 
-    def close(self, log: FlightLog, lost: float | None = None) -> None:
+    def close(self, log: FlightLog, lost: float | None = None, recovered: float | None = None) -> None:
         """The flight's end: the last samples, the drone's geometry and path, the status lanes and events (`lost`: when
-        it lost control, metrics.lost_time)."""
+        it lost control, metrics.lost_time; `recovered`: when it came back to stay, onset + metrics.recovery_time)."""
         rec, name = self.rec, self.name
         if self.n == 0:
             rec.log(f"{name}/events", rr.TextLog(f"{name}: empty flight log", level=rr.TextLogLevel.WARN), static=True)
             return
         self._flush()
-        _log_drone_end(self, log, lost)
-        _log_status(self, log, lost)
+        _log_drone_end(self, log, lost, recovered)
+        _log_status(self, log, lost, recovered)
         _log_plant_effects_end(self)
 
 
@@ -389,7 +402,7 @@ def _log_drone(fs: FlightStream, log: FlightLog, ns: np.ndarray) -> None:
         (ns[last:], log.pos[last:].copy(), log.quat[last:].copy())
 
 
-def _log_drone_end(fs: FlightStream, log: FlightLog, lost: float | None = None) -> None:
+def _log_drone_end(fs: FlightStream, log: FlightLog, lost: float | None = None, recovered: float | None = None) -> None:
     """The last pose, the static quadrotor geometry (labelled with the flight's end) and the path flown."""
     rec, name, colour = fs.rec, fs.name, fs.colour
     base = f"{name}/world/drone"
@@ -399,7 +412,7 @@ def _log_drone_end(fs: FlightStream, log: FlightLog, lost: float | None = None) 
     arm = float(np.max(np.linalg.norm(rotors[:, :2], axis=1))) if len(rotors) else 0.0
     arm = arm if arm > 1e-6 else 0.15
     hub = max(0.2 * arm, 0.02)
-    label = end_label(name, log, lost)
+    label = end_label(name, log, lost, recovered)
     rec.log(f"{base}/body", rr.Boxes3D(half_sizes=[hub, hub, 0.4 * hub], colors=colour, fill_mode="solid",
                                        labels=label, show_labels=fs.label_at is None), static=True)
     rec.log(f"{base}/arms", rr.LineStrips3D([[[0.0, 0.0, 0.0], p] for p in rotors], radii=0.006,
@@ -436,7 +449,7 @@ def _log_saturation(fs: FlightStream, log: FlightLog, ns: np.ndarray) -> None:
                             columns=rr.StateChange.columns(state=np.where(sat[change], "saturated", "ok").tolist()))
 
 
-def _log_status(fs: FlightStream, log: FlightLog, lost: float | None = None) -> None:
+def _log_status(fs: FlightStream, log: FlightLog, lost: float | None = None, recovered: float | None = None) -> None:
     """Flight phase lane, the fault / lost-control / crash events, and the lanes' configurations."""
     rec, name = fs.rec, fs.name
     times, states = [fs.t_first], ["nominal"]
@@ -453,6 +466,14 @@ def _log_status(fs: FlightStream, log: FlightLog, lost: float | None = None) -> 
         rec.send_columns(f"{name}/events", indexes=[seconds_column([t_lost])],
                          columns=rr.TextLog.columns(text=[f"{name}: lost control at t={t_lost:.3f} s"],
                                                     level=[rr.TextLogLevel.ERROR]))
+    t_back = recovered_at(log, lost, recovered)
+    if t_back is not None:
+        times.append(t_back)
+        states.append("recovered")
+        rec.send_columns(f"{name}/events", indexes=[seconds_column([t_back])],
+                         columns=rr.TextLog.columns(text=[f"{name}: recovered at t={t_back:.3f} s (in the recovery "
+                                                          f"band from then to the end)"],
+                                                    level=[rr.TextLogLevel.INFO]))
     if log.crash_time is not None:
         times.append(float(log.crash_time))
         states.append("crashed")
@@ -465,9 +486,11 @@ def _log_status(fs: FlightStream, log: FlightLog, lost: float | None = None) -> 
                      columns=rr.StateChange.columns(state=[states[i] for i in order]))
     crashed = f"crashed {log.crash_time:.2f} s" if log.crash_time is not None else "crashed"
     lost_label = f"lost control {t_lost:.2f} s" if t_lost is not None else "lost control"
+    back_label = f"recovered {t_back:.2f} s" if t_back is not None else "recovered"
     rec.log(f"{name}/status/phase", rr.StateConfiguration(
-        values=["nominal", "fault", "lost", "crashed"], labels=["nominal", "fault", lost_label, crashed],
-        colors=[(70, 160, 90), FAULT_COLOUR, LOST_COLOUR, CRASH_COLOUR]), static=True)
+        values=["nominal", "fault", "lost", "recovered", "crashed"],
+        labels=["nominal", "fault", lost_label, back_label, crashed],
+        colors=[(70, 160, 90), FAULT_COLOUR, LOST_COLOUR, RECOVERED_COLOUR, CRASH_COLOUR]), static=True)
     rec.log(f"{name}/status/saturation", rr.StateConfiguration(
         values=["ok", "saturated"], labels=["", "saturated"],
         colors=[(90, 90, 90), (230, 120, 40)]), static=True)

@@ -18,7 +18,7 @@ import rerun.blueprint as rrb
 from qsmc import decimate
 from qsmc.flightlog import FlightLog
 from qsmc.rerun_flight import (ANGLES, AXES, CRASH_COLOUR, LOST_COLOUR, TIMELINE, crash_text, lost_at, marker,
-                               onset_in_flight)
+                               onset_in_flight, recovered_at)
 
 TAKEOFF_SKIP = 5.0  # s: the y ranges of the plots are set by the data after this (at most a quarter of the flight)
 LEGEND_MARGIN = 0.25  # the time axes run this share of the flight past its end: the legends sit there, on no data
@@ -59,7 +59,8 @@ def log_markers(rec: rr.RecordingStream, tabs: list[tuple[str, list[Plot]]], log
     """On every time-series plot, a vertical line at the fault onset (one a plot: the flights share the scenario's
     onset), one where each of its flights lost control without crashing then (`lost`, by flight: metrics.lost_time)
     and one at each crash, labelled with its time, spanning the plot's y range. Each is an entity of its own under
-    /{flight}/markers/, added to the plot's contents and legend."""
+    /{flight}/markers/, added to the plot's contents and legend. (A recovery after the loss is said by the phase
+    lane, the 3-D view's title, the drone's label and the events: a fifth legend entry hides the reference's.)"""
     lost = lost or {}
     for _, plots in tabs:
         for p in plots:
@@ -214,14 +215,16 @@ def fit_tab_names(names: Sequence[str], width: float = TAB_BAR_PX) -> list[str]:
 
 def blueprint(logs: dict[str, FlightLog], t_range: tuple[float, float], end: np.ndarray,
                tabs: list[tuple[str | tuple[str, str], list[Plot]]] | None = None,
-               open_tab: str | None = None, lost: dict[str, float] | None = None) -> rrb.Blueprint:
+               open_tab: str | None = None, lost: dict[str, float] | None = None,
+               recovered: dict[str, float] | None = None) -> rrb.Blueprint:
     """On the left the 3D world, the status lanes of every flight, and the chase view, scenario, parameters and
     events; on the right, tabs of plots stacked over one time axis (wide enough for its labels to read in 10 s
     steps).
 
     A plot's y range comes from its data after take-off; its time axis runs a quarter of the flight past the end,
     where its legend sits on no data; the viewer opens following the data: time cursor at the end of the flight,
-    drones where they ended. A flight that crashed or lost control (`lost`) says so in the 3-D view's title."""
+    drones where they ended. A flight that crashed or lost control (`lost`) says so in the 3-D view's title, and
+    one that lost control and came back to stay (`recovered`) says when."""
     names = list(logs)
     t0, t1 = t_range
     axis = rrb.TimeAxis(link="Independent", view_range=rr.TimeRange(
@@ -269,8 +272,9 @@ def blueprint(logs: dict[str, FlightLog], t_range: tuple[float, float], end: np.
     title = "world"
     ends = [f"{n} {crash_text(logs[n])}" if i == 0 else f"{n} at {logs[n].crash_time:.2f} s"
             for i, n in enumerate(crashed)]
-    ends += [f"{n} lost control at {t:.2f} s" if i == 0 else f"{n} at {t:.2f} s"
-             for i, (n, t) in enumerate(lost_t.items())]
+    back = {n: r for n in lost_t if (r := recovered_at(logs[n], (lost or {}).get(n), (recovered or {}).get(n)))}
+    ends += [(f"{n} lost control at {t:.2f} s" if i == 0 else f"{n} at {t:.2f} s") +
+             (f", recovered at {back[n]:.2f} s" if n in back else "") for i, (n, t) in enumerate(lost_t.items())]
     if ends:  # the first thing read of a flight that did not fly to the end in control: in the 3-D view's title
         title += "  —  " + ";  ".join(ends)
     world = rrb.Spatial3DView(name=title, origin="/", contents=scene)

@@ -36,18 +36,19 @@ _NAME_RE = re.compile(r"[A-Za-z0-9_.-]+")
 
 def write_rrd(path: str | os.PathLike, flights: dict[str, FlightLog], *, scenario_name: str,
               scenario_text: str, params: dict, application_id: str = "qsmc", open_tab: str | None = None,
-              lost: dict[str, float] | None = None) -> None:
+              lost: dict[str, float] | None = None, recovered: dict[str, float] | None = None) -> None:
     """Write one .rrd holding every flight (one per controller name) plus a blueprint: `RrdWriter` fed each
     flight whole, so a flight streamed chunk by chunk while it flies gives the same samples. `open_tab`: the plot
     tab the viewer opens on (default: the first, "position"); `lost`: when each flight lost control
-    (metrics.lost_time, as the caller's tables have it), marked where it is before the crash or without one."""
+    (metrics.lost_time, as the caller's tables have it), marked where it is before the crash or without one;
+    `recovered`: when each came back to stay (fault onset + metrics.recovery_time), marked after such a loss."""
     logs = {name: log.trimmed() for name, log in flights.items()}
     with RrdWriter(path, {name: log.n for name, log in logs.items()}, scenario_name=scenario_name,
                    scenario_text=scenario_text, params=params, application_id=application_id,
                    open_tab=open_tab) as w:
         for name, log in logs.items():
             w.add(name, log)
-        w.close(logs, lost)
+        w.close(logs, lost, recovered)
 
 
 class RrdWriter:
@@ -112,10 +113,12 @@ class RrdWriter:
             if wait:
                 self.rec.flush()
 
-    def close(self, flights: dict[str, FlightLog], lost: dict[str, float] | None = None) -> None:
+    def close(self, flights: dict[str, FlightLog], lost: dict[str, float] | None = None,
+              recovered: dict[str, float] | None = None) -> None:
         """Finish and publish the file. `flights` gives each flight's end (crash, fault onset, rotor geometry);
-        their rows are not read. `lost`: when each flight lost control (metrics.lost_time; absent or inf: never)."""
-        lost = lost or {}
+        their rows are not read. `lost`: when each flight lost control (metrics.lost_time; absent or inf: never);
+        `recovered`: when it came back to stay (`rerun_flight.recovered_at`)."""
+        lost, recovered = lost or {}, recovered or {}
         with self._guard():
             streams = self._flights
             valid = [s for s in streams.values() if s.n]
@@ -125,12 +128,12 @@ class RrdWriter:
             tabs = rerun_layout.plot_tabs(plotted)
             rerun_layout.log_markers(self.rec, tabs, {n: flights[n] for n in ended}, ended, t_range, lost)
             self.rec.send_blueprint(rerun_layout.blueprint(plotted, t_range, valid[0].end if valid else np.zeros(3),
-                                                           tabs, self.open_tab, lost))
+                                                           tabs, self.open_tab, lost, recovered))
             first = next(iter(streams.values()))
             self.rec.log("world/path_ref", rr.LineStrips3D([first.path_ref.points()], radii=0.004, colors=REF_COLOUR,
                                                            labels="reference", show_labels=False), static=True)
             for name, s in streams.items():
-                s.close(flights[name], lost.get(name))
+                s.close(flights[name], lost.get(name), recovered.get(name))
         self._done = True
         try:
             self.rec.disconnect()  # Rerun finishes the stream (its footer) and closes its end of the pipe

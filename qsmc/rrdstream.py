@@ -89,14 +89,14 @@ class _RrdStream:
             self.error = e
             self.abort()
 
-    def close(self, log: FlightLog, lost: float | None = None) -> None:
+    def close(self, log: FlightLog, lost: float | None = None, recovered: float | None = None) -> None:
         if self.error is not None:
             raise self.error
         _release_freed()  # the chunks' buffers, freed in the consumer thread, go back before the file's end is made
         w = self._writer()
         if self.last is not None:
             w.add(self.name, self.last)
-        w.close({self.name: log}, {self.name: lost})  # lost: when it lost control, marked in the viewer
+        w.close({self.name: log}, {self.name: lost}, {self.name: recovered})  # marked in the viewer
 
     def abort(self) -> None:
         if self.writer is not None:
@@ -133,8 +133,11 @@ def write_rrd(result: RunResult, rrd_path: str) -> None:
     from . import metrics, rerun_log
 
     sc, log = result.scenario, result.log
-    lost = {log.controller: metrics.lost_time(log, metrics.Settings.of(sc.cfg))} if log.n else None
+    st = metrics.Settings.of(sc.cfg)
+    lost = {log.controller: metrics.lost_time(log, st)} if log.n else None
+    back = {log.controller: metrics.recovered_time(log, st)} if log.n else None
     with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's huge values go in as ±inf
         rerun_log.write_rrd(rrd_path, {log.controller: log.decimated(_log_every(sc))}, scenario_name=sc.name,
-                            scenario_text=sc.text, params=_rrd_params(sc, result.plant, log.controller), lost=lost)
+                            scenario_text=sc.text, params=_rrd_params(sc, result.plant, log.controller), lost=lost,
+                            recovered=back)
     result.rrd_path = rrd_path

@@ -149,7 +149,9 @@ def run(scenario: Scenario, rrd_path: str | None, controller: controllers.Contro
                 write_rrd(result, rrd_path)
             else:
                 with np.errstate(over="ignore", invalid="ignore"):  # a diverged flight's huge values go in as ±inf
-                    stream.close(log, metrics.lost_time(log, settings) if keep == "memory" else None)
+                    whole = keep == "memory"  # else the rows are gone: no loss or recovery is marked
+                    stream.close(log, metrics.lost_time(log, settings) if whole else None,
+                                 metrics.recovered_time(log, settings) if whole else None)
                 result.rrd_path = rrd_path
         except Exception as e:  # noqa: BLE001 (an output failure: the flight and its metrics are good)
             failed = e

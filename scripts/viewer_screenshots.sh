@@ -3,7 +3,7 @@
 # total_rotor_loss run of the proposed controller (1400x800), a run that loses control without crashing (1400x800),
 # `qsmc compare` of hexagon_fault (1920x1080), five flights of it in one .rrd opened on the actuation tab (1400x800:
 # the tab bars fit), and the worst-flight .rrd of a small sweep in which the proposed controller crashes at one fault
-# size and loses control at another (1400x800). Needs the headless packages of docs/viewer.md (Xvfb, Mesa's Vulkan).
+# size and loses control at another (1400x800), and total_rotor_loss's ftc flight (1400x800). Needs the headless packages of docs/viewer.md (Xvfb, Mesa's Vulkan).
 # The X screen is more than twice the window's width: the pointer, at the screen's centre, stays outside
 # the window (no hover tooltip); the viewer renders at 2x, the PNG is scaled to the window size and
 # quantised to 256 colours to keep it small.
@@ -18,6 +18,7 @@ qsmc run scenarios/hexagon_fault.yaml --set duration=14 --set faults.onset=11 \
     --set "faults.rotor_speed=[{rotor: 1, delta: -600.0}]" --out "$tmp/lost.rrd" -q > /dev/null 2>&1 \
     || true  # it loses control after the fault: its assertions fail, exit 1
 qsmc compare scenarios/hexagon_fault.yaml --out "$tmp/cmp" --no-figures > /dev/null || true  # exits 1 by design
+qsmc run scenarios/total_rotor_loss.yaml --out "$tmp/ftc.rrd" -q > /dev/null  # ftc loses rotor 2, spins, recovers
 python3 - "$tmp/five.rrd" <<'PY'
 import sys
 from qsmc import rerun_log, scenario, sim
@@ -61,3 +62,4 @@ shot "$tmp/lost.rrd" 1400x800 docs/viewer_lost_control_1400x800.png
 shot "$tmp/cmp/compare.rrd" 1920x1080 docs/viewer_compare_1920x1080.png
 shot "$tmp/five.rrd" 1400x800 docs/viewer_five_actuation_1400x800.png
 shot "$tmp/sweep/worst_proposed.rrd" 1400x800 docs/viewer_sweep_worst_1400x800.png
+shot "$tmp/ftc.rrd" 1400x800 docs/viewer_total_rotor_loss_1400x800.png

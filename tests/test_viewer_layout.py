@@ -285,6 +285,44 @@ def test_a_compare_names_each_flight_that_lost_control(log: FlightLog, tmp_path:
     assert {n for n in names if _phase(path, n)[0][-1] == "lost"} == {"proposed"}
 
 
+def test_a_flight_that_lost_control_and_recovered_says_both(log: FlightLog, tmp_path: Path) -> None:
+    """ftc's recovery after a total rotor loss leaves the 1 m band and comes back: the viewer said only 'lost
+    control' where `qsmc run` printed 'recovered 29.26 s after the onset'. A recovery before the loss, a crash, or
+    none is not said."""
+    from tests.test_rerun_log import column, read_back
+
+    path = tmp_path / "back.rrd"
+    rerun_log.write_rrd(path, {"proposed": log}, scenario_name="t", scenario_text="", params={},
+                        lost={"proposed": 6.5}, recovered={"proposed": 7.25})
+    assert "world  —  proposed lost control at 6.50 s, recovered at 7.25 s" in _views(_nodes(path))
+    assert _styles(path)["/proposed/world/drone/body"]["Boxes3D:labels"] == ["proposed lost control 6.50 s, recovered 7.25 s"]
+    states, labels = _phase(path, "proposed")
+    assert states == ["nominal", "fault", "lost", "recovered"] and labels["recovered"] == "recovered 7.25 s"
+    assert ["proposed: recovered at t=7.250 s (in the recovery band from then to the end)"] in column(
+        read_back(path)[1]["/proposed/events"], "TextLog:text")
+    for flight, back in ((log, 6.0), (log, math.inf), (_crashed(log), 7.25)):
+        q = tmp_path / "n.rrd"
+        rerun_log.write_rrd(q, {"proposed": flight}, scenario_name="t", scenario_text="", params={},
+                            lost={"proposed": 6.5}, recovered={"proposed": back})
+        assert not any("recovered" in v for v in _views(_nodes(q)))
+        assert "recovered" not in _phase(q, "proposed")[0]
+
+
+def test_a_qsmc_run_that_recovers_is_marked(tmp_path: Path) -> None:
+    """`qsmc run`'s streamed .rrd: ftc loses rotor 2 in hover, leaves a 0.3 m band and is back in a 0.5 m one."""
+    from qsmc import metrics
+
+    sc = scn.load(HEX.parent / "total_rotor_loss.yaml", [
+        "faults.onset=12", "duration=26", "trajectory={kind: waypoints, waypoints: [{t: 0, pos: [0, 0, 1]}]}",
+        "metrics.lost_band=0.3", "metrics.recovery.band=0.5", "metrics.recovery.hold=3"])
+    path = tmp_path / "run.rrd"
+    result = sim.run(sc, str(path))
+    st = metrics.Settings.of(sc.cfg)
+    lost, back = metrics.lost_time(result.log, st), metrics.recovered_time(result.log, st)
+    assert result.log.crash_time is None and 12.0 < lost < back < 23.0, (lost, back)
+    assert f"world  —  ftc lost control at {lost:.2f} s, recovered at {back:.2f} s" in _views(_nodes(path))
+
+
 LOSES_CONTROL = ["duration=14", "faults.onset=11", "faults.rotor_speed=[{rotor: 1, delta: -600.0}]"]
 
 
