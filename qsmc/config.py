@@ -39,8 +39,8 @@ METRICS = (
     "peak_omega_cmd", "saturation_fraction", "control_effort", "chattering_index", "recovery_time",
     "crash_time", "max_tilt",
 )
-# The detector's decision (qsmc/fdi.py), for the assertions only: not in sweep rows or the pinned fingerprints
-DETECTOR_METRICS = ("detection_time", "isolated_rotor")
+# The detector's decision (qsmc/fdi.py): in the assertions and a sweep's rows, not in the pinned fingerprints
+DETECTOR_METRICS = ("detection_time", "detection_delay", "isolated_rotor")
 
 from .sections import (  # noqa: F401  (config.Section, config.key, ... as before: the building blocks)
     Float, _integral, Int, Bool, Str, Vec3, Vec2, NAME_PATTERN, NAME_WHAT, key, rule, error_at, Section, _is_list,

@@ -48,10 +48,11 @@ _NOT_FLOWN_COMPARE = ("controllers", "assertions", "gains")  # gains: scenario.f
 
 
 def metric_names() -> tuple[str, ...]:
-    """The metrics in every row: the `qsmc compare` table's (compare.table_row) plus the largest tilt."""
-    from . import compare
+    """The metrics in every row: the `qsmc compare` table's (compare.table_row), the largest tilt and the detector's
+    decision (metrics.DETECTOR_METRICS: nan without a detector)."""
+    from . import compare, metrics
 
-    return compare.COLUMNS + compare.EXTRA + ("max_tilt",)
+    return compare.COLUMNS + compare.EXTRA + ("max_tilt",) + metrics.DETECTOR_METRICS
 
 
 RESULT_FIELDS = ("success", "crashed", "lost", "crash_kind", "crash_reason", "loop", "error")  # + metrics, wall_time
@@ -129,6 +130,7 @@ def measure(log, cfg: ScenarioConfig) -> dict:
     row["success"] = not row["crashed"] and not row["lost"]
     row.update({k: float(table[k]) for k in compare.COLUMNS + compare.EXTRA})
     row["max_tilt"] = windows.metric("max_tilt")
+    row.update({k: windows.metric(k) for k in metrics.DETECTOR_METRICS})
     return row
 
 

@@ -201,6 +201,14 @@ def _metric(log: FlightLog, name: str, w: _Window, settings: Settings | None = N
         return _metric_of(log, name, w, settings)
 
 
+def detector_metric(name: str, decision: tuple[float, float], onset: float | None) -> float:
+    """One of DETECTOR_METRICS from the (t, rotor) of `detection`: detection_delay is t - onset (negative: a false
+    alarm before the fault; nan without a fault or a detector; inf if it never decided)."""
+    if name == "detection_delay":
+        return decision[0] - onset if onset is not None else math.nan
+    return decision[0] if name == "detection_time" else decision[1]
+
+
 def detection(log: FlightLog) -> tuple[float, float]:
     """The detector's decision (qsmc/fdi.py, latched): (t, rotor), t in s and the rotor it declared faulty
     (1-4) in its first row; (inf, 0) if it never decided; (nan, nan) if the flight had no detector."""
@@ -217,10 +225,12 @@ def detection(log: FlightLog) -> tuple[float, float]:
 def _detection_text(log: FlightLog, name: str, v: float) -> str:
     if math.isnan(v):
         return "no detector in this flight (detector.kind: none)"
-    if (name == "detection_time" and math.isinf(v)) or (name == "isolated_rotor" and v == 0):
+    if (name != "isolated_rotor" and math.isinf(v)) or (name == "isolated_rotor" and v == 0):
         return "the detector never decided"
     if name == "isolated_rotor":
         return f"rotor {v:g}"
+    if name == "detection_delay":
+        return f"{v * 1e3:.0f} ms" + (" (before the fault: a false alarm)" if v < 0 else "")
     on = log.fault_onset
     return f"{v:.3f} s" + ("" if on is None else f", {(v - on) * 1e3:+.0f} ms from the fault onset")
 
@@ -232,7 +242,7 @@ def _metric_of(log: FlightLog, name: str, w: _Window, settings: Settings | None)
     if name == "crash_time":
         return math.inf if log.crash_time is None else float(log.crash_time)
     if name in DETECTOR_METRICS:  # the whole flight's: the decision is latched
-        return detection(log)[DETECTOR_METRICS.index(name)]
+        return detector_metric(name, detection(log), log.fault_onset)
     if name == "recovery_time":
         return recovery_time(log, settings)
     if w.empty:

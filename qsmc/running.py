@@ -230,7 +230,7 @@ class RunningMetrics:
         if name == "recovery_time":
             return self.recovery_time()
         if name in metrics.DETECTOR_METRICS:
-            return self._detection[metrics.DETECTOR_METRICS.index(name)]
+            return metrics.detector_metric(name, self._detection, self.fault_onset)
         w = self._windows.get((after, before))
         if w is None:
             raise KeyError(f"window after={after} before={before} was not declared before the flight")

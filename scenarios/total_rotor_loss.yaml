@@ -89,7 +89,7 @@ assertions:               # measured: docs/active_ftc.md
   - {metric: crashed, equals: true, controller: aibs}
   - {metric: crash_time, above: 40.0, below: 41.0, controller: proposed}
   - {metric: rmse_pos, after: 10.0, before: 40.0, below: 0.15, controller: ftc}   # m, before the loss
-  - {metric: detection_time, above: 40.0, below: 40.02, controller: ftc}   # s: decided 15 ms after the loss (a decision
+  - {metric: detection_delay, above: 0.0, below: 0.02, controller: ftc}   # s: decided 15 ms after the loss (a decision
   - {metric: isolated_rotor, above: 1.5, below: 2.5, controller: ftc}     # 18 ms after it lost the vehicle), rotor 2
   - {metric: rmse_pos, after: 10.0, before: 40.0, below: 0.15, controller: proposed}
   - {metric: rmse_pos, after: 10.0, before: 40.0, below: 0.15, controller: btsmc}

@@ -4,6 +4,7 @@ measure."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -73,6 +74,12 @@ def test_a_decision_before_the_crash_counts_and_the_texts_say_what_was_measured(
     ok = metrics.evaluate(log, _assertion(metric="detection_time", above=40.0, below=40.05), st)
     assert ok.passed and ok.measured.startswith(f"{metrics.detection(log)[0]:.3f} s, +")
     assert ok.measured.endswith("ms from the fault onset")
+    delay = metrics.evaluate(log, _assertion(metric="detection_delay", above=0.0, below=0.05), st)
+    assert delay.passed and delay.value == metrics.detection(log)[0] - log.fault_onset
+    assert delay.measured == f"{delay.value * 1e3:.0f} ms"
+    early = dataclasses.replace(log, fault_onset=41.0)  # the same decision before a later fault: a false alarm
+    said = metrics.evaluate(early, _assertion(metric="detection_delay", above=0.0), st)
+    assert not said.passed and said.measured.endswith("(before the fault: a false alarm)")
     iso = metrics.evaluate(log, _assertion(metric="isolated_rotor", above=1.5, below=2.5), st)
     assert iso.passed and iso.measured == "rotor 2"
     wrong = metrics.evaluate(log, _assertion(metric="isolated_rotor", above=2.5, below=3.5), st)
@@ -90,9 +97,26 @@ def test_a_decision_before_the_crash_counts_and_the_texts_say_what_was_measured(
     assert not none.passed and none.measured == "no detector in this flight (detector.kind: none)"
 
 
+@uses_flights
+def test_a_sweep_row_carries_the_decision(flights):
+    from qsmc import engines
+
+    log = flights["loss"]
+    row = engines.measure(log, scenario.load(LOSS, ["controller.kind=proposed", "duration=41"]).cfg) | {"wall_time": 1.0}
+    t, rotor = metrics.detection(log)
+    assert (row["detection_time"], row["detection_delay"], row["isolated_rotor"]) == (t, t - 40.0, rotor)
+    assert engines.row_problem(row) is None
+    old = {k: v for k, v in row.items() if k != "detection_delay"}  # a journal line of an older qsmc: flown again
+    assert engines.row_problem(old) == "its row has no 'detection_delay'"
+    none = engines.measure(flights["none"], scenario.load(LOSS, ["controller.kind=proposed", "duration=9",
+                                                                 "detector.kind=none"]).cfg)
+    assert all(math.isnan(none[k]) for k in metrics.DETECTOR_METRICS)
+
+
 def test_the_assertion_keys_validate_and_a_misspelt_one_names_its_key(tmp_path):
     good = scenario.loads("assertions: [{metric: detection_time, above: 40.0, below: 40.02},"
-                          " {metric: isolated_rotor, above: 1.5, below: 2.5}]", "<t>")
+                          " {metric: detection_delay, below: 0.02}, {metric: isolated_rotor, above: 1.5, below: 2.5}]",
+                          "<t>")
     assert [a["metric"] for a in good.cfg["assertions"]] == list(metrics.DETECTOR_METRICS)
     with pytest.raises(scenario.ScenarioError) as e:
         scenario.loads("assertions:\n  - {metric: detection_tim, below: 1.0}\n", "bad.yaml")
