@@ -182,12 +182,15 @@ def test_sigterm_with_the_ray_engine_exits_130_and_leaves_nothing(where: str, cl
     assert not [k for k in kids if _alive(k)]  # its own Ray (raylet, GCS, workers) is gone with it
 
 
-def _flying() -> list[int]:
-    """The processes that run a flight task now: Ray titles a worker `ray::_ray_fly` while it runs one."""
+def _flying(env: dict) -> list[int]:
+    """The processes of this test's cluster that run a flight task now: Ray titles a worker `ray::_ray_fly` while it
+    runs one, and the cluster's processes carry the fixture's own RAY_AUTH_TOKEN (not another Ray's on the machine)."""
+    token = f"RAY_AUTH_TOKEN={env['RAY_AUTH_TOKEN']}".encode()
     out = []
     for d in Path("/proc").iterdir():
         try:
-            if d.name.isdigit() and (d / "cmdline").read_bytes().startswith(b"ray::_ray_fly"):
+            if d.name.isdigit() and (d / "cmdline").read_bytes().startswith(b"ray::_ray_fly") \
+                    and token in (d / "environ").read_bytes().split(b"\0"):
                 out.append(int(d.name))
         except OSError:
             pass
@@ -205,16 +208,16 @@ def test_an_interrupted_cluster_sweep_leaves_no_flight_running_on_the_cluster(cl
                           "--address", address, "--out", str(tmp / "stuck")], cwd=tmp, env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and p.poll() is None and len(_flying()) < 2:
+    while time.monotonic() < deadline and p.poll() is None and len(_flying(env)) < 2:
         time.sleep(0.1)
-    assert len(_flying()) == 2, "the cluster's two CPUs never both ran a flight"
+    assert len(_flying(env)) == 2, "the cluster's two CPUs never both ran a flight"
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130 and "interrupted;" in err, err[-3000:]
     deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and _flying():
+    while time.monotonic() < deadline and _flying(env):
         time.sleep(0.1)
-    assert not _flying(), "a flight still runs on the cluster after its driver ended"
+    assert not _flying(env), "a flight still runs on the cluster after its driver ended"
 
 
 @pytest.mark.slow
