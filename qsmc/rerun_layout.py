@@ -7,6 +7,7 @@ why). It reads each flight as `rerun_flight.FlightStream.plotted` thins it; the 
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -19,6 +20,10 @@ from qsmc import decimate
 from qsmc.flightlog import FlightLog
 from qsmc.rerun_flight import (ANGLES, AXES, CRASH_COLOUR, LOST_COLOUR, TIMELINE, crash_text, lost_at, marker,
                                onset_in_flight, recovered_at)
+
+# Rerun < 0.45 keeps the time panel's play state in the blueprint: "following" opens a file at its end. From 0.45 on
+# it is the viewer's own (rerun.Viewer.set_time, for a live viewer), and a file opens at its start.
+_FOLLOWING = {"play_state": "following"} if "play_state" in inspect.signature(rrb.TimePanel.__init__).parameters else {}
 
 TAKEOFF_SKIP = 5.0  # s: the y ranges of the plots are set by the data after this (at most a quarter of the flight)
 LEGEND_MARGIN = 0.25  # the time axes run this share of the flight past its end: the legends sit there, on no data
@@ -306,5 +311,5 @@ def blueprint(logs: dict[str, FlightLog], t_range: tuple[float, float], end: np.
         ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="following"),
+        rrb.TimePanel(state="collapsed", timeline=TIMELINE, **_FOLLOWING),
     )

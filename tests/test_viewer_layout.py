@@ -4,6 +4,7 @@ references unlike their flights, the view opening at the end, compare labels apa
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -11,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rerun as rr
+import rerun.blueprint as rrb
 
 from qsmc import rerun_layout, rerun_log, scenario as scn, sim
 from qsmc.flightlog import FlightLog
@@ -74,8 +76,13 @@ def test_legend_only_where_it_fits() -> None:
 
 def test_blueprint_opens_at_the_end_with_legends_right_of_the_data(log: FlightLog, tmp_path: Path) -> None:
     rows = _blueprint_rows(_write(tmp_path, {"proposed": log}))
-    play = [r for p, static, r in rows if p == "/time_panel" and static]
-    assert play and play[0]["TimePanelBlueprint:play_state"] == [3]  # Following: cursor at the end of the data
+    play = {k: v for p, _, r in rows if p == "/time_panel" for k, v in r.items()}  # (static or not: by version)
+    assert play["TimePanelBlueprint:timeline"] == ["sim_time"]
+    if rerun_layout._FOLLOWING:  # Rerun < 0.45: the blueprint holds the play state
+        assert play["TimePanelBlueprint:play_state"] == [3]  # Following: cursor at the end of the data
+    else:  # Rerun >= 0.45: the viewer's own (rerun.Viewer.set_time), not the file's
+        assert "TimePanelBlueprint:play_state" not in play
+        assert "play_state" not in inspect.signature(rrb.TimePanel.__init__).parameters
     t_end = log.t[log.n - 1]
     ranges = [r["TimeAxis:view_range"][0] for _, _, r in rows if "TimeAxis:view_range" in r]
     plots = [v for v in ranges if v["end"] > t_end * 1e9 * 1.1]
