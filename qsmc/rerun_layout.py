@@ -227,8 +227,8 @@ def blueprint(logs: dict[str, FlightLog], t_range: tuple[float, float], end: np.
     steps).
 
     A plot's y range comes from its data after take-off; its time axis runs a quarter of the flight past the end,
-    where its legend sits on no data; the viewer opens following the data: time cursor at the end of the flight,
-    drones where they ended. A flight that crashed or lost control (`lost`) says so in the 3-D view's title, and
+    where its legend sits on no data; the viewer opens following the data (Rerun < 0.45: `_FOLLOWING`): time cursor
+    at the end of the flight, drones where they ended. A flight that crashed or lost control (`lost`) says so in the 3-D view's title, and
     one that lost control and came back to stay (`recovered`) says when."""
     names = list(logs)
     t0, t1 = t_range
